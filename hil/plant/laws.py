@@ -1,0 +1,164 @@
+"""Component laws of the plant, compiled with numba.
+
+Each law is a small pure function of pressures, openings or velocities. They
+are the place to change physics: a friction variant, a leakage law, an
+equation of state with entrained air. The right-hand side in
+:mod:`hil.plant.core` only composes them.
+
+All laws are smooth (or at least continuous) so that the implicit integrator's
+Newton iteration converges: the square-root orifice law is regularised near
+zero pressure drop, sign functions are tanh, ramps are softplus.
+"""
+
+from __future__ import annotations
+
+import math
+
+from numba import njit
+
+
+@njit(cache=True, inline="always")
+def reg_sqrt(dp: float, dp_lam: float) -> float:
+    """sign(dp)*sqrt(|dp|), laminar (linear) below ~dp_lam: dp / (dp^2 + dp_lam^2)^(1/4)."""
+    return dp / math.sqrt(math.sqrt(dp * dp + dp_lam * dp_lam))
+
+
+@njit(cache=True, inline="always")
+def orifice(k: float, opening: float, dp: float, dp_lam: float) -> float:
+    """Turbulent orifice Q = k*opening*sqrt(dp) [m^3/s], regularised (k in m^3/(s*sqrt(Pa)))."""
+    return k * opening * reg_sqrt(dp, dp_lam)
+
+
+@njit(cache=True, inline="always")
+def softplus(x: float, w: float) -> float:
+    """Smooth max(x, 0) with transition width w."""
+    z = x / w
+    if z > 30.0:
+        return x
+    if z < -30.0:
+        return w * math.exp(z)
+    return w * math.log1p(math.exp(z))
+
+
+@njit(cache=True, inline="always")
+def check_valve(k: float, cracking: float, full_dp: float, dp: float, dp_lam: float) -> float:
+    """Poppet check valve, flow in the forward direction only (dp = p_in - p_out) [m^3/s].
+
+    The opening rises from 0 at the cracking pressure to 1 at cracking + full_dp.
+    """
+    op = softplus(dp - cracking, 0.1 * full_dp) / full_dp
+    if op > 1.0:
+        op = 1.0
+    return k * op * reg_sqrt(dp, dp_lam)
+
+
+@njit(cache=True, inline="always")
+def relief(gradient: float, setting: float, dp: float) -> float:
+    """Pressure relief valve, proportional above its setting [m^3/s]."""
+    return gradient * softplus(dp - setting, 0.01 * setting)
+
+
+@njit(cache=True, inline="always")
+def friction_force(
+    v: float, fc_pos: float, fc_neg: float, fs: float, vs: float, fv: float, veps: float
+) -> float:
+    """Seal friction [N]: asymmetric Coulomb + Stribeck bump + viscous, sign(v) as tanh."""
+    sg = math.tanh(v / veps)
+    coulomb = 0.5 * (fc_pos + fc_neg) * sg + 0.5 * (fc_pos - fc_neg) * sg * sg
+    stribeck = fs * math.exp(-(v / vs) * (v / vs)) * sg
+    return coulomb + stribeck + fv * v
+
+
+@njit(cache=True)
+def liquid_pressure(
+    oil: float,
+    volume: float,
+    bulk: float,
+    p_ref: float,
+    air: float,
+    n_air: float,
+    p_cav: float,
+    p_vap: float,
+) -> float:
+    """Absolute pressure [Pa] of ``oil`` [m^3 at p_ref] filling ``volume`` [m^3].
+
+    Equation of state in terms of the log fill ratio lr = ln(oil/volume):
+    liquid lr = (p - p_ref)/B + air*(1 - (p_ref/p)^(1/n)) (entrained air as a
+    polytropic gas). Below ``p_cav`` the law blends smoothly (continuous value
+    and slope) into vaporous cavitation: p -> p_vap as the fill ratio drops,
+    so pressure never falls below the vapour pressure and oil is conserved.
+    """
+    lr = math.log(oil / volume)
+    # lr at the cavitation knee
+    if air > 0.0:
+        lr_cav = (p_cav - p_ref) / bulk + air * (1.0 - (p_ref / p_cav) ** (1.0 / n_air))
+        slope_cav = 1.0 / bulk + air / (n_air * p_cav) * (p_ref / p_cav) ** (1.0 / n_air)
+    else:
+        lr_cav = (p_cav - p_ref) / bulk
+        slope_cav = 1.0 / bulk
+    if lr < lr_cav:
+        span = p_cav - p_vap
+        return p_vap + span * math.exp((lr - lr_cav) / (slope_cav * span))
+    if air <= 0.0:
+        return p_ref + bulk * lr
+    # Newton on g(p) = lr(p) - lr, monotone increasing, start from the liquid guess
+    p = p_ref + bulk * lr
+    if p < p_cav:
+        p = p_cav
+    for _ in range(50):
+        q = (p_ref / p) ** (1.0 / n_air)
+        g = (p - p_ref) / bulk + air * (1.0 - q) - lr
+        dg = 1.0 / bulk + air * q / (n_air * p)
+        step = g / dg
+        p_new = p - step
+        if p_new < 0.5 * p:
+            p_new = 0.5 * p
+        if abs(p_new - p) <= 1e-13 * p:
+            return p_new
+        p = p_new
+    return p
+
+
+@njit(cache=True)
+def liquid_energy(oil: float, volume: float, p: float, bulk: float, p_ref: float) -> float:
+    """Compression energy stored in a liquid volume [J] (small-strain estimate)."""
+    dp = p - p_ref
+    return volume * dp * dp / (2.0 * bulk)
+
+
+@njit(cache=True)
+def gas_pressure(
+    oil: float,
+    gas_volume: float,
+    p0: float,
+    n: float,
+    line_volume: float,
+    bulk: float,
+    p_cav: float,
+    p_vap: float,
+) -> float:
+    """Low-pressure node [Pa]: a gas accumulator holding ``oil`` [m^3] above its precharge.
+
+    With oil <= 0 the bladder is empty and the oil in the lines decompresses
+    (liquid law referenced to the precharge, with its cavitation tail).
+    """
+    if oil >= 0.0:
+        vg = gas_volume - oil
+        if vg < 1e-3 * gas_volume:
+            vg = 1e-3 * gas_volume
+        return p0 * (gas_volume / vg) ** n
+    filled = line_volume + oil
+    if filled < 1e-9 * line_volume:
+        filled = 1e-9 * line_volume
+    return liquid_pressure(filled, line_volume, bulk, p0, 0.0, 1.4, p_cav, p_vap)
+
+
+@njit(cache=True)
+def gas_energy(oil: float, gas_volume: float, p0: float, n: float) -> float:
+    """Energy stored in the gas [J] relative to the precharged state: int p dV."""
+    if oil <= 0.0:
+        return 0.0
+    vg = gas_volume - oil
+    if n == 1.0:
+        return p0 * gas_volume * math.log(gas_volume / vg)
+    return p0 * gas_volume / (n - 1.0) * ((gas_volume / vg) ** (n - 1.0) - 1.0)
