@@ -18,7 +18,7 @@ from eha_ctrl.errors import ParamError, SimulationError
 from hil.params import RigParams, load_rig
 from hil.plant import layout as L
 from hil.plant.core import NAUX_TOTAL, advance, run_profile, stored_energy
-from hil.plant.pack import pack
+from hil.plant.pack import MODE_REPLAY, MODE_RIG, pack
 
 __all__ = ["Command", "InitialConditions", "Plant", "Trace", "L"]
 
@@ -158,6 +158,12 @@ class Plant:
         Initial conditions (rest, valves closed).
     seed:
         Seed of the sensor noise (each plant has its own generator).
+    mode:
+        ``"rig"`` simulates the drives and the HiL load rig from commands;
+        ``"replay"`` takes measured inputs instead (the columns of the command
+        array then hold: C_SPEED measured motor speed [rad/s], C_I_LHP/C_I_LHR
+        measured coil currents [A], C_DIFF_* valve states, C_FORCE measured
+        load-cell force [N]) and predicts pressures, position and velocity.
     """
 
     def __init__(
@@ -167,6 +173,7 @@ class Plant:
         period: float = 1e-3,
         initial: InitialConditions | None = None,
         seed: int = 0,
+        mode: str = "rig",
         **ic: float,
     ) -> None:
         self.rig = rig if rig is not None else load_rig()
@@ -179,8 +186,13 @@ class Plant:
             raise TypeError(f"unexpected keyword arguments {sorted(unknown)}")
         self.initial = initial if initial is not None else InitialConditions(**ic)
         self.period = float(period)
-        self.params = pack(self.rig)
+        modes = {"rig": MODE_RIG, "replay": MODE_REPLAY}
+        if mode not in modes:
+            raise ParamError(f"mode: expected one of {sorted(modes)}, but got {mode!r}")
+        self.mode = mode
+        self.params = pack(self.rig, modes[mode])
         self.y, self.aux = initial_state(self.rig, self.initial)
+        self.aux[L.REPLAY_F_PREV] = self.initial.force0
         self.energy = np.zeros(L.NPOW)
         self.energy0 = 0.0
         self.rng = np.array([np.uint64(seed) * np.uint64(0x9E3779B97F4A7C15) + np.uint64(1)],

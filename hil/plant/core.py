@@ -83,6 +83,7 @@ from hil.plant.pack import (
     K_LIDLE,
     K_LSTROKE,
     K_LW,
+    K_MODE,
     K_MPIST,
     K_MRIG,
     K_NAIR,
@@ -142,8 +143,11 @@ from hil.plant.pack import (
 GAMMA = 1.0 - math.sqrt(2.0) / 2.0  # Alexander's SDIRK2
 
 # substep input vector: valve openings at the start (0) and end (1) of the substep, ...
-U_LHP0, U_LHP1, U_LHR0, U_LHR1, U_DP0, U_DP1, U_DR0, U_DR1, U_TM, U_USV, U_EN = range(11)
-NU = 11
+(U_LHP0, U_LHP1, U_LHR0, U_LHR1, U_DP0, U_DP1, U_DR0, U_DR1, U_TM, U_USV, U_EN,
+ U_W0, U_W1, U_F0, U_F1) = range(15)
+NU = 15
+# replay mode: the prescribed motor speed is tracked with this time constant [s]
+TAU_REPLAY = 2e-4
 
 # extra slots after the auxiliary state: held command of the drives
 HELD0 = L.NAUX
@@ -256,19 +260,35 @@ def rhs(
     elif x < 0.0:
         f_stop = -p[K_KSTOP] * x - p[K_CSTOP] * v
         p_stop = p[K_CSTOP] * v * v
-    m_tot = p[K_MPIST] + p[K_MRIG]
-    acc = (f_cyl - f_fric + f_stop + f_l - f_fric_l) / m_tot
+    replay = p[K_MODE] > 0.5
+    if replay:
+        # load-cell force prescribed: only the EHA piston + rod move under it
+        f_lc = ub[U_F0] + (ub[U_F1] - ub[U_F0]) * th
+        acc = (f_cyl - f_fric + f_stop + f_lc) / p[K_MPIST]
+        for k in (L.OIL_L1, L.OIL_L2, L.XSV, L.VSV):
+            dy[k] = 0.0
+        qs1 = qt1 = qs2 = qt2 = 0.0
+        f_fric_l = 0.0
+    else:
+        m_tot = p[K_MPIST] + p[K_MRIG]
+        acc = (f_cyl - f_fric + f_stop + f_l - f_fric_l) / m_tot
+        f_lc = f_l - f_fric_l - p[K_MRIG] * acc
     dy[L.X] = v
     dy[L.V] = acc
-    f_lc = f_l - f_fric_l - p[K_MRIG] * acc
 
     # --- motor + pump shaft
     dpp = pa - pb
     sgw = math.tanh(w / 1.0)
     t_fric = p[K_TC] * sgw + p[K_TV] * w + p[K_TP] * math.sqrt(dpp * dpp + 1e8) * sgw
     t_pump = p[K_DISP] * dpp + t_fric
-    tm = ub[U_TM]
-    dy[L.OMEGA] = (tm - t_pump) / p[K_J]
+    if replay:
+        # measured speed prescribed: a stiff first-order follower, torque implied
+        w_in = ub[U_W0] + (ub[U_W1] - ub[U_W0]) * th
+        dy[L.OMEGA] = (w_in - w) / TAU_REPLAY
+        tm = t_pump + p[K_J] * dy[L.OMEGA]
+    else:
+        tm = ub[U_TM]
+        dy[L.OMEGA] = (tm - t_pump) / p[K_J]
 
     # --- powers
     pw[L.P_SHAFT] = tm * w
@@ -382,21 +402,22 @@ def lu_solve(a: np.ndarray, piv: np.ndarray, b: np.ndarray) -> None:
 
 
 @njit(cache=True)
-def _jacobian(
-    y: np.ndarray, th: float, ub: np.ndarray, p: np.ndarray, f0: np.ndarray, jac: np.ndarray
-) -> None:
+def _jacobian(y: np.ndarray, th: float, ub: np.ndarray, p: np.ndarray, jac: np.ndarray) -> None:
+    """Forward-difference Jacobian of rhs at (y, th)."""
     n = L.NY
     yp = y.copy()
     f = np.empty(n)
+    fb = np.empty(n)
     pw = np.empty(L.NPOW)
     alg = np.empty(L.NALG)
+    rhs(y, th, ub, p, fb, pw, alg)
     for j in range(n):
         sc = p[SCALE0 + j]
         d = 1.5e-8 * max(abs(y[j]), 1e4 * sc)
         yp[j] = y[j] + d
         rhs(yp, th, ub, p, f, pw, alg)
         for i in range(n):
-            jac[i, j] = (f[i] - f0[i]) / d
+            jac[i, j] = (f[i] - fb[i]) / d
         yp[j] = y[j]
 
 
@@ -501,7 +522,7 @@ def sdirk_step(
                 energy[k] += h * ((1.0 - g) * pw1[k] + g * pw2[k])
             return it1 + it2
         if attempt == 0 and not jac_fresh:
-            _jacobian(y, 0.5, ub, p, f0, jac)
+            _jacobian(y, 0.5, ub, p, jac)
             if not _newton_matrix(jac, hg, m, piv):
                 return -1
             jac_fresh = True
@@ -551,7 +572,7 @@ def _substep(
             ubs[2 * j + 1] = s0 + (s1 - s0) * b
         hs = h * frac
         rhs(y, 0.0, ubs, p, f0, pw, alg)
-        _jacobian(y, 0.5, ubs, p, f0, jac)
+        _jacobian(y, 0.5, ubs, p, jac)
         if not _newton_matrix(jac, hs * GAMMA, m, piv):
             return -1
         it = sdirk_step(y, hs, ubs, p, f0, jac, m, piv, energy, alg, True)
@@ -690,6 +711,49 @@ def begin_period(aux: np.ndarray, cmd: np.ndarray, y: np.ndarray, p: np.ndarray,
         aux[HELD0 + L.C_DIFF_PIST] = 0.0
         aux[HELD0 + L.C_DIFF_ROD] = 0.0
     dev[D_FSET] = cmd[L.C_FORCE]  # the rig's own set-point, not a drive command
+    if p[K_MODE] > 0.5:
+        # replay: inputs are measurements, always applied; keep last period's for interpolation
+        aux[L.CMD_AGE] = 0.0
+        dev[D_WREF] = cmd[L.C_SPEED]
+        dev[D_ILHP] = cmd[L.C_I_LHP]
+        dev[D_ILHR] = cmd[L.C_I_LHR]
+        dev[D_DP] = cmd[L.C_DIFF_PIST]
+        dev[D_DR] = cmd[L.C_DIFF_ROD]
+        aux[L.REPLAY_SLOT] = 0.0
+
+
+@njit(cache=True)
+def _replay_devices(aux: np.ndarray, dev: np.ndarray, p: np.ndarray, hs: float,
+                    ub: np.ndarray) -> None:
+    """Replay: measured coil currents drive the spools directly; speed and load-cell force
+    are interpolated linearly over the period from the previous sample to this one."""
+    a = aux[L.REPLAY_SLOT]
+    b = a + 1.0 / p[K_NSLOT]
+    ub[U_LHP0] = aux[L.S_LHP]
+    ub[U_LHR0] = aux[L.S_LHR]
+    ub[U_DP0] = aux[L.S_DP]
+    ub[U_DR0] = aux[L.S_DR]
+    aux[L.I_LHP], aux[L.S_LHP] = lh_spool(dev[D_ILHP], dev[D_ILHP], aux[L.S_LHP], hs,
+                                          p[K_ICR], p[K_IFULL], p[K_IMAX], 1e-6, p[K_TLH])
+    aux[L.I_LHR], aux[L.S_LHR] = lh_spool(dev[D_ILHR], dev[D_ILHR], aux[L.S_LHR], hs,
+                                          p[K_ICR], p[K_IFULL], p[K_IMAX], 1e-6, p[K_TLH])
+    aux[L.S_DP] = switching_valve(dev[D_DP], aux[L.S_DP], hs, p[K_TSW])
+    aux[L.S_DR] = switching_valve(dev[D_DR], aux[L.S_DR], hs, p[K_TSW])
+    ub[U_LHP1] = aux[L.S_LHP]
+    ub[U_LHR1] = aux[L.S_LHR]
+    ub[U_DP1] = aux[L.S_DP]
+    ub[U_DR1] = aux[L.S_DR]
+    w_prev, w_now = aux[L.REPLAY_W_PREV], dev[D_WREF]
+    f_prev, f_now = aux[L.REPLAY_F_PREV], dev[D_FSET]
+    ub[U_W0] = w_prev + (w_now - w_prev) * a
+    ub[U_W1] = w_prev + (w_now - w_prev) * b
+    ub[U_F0] = f_prev + (f_now - f_prev) * a
+    ub[U_F1] = f_prev + (f_now - f_prev) * b
+    ub[U_TM] = 0.0
+    ub[U_USV] = 0.0
+    ub[U_EN] = 1.0
+    aux[L.EN] = 1.0
+    aux[L.REPLAY_SLOT] = b
 
 
 @njit(cache=True)
@@ -699,6 +763,9 @@ def devices(aux: np.ndarray, y: np.ndarray, dev: np.ndarray, p: np.ndarray, hs: 
 
     Fills ``ub`` with the inputs the implicit states see over the slot.
     """
+    if p[K_MODE] > 0.5:
+        _replay_devices(aux, dev, p, hs, ub)
+        return
     enable = dev[D_ENABLE] > 0.5
     t_ref, aux[L.T_INT] = inverter_torque(aux[L.T_INT], dev[D_WREF], y[L.OMEGA], enable,
                                           dev[D_TLIM], p[K_KP], p[K_KI], p[K_TPEAK],
@@ -782,7 +849,7 @@ def advance(
             if k == 0 and j == 0:
                 # a fresh Jacobian once a period: cheaper than a stale one here
                 rhs(y, 0.0, ubs, p, f0, pw, alg)
-                _jacobian(y, 0.5, ubs, p, f0, jac)
+                _jacobian(y, 0.5, ubs, p, jac)
                 if not _newton_matrix(jac, h * GAMMA, m, piv):
                     return -1
                 fresh = True
@@ -792,6 +859,8 @@ def advance(
             iters += it
         aux[L.TIME] += hs
         aux[L.F_LC] = alg[L.A_F_LC]
+    aux[L.REPLAY_W_PREV] = dev[D_WREF]
+    aux[L.REPLAY_F_PREV] = dev[D_FSET]
     pressures(y, p, alg)
     measure(y, aux, alg, p, rng, meas)
     return iters

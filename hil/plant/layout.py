@@ -38,9 +38,10 @@ TIME = 12  # simulated time [s]
 F_LC = 13  # last load-cell force (true) [N]
 EN = 14  # inverter enabled (0/1, after its own checks)
 CMD_AGE = 15  # time since the inverter/valve driver saw a valid command [s]
-SENS_LAG0 = 16  # first of the sensor-lag filter states (NSENS of them)
-NSENS = 16
-NAUX = SENS_LAG0 + NSENS
+REPLAY_SLOT = 16  # replay mode: fraction of the period done
+REPLAY_W_PREV = 17  # replay mode: speed input of the previous period [rad/s]
+REPLAY_F_PREV = 18  # replay mode: load-cell force input of the previous period [N]
+NAUX = 19
 
 # --- command, zero-order hold over one control period --------------------------------------
 C_SPEED = 0  # motor speed request [rad/s]

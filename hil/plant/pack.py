@@ -23,7 +23,7 @@ B AIR NAIR PREF PVAP PCAV DPLAM
 MRIG ALP ALA LSTROKE VL0 FCL FVL PS PT KSV WSV ZSV KSVL
 FKP FKI FKD FTAU FFF
 SPR SPN SPQ SXR SXN SXQ SFR SFN SFQ SWQ STQ
-NSUB NSLOT NTOL NMAX
+NSUB NSLOT NTOL NMAX MODE
 """.split()
 
 #: name -> index into the packed parameter array
@@ -127,12 +127,21 @@ K_NSUB = 91
 K_NSLOT = 92
 K_NTOL = 93
 K_NMAX = 94
+K_MODE = 95
 
 assert all(globals()[f"K_{n}"] == i for n, i in IDX.items())
 
 
-def pack(rig: RigParams) -> np.ndarray:
-    """The flat parameter array for the compiled core (SI units)."""
+MODE_RIG = 0.0
+MODE_REPLAY = 1.0
+
+
+def pack(rig: RigParams, mode: float = MODE_RIG) -> np.ndarray:
+    """The flat parameter array for the compiled core (SI units).
+
+    ``mode``: MODE_RIG simulates drives and the load rig; MODE_REPLAY takes the
+    motor speed, valve currents and load-cell force as prescribed inputs.
+    """
     c, fr, pu, inv = rig.cylinder, rig.friction, rig.pump, rig.inverter
     lh, dv, cv, pcv = rig.lh_valve, rig.diff_valve, rig.check_valve, rig.pump_check_valve
     acc, oil, r, s = rig.accumulator, rig.oil, rig.rig, rig.sensors
@@ -234,6 +243,7 @@ def pack(rig: RigParams) -> np.ndarray:
         "NSLOT": float(rig.solver.device_slots),
         "NTOL": rig.solver.newton_tol,
         "NMAX": float(rig.solver.newton_max_iter),
+        "MODE": float(mode),
     }
     missing = set(_NAMES) - set(values)
     if missing:  # pragma: no cover - a programming error
