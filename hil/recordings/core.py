@@ -1,0 +1,168 @@
+"""The one recording type every loader returns."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from types import MappingProxyType
+from typing import Any
+
+import numpy as np
+
+from eha_ctrl.errors import RecordingError
+
+#: relative jitter of the sample period tolerated before a time base counts as irregular [-]
+PERIOD_JITTER = 0.01
+
+
+def _frozen(a: np.ndarray) -> np.ndarray:
+    a = np.array(a, dtype=float, copy=True)
+    a.setflags(write=False)
+    return a
+
+
+@dataclass(frozen=True)
+class Recording:
+    """A table of named channels (1-D float arrays, one value per sample) with units.
+
+    ``time`` names the channel holding the time base [s]; it is strictly increasing.
+    ``constants`` holds scalars stored beside the channels (e.g. controller gains), with
+    their units in ``constant_units``. ``source`` names the file the data came from.
+    Arrays are read-only copies: a recording never changes once built.
+    """
+
+    channels: Mapping[str, np.ndarray]
+    units: Mapping[str, str]
+    time: str
+    source: str
+    constants: Mapping[str, float] = field(default_factory=dict)
+    constant_units: Mapping[str, str] = field(default_factory=dict)
+
+    @staticmethod
+    def from_arrays(
+        channels: Mapping[str, Any],
+        units: Mapping[str, str],
+        *,
+        source: str,
+        time: str = "t",
+        constants: Mapping[str, float] | None = None,
+        constant_units: Mapping[str, str] | None = None,
+    ) -> Recording:
+        """Validate and freeze channels; raise RecordingError naming ``source`` and the field."""
+        if time not in channels:
+            raise RecordingError(
+                f"{source}: expected a time channel '{time}', but got channels {sorted(channels)}"
+            )
+        arrays: dict[str, np.ndarray] = {}
+        n = None
+        for name, values in channels.items():
+            a = np.asarray(values, dtype=float).ravel()
+            if n is None:
+                n = a.size
+            if a.size != n:
+                raise RecordingError(
+                    f"{source}: field '{name}': expected {n} samples like the other channels, "
+                    f"but got {a.size}"
+                )
+            if not np.all(np.isfinite(a)):
+                bad = int(np.flatnonzero(~np.isfinite(a))[0])
+                raise RecordingError(
+                    f"{source}: field '{name}': expected finite values, but got {a[bad]} "
+                    f"at sample {bad}"
+                )
+            if name not in units:
+                raise RecordingError(f"{source}: field '{name}': expected a unit, but got none")
+            arrays[name] = _frozen(a)
+        t = arrays[time]
+        if t.size < 2:
+            raise RecordingError(f"{source}: expected at least 2 samples, but got {t.size}")
+        steps = np.diff(t)
+        if np.any(steps <= 0):
+            bad = int(np.flatnonzero(steps <= 0)[0]) + 1
+            raise RecordingError(
+                f"{source}: field '{time}': expected strictly increasing time, but got "
+                f"{t[bad]} after {t[bad - 1]} at sample {bad}"
+            )
+        unknown = set(units) - set(arrays)
+        if unknown:
+            raise RecordingError(
+                f"{source}: expected units only for channels, but got units for {sorted(unknown)}"
+            )
+        consts = dict(constants or {})
+        cunits = dict(constant_units or {})
+        for k in consts:
+            if k not in cunits:
+                raise RecordingError(f"{source}: constant '{k}': expected a unit, but got none")
+        return Recording(
+            MappingProxyType(arrays),
+            MappingProxyType(dict(units)),
+            time,
+            source,
+            MappingProxyType({k: float(v) for k, v in consts.items()}),
+            MappingProxyType(cunits),
+        )
+
+    @property
+    def t(self) -> np.ndarray:
+        """Time base [s]."""
+        return self.channels[self.time]
+
+    @property
+    def n(self) -> int:
+        """Number of samples."""
+        return int(self.t.size)
+
+    @property
+    def dt(self) -> float:
+        """Mean sample period [s]."""
+        return float(round((self.t[-1] - self.t[0]) / (self.n - 1), 12))
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """Channel names other than the time base."""
+        return tuple(k for k in self.channels if k != self.time)
+
+    def is_regular(self) -> bool:
+        """True if every sample period is within PERIOD_JITTER of the mean."""
+        return bool(np.all(np.abs(np.diff(self.t) - self.dt) <= PERIOD_JITTER * self.dt))
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        try:
+            return self.channels[name]
+        except KeyError:
+            raise RecordingError(
+                f"{self.source}: expected a channel '{name}', but got {sorted(self.channels)}"
+            ) from None
+
+    def unit(self, name: str) -> str:
+        """The unit of a channel."""
+        self[name]
+        return self.units[name]
+
+    def require(self, spec: Mapping[str, str]) -> None:
+        """Check that each named channel exists with the given unit."""
+        for name, unit in spec.items():
+            got = self.unit(name)
+            if got != unit:
+                raise RecordingError(
+                    f"{self.source}: channel '{name}': expected unit [{unit}], but got [{got}]"
+                )
+
+    def with_channels(self, extra: Mapping[str, np.ndarray], units: Mapping[str, str]) -> Recording:
+        """A copy with channels added or replaced."""
+        ch = dict(self.channels)
+        ch.update(extra)
+        un = dict(self.units)
+        un.update(units)
+        return Recording.from_arrays(
+            ch, un, source=self.source, time=self.time,
+            constants=self.constants, constant_units=self.constant_units,
+        )
+
+    def slice(self, start: int, stop: int) -> Recording:
+        """Samples ``start:stop`` as a new recording."""
+        return Recording.from_arrays(
+            {k: v[start:stop] for k, v in self.channels.items()}, self.units,
+            source=f"{self.source}[{start}:{stop}]", time=self.time,
+            constants=self.constants, constant_units=self.constant_units,
+        )
