@@ -229,6 +229,11 @@ class Solver:
     substeps: int = param("-", 1, 64, doc="implicit SDIRK2 steps per device slot")
     newton_tol: float = param("-", 1e-6, 1e3, doc="Newton step norm, in units of the state scales (10 Pa per volume)")
     newton_max_iter: int = param("-", 2, 50)
+    jacobian_reuse: float = param(
+        "-", 0.0, 100.0,
+        doc="keep the Newton matrix while the last period used at most this many "
+        "iterations per substep (0: a fresh Jacobian every period)",
+    )
 
 
 @dataclass(frozen=True)

@@ -195,8 +195,7 @@ class Plant:
         self.aux[L.REPLAY_F_PREV] = self.initial.force0
         self.energy = np.zeros(L.NPOW)
         self.energy0 = 0.0
-        self.rng = np.array([np.uint64(seed) * np.uint64(0x9E3779B97F4A7C15) + np.uint64(1)],
-                            dtype=np.uint64)
+        self.rng = np.array([(seed * 0x9E3779B97F4A7C15 + 1) % 2**64], dtype=np.uint64)
         self.meas = np.zeros(L.NM)
         self.alg = np.zeros(L.NALG)
         self._work = np.zeros((2 * L.NY + 3, L.NY))

@@ -69,6 +69,7 @@ from hil.plant.pack import (
     K_IFULL,
     K_IMAX,
     K_J,
+    K_JREUSE,
     K_KCV,
     K_KD,
     K_KI,
@@ -824,7 +825,9 @@ def advance(
     h = hs / nint
     jac = work[0:n]
     m = work[n : 2 * n]
+    pivf = work[2 * n]
     f0 = work[2 * n + 1]
+    flags = work[2 * n + 2]
     piv = np.empty(n, np.int64)
     dev = np.empty(ND)
     begin_period(aux, cmd, y, p, period, dev)
@@ -847,12 +850,16 @@ def advance(
                 ubs[2 * q + 1] = s0 + (s1 - s0) * b
             fresh = False
             if k == 0 and j == 0:
-                # a fresh Jacobian once a period: cheaper than a stale one here
                 rhs(y, 0.0, ubs, p, f0, pw, alg)
-                _jacobian(y, 0.5, ubs, p, jac)
-                if not _newton_matrix(jac, h * GAMMA, m, piv):
-                    return -1
-                fresh = True
+                # keep last period's Newton matrix while Newton converged fast with it
+                if flags[0] != 1.0 or flags[1] != h or flags[2] > p[K_JREUSE] * nslot * nint:
+                    _jacobian(y, 0.5, ubs, p, jac)
+                    if not _newton_matrix(jac, h * GAMMA, m, piv):
+                        return -1
+                    fresh = True
+                else:
+                    for i in range(n):
+                        piv[i] = int(pivf[i])
             it = _substep(y, h, ubs, p, f0, jac, m, piv, energy, alg, fresh)
             if it < 0:
                 return -1
@@ -861,6 +868,11 @@ def advance(
         aux[L.F_LC] = alg[L.A_F_LC]
     aux[L.REPLAY_W_PREV] = dev[D_WREF]
     aux[L.REPLAY_F_PREV] = dev[D_FSET]
+    for i in range(n):
+        pivf[i] = piv[i]
+    flags[0] = 1.0
+    flags[1] = h
+    flags[2] = iters
     pressures(y, p, alg)
     measure(y, aux, alg, p, rng, meas)
     return iters

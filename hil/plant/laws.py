@@ -54,8 +54,8 @@ def check_valve(k: float, cracking: float, full_dp: float, dp: float, dp_lam: fl
 
 @njit(cache=True, inline="always")
 def relief(gradient: float, setting: float, dp: float) -> float:
-    """Pressure relief valve, proportional above its setting [m^3/s]."""
-    return gradient * softplus(dp - setting, 0.01 * setting)
+    """Pressure relief valve, proportional above its setting [m^3/s] (0.1 bar transition)."""
+    return gradient * softplus(dp - setting, 1e4)
 
 
 @njit(cache=True, inline="always")

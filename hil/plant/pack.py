@@ -23,7 +23,7 @@ B AIR NAIR PREF PVAP PCAV DPLAM
 MRIG ALP ALA LSTROKE VL0 FCL FVL PS PT KSV WSV ZSV KSVL
 FKP FKI FKD FTAU FFF
 SPR SPN SPQ SXR SXN SXQ SFR SFN SFQ SWQ STQ
-NSUB NSLOT NTOL NMAX MODE
+NSUB NSLOT NTOL NMAX MODE JREUSE
 """.split()
 
 #: name -> index into the packed parameter array
@@ -128,6 +128,7 @@ K_NSLOT = 92
 K_NTOL = 93
 K_NMAX = 94
 K_MODE = 95
+K_JREUSE = 96
 
 assert all(globals()[f"K_{n}"] == i for n, i in IDX.items())
 
@@ -244,6 +245,7 @@ def pack(rig: RigParams, mode: float = MODE_RIG) -> np.ndarray:
         "NTOL": rig.solver.newton_tol,
         "NMAX": float(rig.solver.newton_max_iter),
         "MODE": float(mode),
+        "JREUSE": rig.solver.jacobian_reuse,
     }
     missing = set(_NAMES) - set(values)
     if missing:  # pragma: no cover - a programming error

@@ -1,0 +1,82 @@
+"""A tight-tolerance reference solution of the same plant model.
+
+The compiled plant integrates the implicit states with a fixed-step SDIRK2.
+This module integrates exactly the same hybrid model (same right-hand side,
+same device firmware updated once a device slot) with scipy's Radau IIA
+(order 5, adaptive) at a tight tolerance, restarted at every device slot
+where the zero-order-hold inputs jump. It is slow and exists to measure the
+fixed-step scheme's accuracy (``bench/plant.py``, the plant tests).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from eha_ctrl.errors import SimulationError
+from hil.params import RigParams
+from hil.plant import InitialConditions, initial_state
+from hil.plant import layout as L
+from hil.plant.core import D_FSET, D_WREF, ND, NU, _jacobian, begin_period, devices, pressures, rhs
+from hil.plant.pack import K_NSLOT, SCALE0, pack
+
+
+def reference_run(
+    rig: RigParams,
+    initial: InitialConditions,
+    cmds: np.ndarray,
+    *,
+    period: float = 1e-3,
+    rtol: float = 1e-9,
+    atol_factor: float = 1e-2,
+    mode: float = 0.0,
+) -> tuple[np.ndarray, np.ndarray]:
+    """(y, alg) at the end of every period, integrated with Radau at ``rtol``.
+
+    ``atol`` per state is ``atol_factor`` times the state's Newton scale
+    (10 Pa of pressure per volume, 10 nm, 0.1 um/s, 1e-4 rad/s).
+    """
+    p = pack(rig, mode)
+    y, aux = initial_state(rig, initial)
+    aux[L.REPLAY_F_PREV] = initial.force0
+    nslot = int(p[K_NSLOT])
+    hs = period / nslot
+    atol = atol_factor * p[SCALE0 : SCALE0 + L.NY]
+    n = cmds.shape[0]
+    ys = np.zeros((n, L.NY))
+    algs = np.zeros((n, L.NALG))
+    dev = np.zeros(ND)
+    ub = np.zeros(NU)
+    alg = np.zeros(L.NALG)
+    f = np.zeros(L.NY)
+    pw = np.zeros(L.NPOW)
+    jac = np.zeros((L.NY, L.NY))
+
+    def fun(t: float, z: np.ndarray) -> np.ndarray:
+        out = np.empty(L.NY)
+        rhs(z, t / hs, ub, p, out, pw, alg)
+        return out
+
+    def jacf(t: float, z: np.ndarray) -> np.ndarray:
+        _jacobian(np.ascontiguousarray(z), t / hs, ub, p, jac)
+        return jac.copy()
+
+    for k in range(n):
+        begin_period(aux, cmds[k], y, p, period, dev)
+        pressures(y, p, alg)
+        for _ in range(nslot):
+            devices(aux, y, dev, p, hs, alg, ub)
+            sol = solve_ivp(fun, (0.0, hs), y, method="Radau", rtol=rtol, atol=atol, jac=jacf,
+                            first_step=hs / 64)
+            if not sol.success:
+                raise SimulationError(f"reference integrator failed in period {k}: {sol.message}")
+            y = np.ascontiguousarray(sol.y[:, -1])
+            rhs(y, 1.0, ub, p, f, pw, alg)
+            aux[L.F_LC] = alg[L.A_F_LC]
+            aux[L.TIME] += hs
+        aux[L.REPLAY_W_PREV] = dev[D_WREF]
+        aux[L.REPLAY_F_PREV] = dev[D_FSET]
+        pressures(y, p, alg)
+        ys[k] = y
+        algs[k] = alg
+    return ys, algs
