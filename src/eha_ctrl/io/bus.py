@@ -1,0 +1,56 @@
+"""Open a python-can bus with errors that say what to do."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import can
+
+from eha_ctrl.errors import EhaError
+
+
+class BusError(EhaError, OSError):
+    """A CAN bus could not be opened (interface and channel are named)."""
+
+
+_HINTS = {
+    "socketcan": (
+        "on Linux create it with 'ip link add dev {ch} type vcan && ip link set {ch} mtu 72 up' "
+        "(virtual) or configure the adapter with 'ip link set {ch} type can bitrate 1000000 "
+        "dbitrate 5000000 fd on'; a kernel without CAN support runs scripts/test-vcan in a VM"
+    ),
+    "udp_multicast": "needs msgpack; run it only inside a private network namespace",
+}
+
+
+def open_bus(
+    interface: str,
+    channel: str | int,
+    *,
+    fd: bool = True,
+    bitrate: int | None = None,
+    data_bitrate: int | None = None,
+    **kwargs: Any,
+) -> can.BusABC:
+    """Open ``can.Bus(interface=..., channel=..., fd=...)``.
+
+    ``bitrate`` / ``data_bitrate`` [bit/s] are passed only when given (socketcan takes its
+    bit rates from ``ip link``, not from here). Further keyword arguments go to ``can.Bus``.
+    Any failure raises :class:`BusError` naming interface and channel, with a hint.
+    """
+    opts: dict[str, Any] = dict(kwargs)
+    if bitrate is not None:
+        opts["bitrate"] = int(bitrate)
+    if data_bitrate is not None:
+        if not fd:
+            raise BusError(f"open_bus: expected fd=True with data_bitrate, but got fd=False")
+        opts["data_bitrate"] = int(data_bitrate)
+    where = f"open_bus(interface={interface!r}, channel={channel!r}, fd={fd})"
+    if interface not in can.VALID_INTERFACES:
+        raise BusError(f"{where}: expected one of {sorted(can.VALID_INTERFACES)}, but got {interface!r}")
+    try:
+        return can.Bus(interface=interface, channel=channel, fd=fd, **opts)
+    except (can.CanError, OSError, ImportError, ValueError, TypeError) as exc:
+        hint = _HINTS.get(interface, "")
+        hint = ("; " + hint.format(ch=channel)) if hint else ""
+        raise BusError(f"{where}: expected an open bus, but got {type(exc).__name__}: {exc}{hint}") from exc

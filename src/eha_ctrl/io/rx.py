@@ -1,0 +1,69 @@
+"""Receive path: frame → E2E check → decode → range check → store, with drop counters.
+
+The caller reads frames from the bus and passes each with its receive time ``t_rx``
+[s, caller's monotonic clock], so this stays testable without a clock.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+
+import can
+
+from eha_ctrl.errors import ProtocolError
+from eha_ctrl.io.codec import Codec
+from eha_ctrl.io.e2e import E2E, E2EReceiver, Verdict
+from eha_ctrl.io.store import RxStore
+
+
+class Receiver:
+    """Feeds received frames into an :class:`RxStore`, dropping what must not be used.
+
+    ``drops`` counts reasons over all frames: the :class:`Verdict` values ``crc``, ``repeat``,
+    ``jump``, ``length``, plus ``unknown_id`` (not in the DBC), ``error_frame``, ``remote``
+    and ``range`` (signals outside the DBC range, made absent; counted per signal).
+    """
+
+    def __init__(
+        self,
+        codec: Codec | None = None,
+        e2e: E2E | None = None,
+        store: RxStore | None = None,
+    ) -> None:
+        self.codec = codec if codec is not None else Codec()
+        self.e2e = E2EReceiver(e2e if e2e is not None else E2E(self.codec))
+        self.store = store if store is not None else RxStore()
+        self.drops: Counter[str] = Counter()
+        self.accepted: Counter[str] = Counter()
+
+    def on_frame(self, msg: can.Message, t_rx: float) -> str | None:
+        """Handle one frame; returns the message name if it was stored, else None."""
+        if msg.is_error_frame:
+            self.drops["error_frame"] += 1
+            return None
+        if msg.is_remote_frame:
+            self.drops["remote"] += 1
+            return None
+        try:
+            self.codec.message(msg.arbitration_id)
+        except ProtocolError:
+            self.drops["unknown_id"] += 1
+            return None
+        verdict = self.e2e.accept(msg.arbitration_id, msg.data)
+        if verdict not in (Verdict.OK, Verdict.UNPROTECTED):
+            self.drops[verdict.value] += 1
+            return None
+        try:
+            name, values = self.codec.decode(msg.arbitration_id, msg.data)
+        except ProtocolError:
+            self.drops[Verdict.LENGTH.value] += 1
+            return None
+        bad = [k for k, v in values.items() if not self.codec.in_range(k, v)]
+        if bad:
+            self.drops["range"] += len(bad)
+            self.store.invalidate(bad)
+            for k in bad:
+                del values[k]
+        self.store.put(values, t_rx)
+        self.accepted[name] += 1
+        return name
