@@ -112,7 +112,8 @@ class LoadHoldingValve:
         if not self.current_crack < self.current_full <= self.current_max:
             raise ParamError(
                 "key 'lh_valve.current_full' [A]: expected current_crack < current_full <= "
-                f"current_max, but got {self.current_crack}, {self.current_full}, {self.current_max}"
+                f"current_max, but got {self.current_crack}, {self.current_full}, "
+                f"{self.current_max}"
             )
 
 
@@ -166,7 +167,9 @@ class Oil:
     reference_pressure: float = param("Pa", 1e4, 1e6, doc="absolute")
     temperature: float = param("K", 230.0, 400.0)
     vapour_pressure: float = param("Pa", 1.0, 1e5, doc="absolute")
-    cavitation_pressure: float = param("Pa", 1e2, 2e5, doc="below this the liquid law blends to vapour")
+    cavitation_pressure: float = param(
+        "Pa", 1e2, 2e5, doc="below this the liquid law blends to vapour"
+    )
     laminar_dp: float = param("Pa", 1.0, 1e5, doc="orifice regularisation width")
 
 
@@ -227,7 +230,9 @@ class Sensors:
 class Solver:
     device_slots: int = param("-", 1, 64, doc="drive and rig controller updates per control period")
     substeps: int = param("-", 1, 64, doc="implicit SDIRK2 steps per device slot")
-    newton_tol: float = param("-", 1e-6, 1e3, doc="Newton step norm, in units of the state scales (10 Pa per volume)")
+    newton_tol: float = param(
+        "-", 1e-6, 1e3, doc="Newton step norm, in units of the state scales (10 Pa per volume)"
+    )
     newton_max_iter: int = param("-", 2, 50)
     jacobian_reuse: float = param(
         "-", 0.0, 100.0,

@@ -266,4 +266,4 @@ class Plant:
 
     def energies(self) -> dict[str, float]:
         """Integrated powers [J] since the start, by name (losses >= 0)."""
-        return {n: float(e) for n, e in zip(L.POWER_NAMES, self.energy)}
+        return {n: float(e) for n, e in zip(L.POWER_NAMES, self.energy, strict=True)}

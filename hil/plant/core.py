@@ -38,7 +38,6 @@ from hil.plant.laws import (
     orifice,
     reg_sqrt,
     relief,
-    softplus,
 )
 from hil.plant.pack import (
     K_AA,

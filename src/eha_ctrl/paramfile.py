@@ -124,7 +124,8 @@ def _coerce(tp: Any, value: Any, where: str, meta: Mapping[str, Any]) -> Any:
             return tuple(_coerce(args[0], v, f"{where}[{i}]", meta) for i, v in enumerate(value))
         if len(args) != len(value):
             raise ParamError(f"{head}: expected an array of {len(args)}, but got {len(value)}")
-        return tuple(_coerce(a, v, f"{where}[{i}]", meta) for i, (a, v) in enumerate(zip(args, value)))
+        pairs = enumerate(zip(args, value, strict=True))
+        return tuple(_coerce(a, v, f"{where}[{i}]", meta) for i, (a, v) in pairs)
     raise TypeError(f"unsupported parameter type {tp!r} at {where}")
 
 
@@ -134,7 +135,9 @@ def _check_bounds(value: float, head: str, meta: Mapping[str, Any]) -> None:
         raise ParamError(f"{head}: expected {_bound_text(lo, hi)}, but got {value!r}")
 
 
-def load(cls: type[T], data: Mapping[str, Any], *, source: str = "<parameters>", _prefix: str = "") -> T:
+def load(
+    cls: type[T], data: Mapping[str, Any], *, source: str = "<parameters>", _prefix: str = ""
+) -> T:
     """Build the dataclass tree ``cls`` from a mapping, validating every key."""
     if not isinstance(data, Mapping):
         where = f"key '{_prefix.rstrip('.')}'" if _prefix else "top level"
@@ -162,7 +165,7 @@ def load(cls: type[T], data: Mapping[str, Any], *, source: str = "<parameters>",
             raise ParamError(f"{source}: missing key '{dotted}'{unit_txt}")
         value = data[name]
         if dataclasses.is_dataclass(tp):
-            kwargs[name] = load(tp, value, source=source, _prefix=dotted + ".")
+            kwargs[name] = load(tp, value, source=source, _prefix=dotted + ".")  # type: ignore[arg-type]
         else:
             kwargs[name] = _coerce(tp, value, f"{source}: key '{dotted}'", f.metadata)
     obj = cls(**kwargs)
@@ -259,7 +262,8 @@ def dumps(obj: Any, header: str = "") -> str:
     lines: list[str] = [f"# {h}" for h in header.splitlines()]
 
     def emit(node: Any, name: str) -> None:
-        leaves, subs = [], []
+        leaves: list[tuple[Any, Any]] = []
+        subs: list[tuple[Any, Any]] = []
         for f in dataclasses.fields(node):
             v = getattr(node, f.name)
             (subs if dataclasses.is_dataclass(v) else leaves).append((f, v))

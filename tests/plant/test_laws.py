@@ -63,7 +63,8 @@ def test_relief_closed_below_setting_open_above() -> None:
 def test_liquid_law_inverts_the_bulk_modulus(p_abs: float) -> None:
     vol = 1e-4
     oil = vol * math.exp((p_abs - PREF) / B)
-    assert liquid_pressure(oil, vol, B, PREF, 0.0, 1.4, PCAV, PVAP) == pytest.approx(p_abs, rel=1e-9)
+    p = liquid_pressure(oil, vol, B, PREF, 0.0, 1.4, PCAV, PVAP)
+    assert p == pytest.approx(p_abs, rel=1e-9)
 
 
 def test_liquid_law_never_below_vapour_pressure() -> None:
@@ -71,7 +72,7 @@ def test_liquid_law_never_below_vapour_pressure() -> None:
     ps = [liquid_pressure(vol * f, vol, B, PREF, 0.0, 1.4, PCAV, PVAP) for f in
           (1.0, 0.99999, 0.9999, 0.99, 0.5, 1e-3)]
     assert all(p >= PVAP for p in ps)
-    assert all(a >= b for a, b in zip(ps, ps[1:]))  # monotone in the fill ratio
+    assert all(a >= b for a, b in zip(ps, ps[1:], strict=False))  # monotone in the fill ratio
     assert ps[-1] == pytest.approx(PVAP, rel=1e-6)
 
 
