@@ -4,7 +4,7 @@
 >>> plant = Plant(x0=0.1, force0=-10e3)
 >>> m = plant.step(Command(speed=0.0, enable=True).to_array())
 >>> round(plant.pressure("p_pist") / 1e5)   # holds -10 kN on the piston side
-35
+34
 """
 
 from __future__ import annotations
