@@ -166,3 +166,13 @@ class Recording:
             source=f"{self.source}[{start}:{stop}]", time=self.time,
             constants=self.constants, constant_units=self.constant_units,
         )
+
+    def __reduce__(self) -> tuple[object, tuple[object, ...]]:
+        return (_rebuild, (dict(self.channels), dict(self.units), self.time, self.source,
+                           dict(self.constants), dict(self.constant_units)))
+
+
+def _rebuild(channels: dict[str, np.ndarray], units: dict[str, str], time: str, source: str,
+             constants: dict[str, float], constant_units: dict[str, str]) -> Recording:
+    return Recording.from_arrays(channels, units, source=source, time=time,
+                                 constants=constants, constant_units=constant_units)

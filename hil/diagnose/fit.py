@@ -1,0 +1,320 @@
+"""Fit candidate effects on a training part, select on a held-out part.
+
+Scoring. Each output channel's residual is weighted by 1 / (rms of the nominal model's
+residual of that channel on the training part), so that every channel starts with equal
+weight. ``rms`` below is the root mean square of the weighted residuals of all channels.
+
+Selection rule (named constants below):
+
+1. every supported effect is fitted alone (least_squares, bounds, several starts where
+   the effect lists them); it *pays for itself* if its held-out rms is at least
+   ``MIN_GAIN_PCT`` % below the nominal model's and its BIC (training part, Gaussian
+   likelihood, ``n ln(RSS/n) + k ln n``) is at least ``MIN_BIC_DROP`` below;
+2. each of the ``TOP_BASES`` best paying effects is paired with every other supported
+   effect using disjoint slots (warm-started from the single fits); a pair is kept if
+   it beats each of its members' single fits by the same margins (so an effect that
+   only shows once another is modelled, like a force offset behind Coulomb friction,
+   is still found); the best kept pair is extended the same way, up to ``max_effects``;
+3. of the kept sets, those within ``TIE_BAND_PCT`` % of the best held-out rms are equally
+   supported; the one with the fewest parameters, then the lowest ``rank`` sum (textbook
+   terms before refinements), then the lowest held-out rms is reported; the others are
+   listed as alternatives;
+4. if no effect pays for itself the answer is "nothing missing".
+
+Standard errors come from the Jacobian at the optimum, ``s^2 (J^T J)^-1``; residuals
+are correlated in time, so they are lower bounds.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import sys
+from collections.abc import Mapping, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.optimize import least_squares
+from tqdm import tqdm
+
+from eha_ctrl.errors import ParamError
+from hil.diagnose.effects import REGISTRY
+from hil.diagnose.model import Effect, Model, compose, full_vector, supports
+from hil.recordings import Recording
+
+MIN_GAIN_PCT = 2.0
+MIN_BIC_DROP = 10.0
+TIE_BAND_PCT = 2.0
+TOP_BASES = 3
+HOLDOUT_FRACTION = 0.3
+#: starts are moved this fraction of the bound span inside the bounds [-]
+START_INSET = 1e-3
+
+
+@dataclass(frozen=True)
+class Problem:
+    """A model, a recording and how it is split and weighted."""
+
+    model: Model
+    recording: Recording
+    channels: tuple[str, ...]
+    train: np.ndarray  # bool mask
+    heldout: np.ndarray  # bool mask
+    weights: Mapping[str, float]
+    base: Mapping[str, float]
+
+    def weighted(self, sim: Mapping[str, np.ndarray], mask: np.ndarray) -> np.ndarray:
+        """Weighted residuals of all channels over ``mask``, concatenated."""
+        return np.concatenate([(sim[c][mask] - self.recording[c][mask]) * self.weights[c]
+                               for c in self.channels])
+
+
+@dataclass(frozen=True)
+class CandidateFit:
+    """The fit of one set of effects (``ids == ()`` is the nominal model)."""
+
+    ids: tuple[str, ...]
+    values: Mapping[str, Mapping[str, float]]
+    stderr: Mapping[str, Mapping[str, float]]
+    train_rms: float
+    heldout_rms: float
+    bic: float
+    aic: float
+    n_params: int
+    nfev: int
+    success: bool
+    message: str = ""
+    heldout_gain_pct: float = 0.0
+
+    @property
+    def rank(self) -> int:
+        return sum(REGISTRY.get(i).rank for i in self.ids)
+
+
+def make_problem(model: Model, rec: Recording, holdout: float = HOLDOUT_FRACTION) -> Problem:
+    """Split (first part training, last ``holdout`` fraction held out) and weight."""
+    if not 0.05 <= holdout <= 0.8:
+        raise ParamError(f"holdout fraction: expected 0.05 <= value <= 0.8, but got {holdout}")
+    channels = tuple(c for c in model.outputs if c in rec.channels)
+    if not channels:
+        raise ParamError(f"{rec.source}: expected some of the model outputs "
+                         f"{sorted(model.outputs)}, but got {sorted(rec.names)}")
+    rec.require({c: model.outputs[c] for c in channels})
+    n = rec.n
+    cut = int(round((1.0 - holdout) * n))
+    train = np.zeros(n, dtype=bool)
+    train[:cut] = True
+    base = full_vector(model)
+    sim = model.simulate(base, rec)
+    weights = {}
+    for c in channels:
+        rms = float(np.sqrt(np.mean((sim[c][train] - rec[c][train]) ** 2)))
+        weights[c] = 1.0 / max(rms, 1e-12 * (float(np.std(rec[c])) or 1.0))
+    return Problem(model, rec, channels, train, ~train, weights, base)
+
+
+def _layout(effects: Sequence[Effect]) -> list[tuple[str, str]]:
+    return [(e.id, p.name) for e in effects for p in e.params]
+
+
+def _values(layout: list[tuple[str, str]], x: np.ndarray) -> dict[str, dict[str, float]]:
+    out: dict[str, dict[str, float]] = {}
+    for (eid, pname), v in zip(layout, x, strict=True):
+        out.setdefault(eid, {})[pname] = float(v)
+    return out
+
+
+def _info(rss: float, m: int, k: int) -> tuple[float, float]:
+    ll = m * np.log(max(rss, 1e-300) / m)
+    return float(ll + k * np.log(m)), float(ll + 2 * k)
+
+
+def fit_candidate(prob: Problem, ids: Sequence[str],
+                  warm: Mapping[str, Mapping[str, float]] | None = None) -> CandidateFit:
+    """Fit the effects ``ids`` jointly on the training part; score on the held-out part."""
+    effects = [REGISTRY.get(i) for i in ids]
+    for e in effects:
+        if not supports(prob.model, e):
+            raise ParamError(f"model '{prob.model.name}': expected a supported effect, "
+                             f"but got '{e.id}'")
+    layout = _layout(effects)
+    lo = np.array([REGISTRY.get(i).param(p).lo for i, p in layout])
+    hi = np.array([REGISTRY.get(i).param(p).hi for i, p in layout])
+    x_base = np.array([REGISTRY.get(i).param(p).value for i, p in layout])
+    if warm:
+        for j, (i, p) in enumerate(layout):
+            if i in warm and p in warm[i]:
+                x_base[j] = warm[i][p]
+    starts = [x_base]
+    for e in effects:
+        for s in e.starts:
+            x = x_base.copy()
+            for j, (i, p) in enumerate(layout):
+                if i == e.id and p in s:
+                    x[j] = s[p]
+            starts.append(x)
+
+    def simulate(x: np.ndarray) -> dict[str, np.ndarray]:
+        vec = compose(prob.model, effects, _values(layout, x), prob.base)
+        return prob.model.simulate(vec, prob.recording)
+
+    def resid(x: np.ndarray) -> np.ndarray:
+        r = prob.weighted(simulate(x), prob.train)
+        return np.where(np.isfinite(r), r, 1e6)
+
+    # start strictly inside the bounds: a start on a bound may stall the trust region
+    inset = START_INSET * (hi - lo)
+    best = None
+    nfev = 0
+    for x0 in starts:
+        x0 = np.clip(x0, lo + inset, hi - inset)
+        r = least_squares(resid, x0, bounds=(lo, hi), x_scale="jac", method="trf",
+                          max_nfev=60 * len(layout) + 60)
+        nfev += r.nfev
+        if best is None or r.cost < best.cost:
+            best = r
+    assert best is not None
+    m = best.fun.size
+    k = len(layout)
+    rss = float(2.0 * best.cost)
+    J = best.jac
+    s2 = rss / max(m - k, 1)
+    cov = np.linalg.pinv(J.T @ J) * s2
+    se = np.sqrt(np.clip(np.diag(cov), 0.0, None))
+    ho = prob.weighted(simulate(best.x), prob.heldout)
+    bic, aic = _info(rss, m, k)
+    return CandidateFit(tuple(ids), _values(layout, best.x), _values(layout, se),
+                        float(np.sqrt(rss / m)), float(np.sqrt(np.mean(ho**2))), bic, aic, k,
+                        nfev, bool(best.success), str(best.message))
+
+
+def nominal_fit(prob: Problem) -> CandidateFit:
+    """The nominal model scored like a candidate."""
+    sim = prob.model.simulate(dict(prob.base), prob.recording)
+    tr = prob.weighted(sim, prob.train)
+    ho = prob.weighted(sim, prob.heldout)
+    bic, aic = _info(float(np.sum(tr**2)), tr.size, 0)
+    return CandidateFit((), {}, {}, float(np.sqrt(np.mean(tr**2))),
+                        float(np.sqrt(np.mean(ho**2))), bic, aic, 0, 1, True)
+
+
+def _gain(new: CandidateFit, ref: CandidateFit) -> float:
+    return 100.0 * (1.0 - new.heldout_rms / ref.heldout_rms) if ref.heldout_rms > 0 else 0.0
+
+
+def pays(new: CandidateFit, ref: CandidateFit) -> bool:
+    """The held-out and BIC margins of the selection rule."""
+    return _gain(new, ref) >= MIN_GAIN_PCT and new.bic <= ref.bic - MIN_BIC_DROP
+
+
+_PROBLEM: Problem | None = None
+
+
+def _worker(job: tuple[tuple[str, ...], Mapping[str, Mapping[str, float]] | None]) -> CandidateFit:
+    assert _PROBLEM is not None
+    return fit_candidate(_PROBLEM, *job)
+
+
+def fit_many(prob: Problem, jobs: list[tuple[tuple[str, ...], Mapping[str, Mapping[str, float]] | None]],
+             workers: int, desc: str) -> list[CandidateFit]:
+    """Fit jobs in a process pool (``workers`` > 1) or in this process; progress on stderr."""
+    global _PROBLEM
+    bar = tqdm(total=len(jobs), desc=desc, file=sys.stderr, leave=False,
+               disable=not sys.stderr.isatty() and os.environ.get("EHA_PROGRESS") != "1")
+    out: dict[int, CandidateFit] = {}
+    try:
+        if workers <= 1 or len(jobs) <= 1:
+            for i, job in enumerate(jobs):
+                out[i] = fit_candidate(prob, *job)
+                bar.update()
+        else:
+            _PROBLEM = prob
+            ctx = multiprocessing.get_context("fork")
+            with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
+                futs = {pool.submit(_worker, job): i for i, job in enumerate(jobs)}
+                for f in as_completed(futs):
+                    out[futs[f]] = f.result()
+                    bar.update()
+    finally:
+        _PROBLEM = None
+        bar.close()
+    return [out[i] for i in range(len(jobs))]
+
+
+@dataclass(frozen=True)
+class Selection:
+    """All fits, the chosen set, its equally supported alternatives."""
+
+    nominal: CandidateFit
+    singles: tuple[CandidateFit, ...]
+    combos: tuple[CandidateFit, ...]
+    chosen: CandidateFit
+    alternatives: tuple[CandidateFit, ...] = field(default_factory=tuple)
+
+    @property
+    def nothing_missing(self) -> bool:
+        return not self.chosen.ids
+
+
+def _disjoint(ids: Sequence[str]) -> bool:
+    seen: set[str] = set()
+    for i in ids:
+        s = REGISTRY.get(i).slots
+        if s & seen:
+            return False
+        seen |= s
+    return True
+
+
+def select(prob: Problem, *, candidates: Sequence[str] | None = None, max_effects: int = 3,
+           workers: int | None = None) -> Selection:
+    """Run the selection rule of the module docstring."""
+    workers = workers if workers is not None else min(2, os.cpu_count() or 1)
+    ids = list(candidates) if candidates is not None else [
+        e.id for e in REGISTRY.for_model(prob.model)]
+    nominal = nominal_fit(prob)
+    singles = fit_many(prob, [((i,), None) for i in ids], workers, "single effects")
+    singles = [_with_gain(f, nominal) for f in singles]
+    good = sorted((f for f in singles if pays(f, nominal)), key=lambda f: f.heldout_rms)
+    by_ids: dict[tuple[str, ...], CandidateFit] = {f.ids: f for f in singles}
+    kept: list[CandidateFit] = list(good)
+    combos: list[CandidateFit] = []
+    frontier: list[CandidateFit] = good[:TOP_BASES]
+    for size in range(2, max_effects + 1):
+        jobs: list[tuple[tuple[str, ...], Mapping[str, Mapping[str, float]] | None]] = []
+        queued: set[tuple[str, ...]] = set()
+        for base in frontier:
+            for other in ids:
+                new = tuple(sorted({*base.ids, other}))
+                if len(new) != size or new in by_ids or new in queued or not _disjoint(new):
+                    continue
+                queued.add(new)
+                warm = {k: dict(v) for k, v in by_ids[(other,)].values.items()}
+                warm.update({k: dict(v) for k, v in base.values.items()})
+                jobs.append((new, warm))
+        if not jobs:
+            break
+        fits = [_with_gain(f, nominal) for f in fit_many(prob, jobs, workers, f"{size} effects")]
+        combos.extend(fits)
+        by_ids.update({f.ids: f for f in fits})
+        frontier = []
+        for f in fits:
+            subsets = [by_ids[sub] for sub in (tuple(sorted(set(f.ids) - {i})) for i in f.ids)
+                       if sub in by_ids]
+            if all(pays(f, sub) for sub in subsets) and any(sub in kept for sub in subsets):
+                frontier.append(f)
+        frontier.sort(key=lambda f: f.heldout_rms)
+        kept.extend(frontier)
+        frontier = frontier[:1]
+    if not kept:
+        return Selection(nominal, tuple(singles), tuple(combos), nominal)
+    best = min(kept, key=lambda f: f.heldout_rms)
+    band = [f for f in kept if f.heldout_rms <= best.heldout_rms * (1.0 + TIE_BAND_PCT / 100.0)]
+    band.sort(key=lambda f: (f.n_params, f.rank, f.heldout_rms))
+    return Selection(nominal, tuple(singles), tuple(combos), band[0], tuple(band[1:]))
+
+
+def _with_gain(f: CandidateFit, nominal: CandidateFit) -> CandidateFit:
+    from dataclasses import replace
+    return replace(f, heldout_gain_pct=_gain(f, nominal))
