@@ -58,6 +58,7 @@ def reversal_profile(
     cmds[:, L.C_ENABLE] = 1.0
     cmds[:, L.C_TORQUE_LIMIT] = rig.inverter.peak_torque
     cmds[:, L.C_VALID] = 1.0
+    cmds[:, L.C_VALID_VALVES] = 1.0
     first = strokes[0]
     f_start = -math.copysign(first.force, first.velocity)
     cmds[:, L.C_FORCE] = f_start

@@ -35,7 +35,8 @@ class Command:
     diff_pist: bool = False
     diff_rod: bool = False
     force: float = 0.0  # rig force set-point [N], + = pulling the rod out
-    valid: bool = True  # a fresh command reached the drives this period
+    valid: bool = True  # a fresh command reached the inverter this period
+    valid_valves: bool | None = None  # ... the valve driver (None: same as ``valid``)
 
     def to_array(self) -> np.ndarray:
         a = np.zeros(L.NC)
@@ -48,6 +49,7 @@ class Command:
         a[L.C_DIFF_ROD] = float(self.diff_rod)
         a[L.C_FORCE] = self.force
         a[L.C_VALID] = float(self.valid)
+        a[L.C_VALID_VALVES] = float(self.valid if self.valid_valves is None else self.valid_valves)
         return a
 
 

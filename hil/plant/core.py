@@ -689,10 +689,16 @@ def begin_period(aux: np.ndarray, cmd: np.ndarray, y: np.ndarray, p: np.ndarray,
     """
     if cmd[L.C_VALID] > 0.5:
         aux[L.CMD_AGE] = 0.0
-        for k in range(L.NC):
+        for k in (L.C_SPEED, L.C_ENABLE, L.C_TORQUE_LIMIT):
             aux[HELD0 + k] = cmd[k]
     else:
         aux[L.CMD_AGE] += period
+    if cmd[L.C_VALID_VALVES] > 0.5:
+        aux[L.CMD_AGE_VALVES] = 0.0
+        for k in (L.C_I_LHP, L.C_I_LHR, L.C_DIFF_PIST, L.C_DIFF_ROD):
+            aux[HELD0 + k] = cmd[k]
+    else:
+        aux[L.CMD_AGE_VALVES] += period
     dev[D_WREF] = aux[HELD0 + L.C_SPEED]
     dev[D_ENABLE] = aux[HELD0 + L.C_ENABLE]
     dev[D_TLIM] = aux[HELD0 + L.C_TORQUE_LIMIT]
@@ -704,6 +710,7 @@ def begin_period(aux: np.ndarray, cmd: np.ndarray, y: np.ndarray, p: np.ndarray,
         dev[D_WREF] = 0.0
         if abs(y[L.OMEGA]) < 5.0:
             dev[D_ENABLE] = 0.0
+    if aux[L.CMD_AGE_VALVES] > p[K_TIMEOUT]:
         dev[D_ILHP] = 0.0
         dev[D_ILHR] = 0.0
         dev[D_DP] = 0.0
@@ -714,6 +721,7 @@ def begin_period(aux: np.ndarray, cmd: np.ndarray, y: np.ndarray, p: np.ndarray,
     if p[K_MODE] > 0.5:
         # replay: inputs are measurements, always applied; keep last period's for interpolation
         aux[L.CMD_AGE] = 0.0
+        aux[L.CMD_AGE_VALVES] = 0.0
         dev[D_WREF] = cmd[L.C_SPEED]
         dev[D_ILHP] = cmd[L.C_I_LHP]
         dev[D_ILHR] = cmd[L.C_I_LHR]

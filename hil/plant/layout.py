@@ -37,11 +37,12 @@ U_SV = 11  # servovalve command [-]
 TIME = 12  # simulated time [s]
 F_LC = 13  # last load-cell force (true) [N]
 EN = 14  # inverter enabled (0/1, after its own checks)
-CMD_AGE = 15  # time since the inverter/valve driver saw a valid command [s]
+CMD_AGE = 15  # time since the inverter saw a valid command [s]
 REPLAY_SLOT = 16  # replay mode: fraction of the period done
 REPLAY_W_PREV = 17  # replay mode: speed input of the previous period [rad/s]
 REPLAY_F_PREV = 18  # replay mode: load-cell force input of the previous period [N]
-NAUX = 19
+CMD_AGE_VALVES = 19  # time since the valve driver saw a valid command [s]
+NAUX = 20
 
 # --- command, zero-order hold over one control period --------------------------------------
 C_SPEED = 0  # motor speed request [rad/s]
@@ -52,8 +53,9 @@ C_I_LHR = 4  # LH_rod current set-point [A]
 C_DIFF_PIST = 5  # Diff_pist (0/1)
 C_DIFF_ROD = 6  # Diff_rod (0/1)
 C_FORCE = 7  # rig force set-point [N], + = pulling the rod out
-C_VALID = 8  # 1 = a fresh command arrived this period (drives see it), 0 = none
-NC = 9
+C_VALID = 8  # 1 = a fresh inverter command arrived this period, 0 = none
+C_VALID_VALVES = 9  # 1 = a fresh valve-driver command arrived this period
+NC = 10
 
 # --- algebraic outputs (true values, no sensor model) ---------------------------------------
 A_P_PIST = 0

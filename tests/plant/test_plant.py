@@ -140,6 +140,7 @@ def test_drives_time_out_and_hold_the_load() -> None:
     assert plant.y[L.V] > 0.05
     stale = cmds[-1].copy()
     stale[L.C_VALID] = 0.0
+    stale[L.C_VALID_VALVES] = 0.0
     tr = plant.run(np.tile(stale, (1000, 1)))
     assert tr.meas[-1, L.M_INV_STATE] == 2.0
     assert abs(tr.y[-1, L.OMEGA]) < 5.0
@@ -155,7 +156,7 @@ def test_bad_initial_conditions_and_arguments() -> None:
         Plant(mode="fast")
     with pytest.raises(TypeError, match="unexpected keyword"):
         Plant(x_0=0.1)
-    with pytest.raises(ValueError, match=r"expected shape \(n, 9\)"):
+    with pytest.raises(ValueError, match=r"expected shape \(n, 10\)"):
         Plant().run(np.zeros((3, 4)))
 
 
