@@ -165,7 +165,9 @@ class Recorder(can.Listener):
         if ext not in FORMATS:
             raise RecordingError(f"{self.path}: expected one of {FORMATS}, but got {ext!r}")
         if not 0.001 <= flush_interval <= 1.0:
-            raise RecordingError(f"flush_interval [s]: expected 0.001..1.0, but got {flush_interval}")
+            raise RecordingError(
+                f"flush_interval [s]: expected 0.001..1.0, but got {flush_interval}"
+            )
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._mf4 = ext == ".mf4"
         target = self.journal_path(self.path) if self._mf4 else self.path

@@ -1,0 +1,146 @@
+"""The simulated rig on a bus: plant + drive, sensor and rig firmware models as one process.
+
+Two clocks:
+
+- **lockstep**: every ``HOST_Sync`` frame advances the plant one control period
+  with the commands received since the previous SYNC, then the rig publishes the
+  period's status and sensor frames. Deterministic, as fast as the bus allows.
+- **real time**: the plant advances every ``period`` seconds against an absolute
+  deadline (``due += period``); overruns are counted, not absorbed by drifting.
+
+Run it with ``python -m hil rig --interface socketcan --channel vcan0 [--lockstep]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import signal
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import can
+
+from eha_ctrl.errors import EhaError
+from firmware_model.nodes import SYNC, RigNodes
+from hil.params import load_rig
+from hil.plant import InitialConditions, Plant
+
+log = logging.getLogger("hil.rig")
+
+
+@dataclass
+class RigStats:
+    periods: int = 0
+    overruns: int = 0
+    max_lateness_s: float = 0.0
+    drops: dict[str, int] = field(default_factory=dict)
+
+
+class RigProcess:
+    """Plant and firmware models bridged to a python-can bus."""
+
+    def __init__(self, bus: can.BusABC, plant: Plant) -> None:
+        self.bus = bus
+        self.plant = plant
+        self.nodes = RigNodes(bus, force0=plant.initial.force0)
+        self.stats = RigStats()
+        self.stop_event = threading.Event()
+
+    def _step_and_publish(self) -> None:
+        meas = self.plant.step(self.nodes.command())
+        for frame in self.nodes.frames(meas, self.plant.time):
+            self.bus.send(frame)
+        self.stats.periods += 1
+
+    def run_lockstep(
+        self, *, max_periods: int | None = None, idle_timeout: float = 30.0
+    ) -> RigStats:
+        """Advance on every SYNC until stopped, ``max_periods`` or ``idle_timeout`` [s] idle."""
+        last = time.monotonic()
+        while not self.stop_event.is_set():
+            msg = self.bus.recv(timeout=0.1)
+            if msg is None:
+                if time.monotonic() - last > idle_timeout:
+                    log.info("no frame for %.1f s: stopping", idle_timeout)
+                    break
+                continue
+            last = time.monotonic()
+            if self.nodes.on_frame(msg) == SYNC:
+                self._step_and_publish()
+                if max_periods is not None and self.stats.periods >= max_periods:
+                    break
+        self.stats.drops = dict(self.nodes.drops)
+        return self.stats
+
+    def run_realtime(self, *, duration: float | None = None) -> RigStats:
+        """Advance every ``plant.period`` [s] against absolute deadlines until stopped."""
+        period = self.plant.period
+        t0 = time.monotonic()
+        due = t0 + period
+        while not self.stop_event.is_set():
+            now = time.monotonic()
+            while now < due:
+                msg = self.bus.recv(timeout=due - now)
+                if msg is not None:
+                    self.nodes.on_frame(msg)
+                now = time.monotonic()
+            late = now - due
+            if late > period:
+                self.stats.overruns += 1
+            self.stats.max_lateness_s = max(self.stats.max_lateness_s, late)
+            self._step_and_publish()
+            due += period
+            if duration is not None and due - t0 > duration:
+                break
+        self.stats.drops = dict(self.nodes.drops)
+        return self.stats
+
+
+def main(argv: list[str]) -> int:
+    """``python -m hil rig``: run the simulated rig on a bus."""
+    from eha_ctrl.io.bus import open_bus
+
+    ap = argparse.ArgumentParser(prog="python -m hil rig", description=__doc__.splitlines()[0])
+    ap.add_argument("--interface", default="socketcan")
+    ap.add_argument("--channel", default="vcan0")
+    ap.add_argument("--rig", type=Path, help="rig parameter file (default: the reference rig)")
+    ap.add_argument("--lockstep", action="store_true", help="advance on SYNC frames")
+    ap.add_argument("--duration", type=float, help="real time: stop after this many seconds")
+    ap.add_argument("--max-periods", type=int, help="lockstep: stop after this many periods")
+    ap.add_argument("--x0", type=float, default=0.05, help="initial rod position [m]")
+    ap.add_argument("--force0", type=float, default=0.0, help="initial rig force [N]")
+    ap.add_argument("--stats", type=Path, help="write the run statistics (JSON) here at exit")
+    args = ap.parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(message)s",
+                        stream=sys.stderr)
+    rig = load_rig(args.rig)
+    plant = Plant(rig, initial=InitialConditions(x0=args.x0, force0=args.force0))
+    bus = open_bus(args.interface, args.channel, fd=True)
+    proc = RigProcess(bus, plant)
+
+    def _stop(signum: int, frame: object) -> None:
+        proc.stop_event.set()
+
+    signal.signal(signal.SIGTERM, _stop)
+    signal.signal(signal.SIGINT, _stop)
+    print("rig ready", flush=True)
+    try:
+        if args.lockstep:
+            stats = proc.run_lockstep(max_periods=args.max_periods)
+        else:
+            stats = proc.run_realtime(duration=args.duration)
+    except EhaError:
+        raise
+    finally:
+        bus.shutdown()
+    log.info("periods=%d overruns=%d drops=%s", stats.periods, stats.overruns, stats.drops)
+    if args.stats:
+        from eha_ctrl.paramfile import write_atomic
+
+        write_atomic(args.stats, json.dumps(stats.__dict__) + "\n")
+    return 0
