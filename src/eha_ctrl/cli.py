@@ -1,0 +1,165 @@
+"""``eha-ctrl``: the controller daemon.
+
+    eha-ctrl run --interface socketcan --channel can0          real time, 1 kHz
+    eha-ctrl run --config /etc/eha/daemon.toml
+    eha-ctrl run --interface socketcan --channel vcan0 --lockstep
+    eha-ctrl check --config daemon.toml [--params controller.toml]
+
+SIGTERM and SIGINT take the actuator to HOLD, then the daemon exits with 0. Under
+systemd (``Type=notify``) it reports READY=1 once the bus is open and WATCHDOG=1
+while the loop runs. Logs are one line each, ``--log-format json`` for machines.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import signal
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from eha_ctrl.errors import EhaError, ParamError
+from eha_ctrl.paramfile import load_toml, param
+
+log = logging.getLogger("eha_ctrl")
+
+
+@dataclass(frozen=True)
+class DaemonConfig:
+    """The daemon's own settings (``--config`` TOML; flags override)."""
+
+    interface: str = param("-", doc="python-can interface, e.g. socketcan", default="socketcan")
+    channel: str = param("-", doc="e.g. can0", default="can0")
+    period: float = param("s", 1e-4, 0.1, doc="control period", default=1e-3)
+    lockstep: bool = param("-", doc="step on SYNC frames instead of the clock", default=False)
+    params: str = param("-", doc="controller parameter file ('' = shipped reference)", default="")
+    cpu: int = param("-", -1, 1023, doc="pin to this CPU (-1: no pinning)", default=-1)
+    priority: int = param("-", 1, 99, doc="SCHED_FIFO priority when permitted", default=50)
+    log_format: str = param("-", doc="text or json", default="text")
+
+    def validate(self) -> None:
+        if self.log_format not in ("text", "json"):
+            raise ParamError(
+                f"key 'log_format' [-]: expected 'text' or 'json', but got {self.log_format!r}"
+            )
+
+
+class _JsonFormatter(logging.Formatter):
+    def format(self, record: logging.LogRecord) -> str:
+        return json.dumps({"t": round(record.created, 6), "level": record.levelname,
+                           "logger": record.name, "msg": record.getMessage()})
+
+
+def _setup_logging(fmt: str) -> None:
+    h = logging.StreamHandler(sys.stderr)
+    h.setFormatter(_JsonFormatter() if fmt == "json" else
+                   logging.Formatter("%(asctime)s %(levelname)s %(name)s: %(message)s"))
+    logging.basicConfig(level=logging.INFO, handlers=[h], force=True)
+
+
+def _config(args: argparse.Namespace) -> DaemonConfig:
+    base: dict[str, object] = {}
+    if args.config is not None:
+        cfg = load_toml(DaemonConfig, args.config)
+        base = {k: getattr(cfg, k) for k in DaemonConfig.__dataclass_fields__}
+    for k in ("interface", "channel", "params", "period"):
+        v = getattr(args, k, None)
+        if v is not None:
+            base[k] = str(v) if k == "params" else v
+    if getattr(args, "lockstep", False):
+        base["lockstep"] = True
+    from eha_ctrl.paramfile import load
+
+    return load(DaemonConfig, base, source=str(args.config or "<flags>"))
+
+
+def make_step(params_path: str = ""):  # type: ignore[no-untyped-def]
+    """The composed controller step for the loop (``step(sensors, request, t)``)."""
+    from eha_ctrl.controller import Controller
+    from eha_ctrl.params import load_params
+
+    params = load_params(Path(params_path) if params_path else None)
+    ctrl = Controller(params)
+
+    def step(sensors, request, t):  # type: ignore[no-untyped-def]
+        cmd, status, events = ctrl.step(sensors, request, t)
+        for e in events:
+            log.info("%s %s", e.kind, e.detail)
+        return cmd, status
+
+    return step
+
+
+def _run(args: argparse.Namespace) -> int:
+    from eha_ctrl.io.bus import open_bus
+    from eha_ctrl.loop import BusIO, ControlLoop, realtime_setup, sd_notify
+
+    cfg = _config(args)
+    _setup_logging(cfg.log_format)
+    step = make_step(cfg.params)  # parameters validated before the bus is touched
+    bus = open_bus(cfg.interface, cfg.channel, fd=True)
+    io = BusIO(bus)
+    loop = ControlLoop(io, step, period=cfg.period, watchdog=lambda: sd_notify("WATCHDOG=1"))
+
+    def _stop(signum: int, frame: object) -> None:
+        log.info("signal %d: going to HOLD and stopping", signum)
+        loop.stop_event.set()
+
+    signal.signal(signal.SIGTERM, _stop)
+    signal.signal(signal.SIGINT, _stop)
+    if not cfg.lockstep:
+        realtime_setup(None if cfg.cpu < 0 else cfg.cpu, cfg.priority)
+    log.info("controller on %s:%s, period %.4f s, %s", cfg.interface, cfg.channel, cfg.period,
+             "lockstep" if cfg.lockstep else "real time")
+    sd_notify("READY=1")
+    print("controller ready", flush=True)
+    t0 = time.monotonic()
+    try:
+        stats = (loop.run_lockstep(max_steps=args.max_steps) if cfg.lockstep
+                 else loop.run_realtime(duration=args.duration))
+    finally:
+        loop.hold()
+        sd_notify("STOPPING=1")
+        bus.shutdown()
+    log.info("stopped after %d steps in %.1f s: overruns=%d drops=%s", stats.steps,
+             time.monotonic() - t0, stats.overruns, dict(io.rx.drops))
+    return 0
+
+
+def _check(args: argparse.Namespace) -> int:
+    cfg = _config(args)
+    from eha_ctrl.params import load_params
+
+    load_params(Path(cfg.params) if cfg.params else None)
+    print("ok")
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="eha-ctrl", description="EHA controller daemon")
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    for name in ("run", "check"):
+        p = sub.add_parser(name)
+        p.add_argument("--config", type=Path, help="daemon TOML (see DaemonConfig)")
+        p.add_argument("--interface", help="python-can interface (overrides the config)")
+        p.add_argument("--channel", help="bus channel (overrides the config)")
+        p.add_argument("--params", help="controller parameter file")
+        p.add_argument("--period", type=float, help="control period [s]")
+        p.add_argument("--lockstep", action="store_true", help="step on SYNC frames")
+        if name == "run":
+            p.add_argument("--duration", type=float, help="stop after this many seconds")
+            p.add_argument("--max-steps", type=int, help="lockstep: stop after this many steps")
+    args = ap.parse_args(None if argv is None else list(argv))
+    try:
+        return _run(args) if args.cmd == "run" else _check(args)
+    except EhaError as exc:
+        print(f"eha-ctrl: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

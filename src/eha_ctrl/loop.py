@@ -1,0 +1,274 @@
+"""The thin I/O loop around the pure controller: read -> step -> write.
+
+:class:`BusIO` turns the receive store into the controller's inputs (every
+stream with its age; a stream never received has an infinite age, i.e. is
+absent) and its outputs into command and status frames. :class:`ControlLoop`
+schedules the step:
+
+- real time: against absolute deadlines (``due += period``), counting overruns
+  instead of drifting;
+- lockstep: one step per ``HOST_Sync``, once the period's sensor and drive
+  frames have arrived (deterministic over any bus).
+
+The step itself is any ``step(sensors, request, t) -> (command, status)``.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import ctypes.util
+import logging
+import math
+import os
+import socket
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import can
+
+from eha_ctrl.io.codec import Codec
+from eha_ctrl.io.rx import Receiver
+from eha_ctrl.io.tx import Transmitter
+from eha_ctrl.types import Command, Fault, Request, Sensors, Status
+
+log = logging.getLogger("eha_ctrl.loop")
+
+StepFn = Callable[[Sensors, Request, float], tuple[Command, Status]]
+
+#: the frames one period of inputs consists of (lockstep waits for all of them)
+INPUT_FRAMES = ("SENS_Pressures", "SENS_Motion", "INV_Status", "VALVE_Status")
+HOLD_COMMAND = Command(speed=0.0, enable=True, torque_limit=30.0)
+
+_FAULT_BITS = {
+    "CtrlSt_FltInputStale": Fault.STALE_PRESSURE | Fault.STALE_POSITION | Fault.STALE_DRIVE
+    | Fault.STALE_VALVES | Fault.STALE_REQUEST | Fault.SYNC_TIMEOUT,
+    "CtrlSt_FltInverter": Fault.DRIVE_FAULT,
+    "CtrlSt_FltSensor": Fault.IMPLAUSIBLE,
+    "CtrlSt_FltPressure": Fault.OVERPRESSURE,
+    "CtrlSt_FltAccu": Fault.ACC_LOW | Fault.ACC_HIGH,
+    "CtrlSt_FltTemp": Fault.OVERTEMPERATURE,
+}
+
+
+def _age(store_age: float | None) -> float:
+    return math.inf if store_age is None else store_age
+
+
+class BusIO:
+    """Receive store -> controller inputs, controller outputs -> frames."""
+
+    def __init__(self, bus: can.BusABC, codec: Codec | None = None) -> None:
+        self.bus = bus
+        self.codec = codec if codec is not None else Codec()
+        self.rx = Receiver(self.codec)
+        self.tx = Transmitter(bus, self.codec, self.rx.e2e.e2e)
+        self.overruns = 0
+
+    def feed(self, msg: can.Message, now: float) -> str | None:
+        return self.rx.on_frame(msg, now)
+
+    def sensors(self, now: float) -> Sensors:
+        st = self.rx.store
+
+        def val(name: str) -> float:
+            v = st.get(name, now, math.inf)
+            return math.nan if v is None else float(v)
+
+        return Sensors(
+            p_pist=val("Press_Pist"),
+            p_rod=val("Press_Rod"),
+            p_a=val("Press_A"),
+            p_b=val("Press_B"),
+            p_acc=val("Press_Acc"),
+            x=val("Motion_RodPosition"),
+            speed=val("InvSt_Speed"),
+            torque=val("InvSt_Torque"),
+            inverter_state=int(val("InvSt_State")) if st.age("InvSt_State", now) is not None
+            else 0,
+            diff_pist_fb=val("ValveSt_DiffPistFb") > 0.5,
+            diff_rod_fb=val("ValveSt_DiffRodFb") > 0.5,
+            age_pressure=_age(st.age("Press_Pist", now)),
+            age_position=_age(st.age("Motion_RodPosition", now)),
+            age_drive=_age(st.age("InvSt_Speed", now)),
+            age_valves=_age(st.age("ValveSt_DiffPistFb", now)),
+        )
+
+    def request(self, now: float) -> Request:
+        st = self.rx.store
+        age = st.age("MotReq_Velocity", now)
+        if age is None:
+            return Request(v=0.0, age=math.inf)
+        mode = st.get("MotReq_Mode", now, math.inf)
+        x = st.get("MotReq_Position", now, math.inf)
+        enable = st.get("MotReq_Enable", now, math.inf)
+        v = float(st.get("MotReq_Velocity", now, math.inf) or 0.0)
+        return Request(
+            v=v if enable else 0.0,
+            x_ref=float(x) if (mode and x is not None and enable) else math.nan,
+            reset=bool(st.get("MotReq_ResetHold", now, math.inf)),
+            age=age,
+        )
+
+    def send_command(self, cmd: Command) -> None:
+        spd = self.codec.signals["InvCmd_SpeedReq"]
+        self.tx.send("CTRL_InverterCmd", {
+            "InvCmd_Enable": int(cmd.enable),
+            "InvCmd_SpeedReq": min(spd.maximum, max(spd.minimum, cmd.speed)),
+            "InvCmd_TorqueLimit": min(300.0, max(0.0, cmd.torque_limit)),
+        })
+        self.tx.send("CTRL_ValveCmd", {
+            "ValveCmd_LhPist": min(1.5, max(0.0, cmd.i_lh_pist)),
+            "ValveCmd_LhRod": min(1.5, max(0.0, cmd.i_lh_rod)),
+            "ValveCmd_DiffPist": int(cmd.diff_pist),
+            "ValveCmd_DiffRod": int(cmd.diff_rod),
+        })
+
+    def send_status(self, status: Status) -> None:
+        drops = self.rx.drops
+        sig: dict[str, float | int] = {s.name: 0 for s in self.codec.message("CTRL_Status").signals
+                                       if not s.name.endswith(("_Crc", "_Counter"))}
+        sig["CtrlSt_Quadrant"] = int(status.live)
+        sig["CtrlSt_Hold"] = int(status.hold)
+        sig["CtrlSt_SyncPhase"] = int(status.phase) & 0xF
+        for name, mask in _FAULT_BITS.items():
+            sig[name] = int(bool(status.faults & mask))
+        sig["CtrlSt_FltE2E"] = int(drops["crc"] + drops["jump"] > 0)
+        sig["CtrlSt_DropCrc"] = min(65535, drops["crc"])
+        sig["CtrlSt_DropRepeat"] = min(65535, drops["repeat"])
+        sig["CtrlSt_DropJump"] = min(65535, drops["jump"])
+        sig["CtrlSt_Overruns"] = min(65535, self.overruns)
+        self.tx.send("CTRL_Status", sig)
+
+
+@dataclass
+class LoopStats:
+    steps: int = 0
+    overruns: int = 0
+    max_lateness_s: float = 0.0
+    step_time_s: list[float] = field(default_factory=list)
+
+
+class ControlLoop:
+    """Schedules ``step`` on a bus (see module doc). Holds no control logic."""
+
+    def __init__(self, io: BusIO, step: StepFn, *, period: float = 1e-3,
+                 clock: Callable[[], float] = time.monotonic,
+                 watchdog: Callable[[], None] | None = None,
+                 keep_step_times: bool = False) -> None:
+        self.io = io
+        self.step = step
+        self.period = period
+        self.clock = clock
+        self.watchdog = watchdog
+        self.stop_event = threading.Event()
+        self.stats = LoopStats()
+        self._keep = keep_step_times
+        self.last_status: Status | None = None
+
+    def _do_step(self, now: float, t_sim: float) -> None:
+        t0 = time.perf_counter()
+        cmd, status = self.step(self.io.sensors(now), self.io.request(now), t_sim)
+        self.io.send_command(cmd)
+        if self.stats.steps % 10 == 0:
+            self.io.send_status(status)
+        self.last_status = status
+        self.stats.steps += 1
+        if self._keep:
+            self.stats.step_time_s.append(time.perf_counter() - t0)
+        if self.watchdog is not None and self.stats.steps % 100 == 0:
+            self.watchdog()
+
+    def run_realtime(self, duration: float | None = None) -> LoopStats:
+        t0 = self.clock()
+        due = t0 + self.period
+        while not self.stop_event.is_set():
+            now = self.clock()
+            while now < due:
+                msg = self.io.bus.recv(timeout=due - now)
+                if msg is not None:
+                    self.io.feed(msg, self.clock())
+                now = self.clock()
+            late = now - due
+            if late > self.period:
+                self.stats.overruns += 1
+                self.io.overruns = self.stats.overruns
+            self.stats.max_lateness_s = max(self.stats.max_lateness_s, late)
+            self._do_step(now, due - t0)
+            due += self.period
+            if duration is not None and due - t0 > duration:
+                break
+        return self.stats
+
+    def run_lockstep(self, idle_timeout: float = 30.0, max_steps: int | None = None) -> LoopStats:
+        """One step per SYNC, once all of INPUT_FRAMES of that period have arrived."""
+        pending: set[str] = set()
+        sync_seen = False
+        sync_count = 0
+        last = self.clock()
+        while not self.stop_event.is_set():
+            msg = self.io.bus.recv(timeout=0.1)
+            now = self.clock()
+            if msg is None:
+                if now - last > idle_timeout:
+                    break
+                continue
+            last = now
+            name = self.io.feed(msg, now)
+            if name == "HOST_Sync" or (name is None and msg.arbitration_id == 0x080):
+                sync_seen = True
+                sync_count += 1
+                pending = set(INPUT_FRAMES)
+            elif name in pending:
+                pending.discard(name)
+            if sync_seen and not pending:
+                sync_seen = False
+                # in lockstep every input of the period is fresh by construction
+                self._do_step(now, sync_count * self.period)
+                if max_steps is not None and self.stats.steps >= max_steps:
+                    break
+        return self.stats
+
+    def hold(self) -> None:
+        """Send the safe state now (motor to zero speed, LH valves closed, Diff valves off)."""
+        for _ in range(3):
+            self.io.send_command(HOLD_COMMAND)
+
+
+# ---------------------------------------------------------------------- process set-up
+def realtime_setup(cpu: int | None = None, priority: int = 50) -> list[str]:
+    """SCHED_FIFO, mlockall and CPU affinity where permitted; returns what was not granted."""
+    missing = []
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except (PermissionError, OSError, AttributeError) as exc:
+        missing.append(f"SCHED_FIFO({priority}): {exc}")
+    libc_name = ctypes.util.find_library("c")
+    try:
+        libc = ctypes.CDLL(libc_name, use_errno=True)
+        if libc.mlockall(3) != 0:  # MCL_CURRENT | MCL_FUTURE
+            missing.append(f"mlockall: {os.strerror(ctypes.get_errno())}")
+    except OSError as exc:
+        missing.append(f"mlockall: {exc}")
+    if cpu is not None:
+        try:
+            os.sched_setaffinity(0, {cpu})
+        except OSError as exc:
+            missing.append(f"CPU affinity {cpu}: {exc}")
+    for m in missing:
+        log.warning("real-time set-up not granted: %s", m)
+    return missing
+
+
+def sd_notify(state: str) -> bool:
+    """Send a systemd notification (READY=1, WATCHDOG=1, STOPPING=1); False if not under systemd."""
+    addr = os.environ.get("NOTIFY_SOCKET")
+    if not addr:
+        return False
+    if addr.startswith("@"):
+        addr = "\0" + addr[1:]
+    with socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM) as s:
+        s.connect(addr)
+        s.sendall(state.encode())
+    return True
