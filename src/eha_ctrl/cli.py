@@ -23,7 +23,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from eha_ctrl.errors import EhaError, ParamError
+from eha_ctrl.loop import StepFn
 from eha_ctrl.paramfile import load_toml, param
+from eha_ctrl.types import Command, Request, Sensors, Status
 
 log = logging.getLogger("eha_ctrl")
 
@@ -77,16 +79,18 @@ def _config(args: argparse.Namespace) -> DaemonConfig:
     return load(DaemonConfig, base, source=str(args.config or "<flags>"))
 
 
-def make_step(params_path: str = ""):  # type: ignore[no-untyped-def]
-    """The composed controller step for the loop (``step(sensors, request, t)``)."""
+def make_step(params_path: str = "") -> StepFn:
+    """The composed pure controller step, wrapped with its state for the loop."""
     from eha_ctrl.controller import Controller
     from eha_ctrl.params import load_params
 
     params = load_params(Path(params_path) if params_path else None)
     ctrl = Controller(params)
+    state = ctrl.initial_state()
 
-    def step(sensors, request, t):  # type: ignore[no-untyped-def]
-        cmd, status, events = ctrl.step(sensors, request, t)
+    def step(sensors: Sensors, request: Request, t: float) -> tuple[Command, Status]:
+        nonlocal state
+        state, cmd, status, events = ctrl.step(state, sensors, request)
         for e in events:
             log.info("%s %s", e.kind, e.detail)
         return cmd, status
@@ -103,7 +107,10 @@ def _run(args: argparse.Namespace) -> int:
     step = make_step(cfg.params)  # parameters validated before the bus is touched
     bus = open_bus(cfg.interface, cfg.channel, fd=True)
     io = BusIO(bus)
-    loop = ControlLoop(io, step, period=cfg.period, watchdog=lambda: sd_notify("WATCHDOG=1"))
+    def _watchdog() -> None:
+        sd_notify("WATCHDOG=1")
+
+    loop = ControlLoop(io, step, period=cfg.period, watchdog=_watchdog)
 
     def _stop(signum: int, frame: object) -> None:
         log.info("signal %d: going to HOLD and stopping", signum)

@@ -25,6 +25,7 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any, Protocol
 
 import can
 
@@ -56,17 +57,139 @@ def _age(store_age: float | None) -> float:
     return math.inf if store_age is None else store_age
 
 
+@dataclass(frozen=True)
+class DriveFeedback:
+    """What the controller needs from the inverter, with its age [s] (inf = never)."""
+
+    speed: float = math.nan  # [rad/s]
+    torque: float = math.nan  # [N*m]
+    state: int = 0  # 0 disabled, 1 enabled, 2 timeout stop, 3 fault
+    age: float = math.inf
+
+
+@dataclass(frozen=True)
+class ValveFeedback:
+    """What the controller needs from the valve driver, with its age [s]."""
+
+    diff_pist: bool = False
+    diff_rod: bool = False
+    i_lh_pist: float = math.nan  # [A]
+    i_lh_rod: float = math.nan  # [A]
+    fault: bool = False
+    age: float = math.inf
+
+
+class DriveBackend(Protocol):
+    """An inverter or valve-driver protocol (python-can's BusABC idea: swappable backends).
+
+    ``feed`` sees every received frame (returns True if it was the backend's), ``send``
+    transmits one period's command, ``start``/``stop`` run any start-up/shut-down
+    sequence (NMT, power state machine) and ``ready`` says whether the drive may be
+    enabled.
+    """
+
+    def feed(self, msg: can.Message, now: float) -> bool: ...
+
+    def send(self, cmd: Command, now: float) -> None: ...
+
+    def start(self, now: float) -> None: ...
+
+    def stop(self) -> None: ...
+
+
+class OwnInverter:
+    """The project's own DBC protocol for the inverter (CTRL_InverterCmd / INV_Status)."""
+
+    def __init__(self, io: BusIO) -> None:
+        self.io = io
+
+    def feed(self, msg: can.Message, now: float) -> bool:
+        return False  # INV_Status goes through the shared receive store
+
+    def feedback(self, now: float) -> DriveFeedback:
+        st = self.io.rx.store
+        age = st.age("InvSt_Speed", now)
+        if age is None:
+            return DriveFeedback()
+        return DriveFeedback(speed=float(st.get("InvSt_Speed", now, math.inf) or 0.0),
+                             torque=float(st.get("InvSt_Torque", now, math.inf) or 0.0),
+                             state=int(st.get("InvSt_State", now, math.inf) or 0), age=age)
+
+    def send(self, cmd: Command, now: float) -> None:
+        spd = self.io.codec.signals["InvCmd_SpeedReq"]
+        self.io.tx.send("CTRL_InverterCmd", {
+            "InvCmd_Enable": int(cmd.enable),
+            "InvCmd_SpeedReq": min(spd.maximum, max(spd.minimum, cmd.speed)),
+            "InvCmd_TorqueLimit": min(300.0, max(0.0, cmd.torque_limit)),
+        })
+
+    def start(self, now: float) -> None:
+        return None
+
+    def stop(self) -> None:
+        return None
+
+
+class OwnValves:
+    """The project's own DBC protocol for the valve driver (CTRL_ValveCmd / VALVE_Status)."""
+
+    def __init__(self, io: BusIO) -> None:
+        self.io = io
+
+    def feed(self, msg: can.Message, now: float) -> bool:
+        return False
+
+    def feedback(self, now: float) -> ValveFeedback:
+        st = self.io.rx.store
+        age = st.age("ValveSt_DiffPistFb", now)
+        if age is None:
+            return ValveFeedback()
+
+        def g(n: str) -> float:
+            return float(st.get(n, now, math.inf) or 0.0)
+
+        fault = any(g(n) > 0.5 for n in self.io.fault_signals("VALVE_Status"))
+        return ValveFeedback(diff_pist=g("ValveSt_DiffPistFb") > 0.5,
+                             diff_rod=g("ValveSt_DiffRodFb") > 0.5,
+                             i_lh_pist=g("ValveSt_LhPistCurrent"),
+                             i_lh_rod=g("ValveSt_LhRodCurrent"), fault=fault, age=age)
+
+    def send(self, cmd: Command, now: float) -> None:
+        self.io.tx.send("CTRL_ValveCmd", {
+            "ValveCmd_LhPist": min(1.5, max(0.0, cmd.i_lh_pist)),
+            "ValveCmd_LhRod": min(1.5, max(0.0, cmd.i_lh_rod)),
+            "ValveCmd_DiffPist": int(cmd.diff_pist),
+            "ValveCmd_DiffRod": int(cmd.diff_rod),
+        })
+
+    def start(self, now: float) -> None:
+        return None
+
+    def stop(self) -> None:
+        return None
+
+
 class BusIO:
     """Receive store -> controller inputs, controller outputs -> frames."""
 
-    def __init__(self, bus: can.BusABC, codec: Codec | None = None) -> None:
+    def __init__(self, bus: can.BusABC, codec: Codec | None = None, *,
+                 inverter: Any = None, valves: Any = None) -> None:
+        """``inverter``/``valves``: backend factories ``f(io) -> backend`` (default: own DBC)."""
         self.bus = bus
         self.codec = codec if codec is not None else Codec()
         self.rx = Receiver(self.codec)
         self.tx = Transmitter(bus, self.codec, self.rx.e2e.e2e)
         self.overruns = 0
+        self.inverter = (inverter or OwnInverter)(self)
+        self.valves = (valves or OwnValves)(self)
+
+    def fault_signals(self, message: str) -> list[str]:
+        """The fault-bit signals (``*_Flt*``) of a DBC message."""
+        return [s.name for s in self.codec.message(message).signals if "_Flt" in s.name]
 
     def feed(self, msg: can.Message, now: float) -> str | None:
+        if self.inverter.feed(msg, now) or self.valves.feed(msg, now):
+            return "drive"
         return self.rx.on_frame(msg, now)
 
     def sensors(self, now: float) -> Sensors:
@@ -76,6 +199,8 @@ class BusIO:
             v = st.get(name, now, math.inf)
             return math.nan if v is None else float(v)
 
+        inv = self.inverter.feedback(now)
+        vf = self.valves.feedback(now)
         return Sensors(
             p_pist=val("Press_Pist"),
             p_rod=val("Press_Rod"),
@@ -83,16 +208,15 @@ class BusIO:
             p_b=val("Press_B"),
             p_acc=val("Press_Acc"),
             x=val("Motion_RodPosition"),
-            speed=val("InvSt_Speed"),
-            torque=val("InvSt_Torque"),
-            inverter_state=int(val("InvSt_State")) if st.age("InvSt_State", now) is not None
-            else 0,
-            diff_pist_fb=val("ValveSt_DiffPistFb") > 0.5,
-            diff_rod_fb=val("ValveSt_DiffRodFb") > 0.5,
+            speed=inv.speed,
+            torque=inv.torque,
+            inverter_state=inv.state,
+            diff_pist_fb=vf.diff_pist,
+            diff_rod_fb=vf.diff_rod,
             age_pressure=_age(st.age("Press_Pist", now)),
             age_position=_age(st.age("Motion_RodPosition", now)),
-            age_drive=_age(st.age("InvSt_Speed", now)),
-            age_valves=_age(st.age("ValveSt_DiffPistFb", now)),
+            age_drive=inv.age,
+            age_valves=vf.age,
         )
 
     def request(self, now: float) -> Request:
@@ -111,19 +235,9 @@ class BusIO:
             age=age,
         )
 
-    def send_command(self, cmd: Command) -> None:
-        spd = self.codec.signals["InvCmd_SpeedReq"]
-        self.tx.send("CTRL_InverterCmd", {
-            "InvCmd_Enable": int(cmd.enable),
-            "InvCmd_SpeedReq": min(spd.maximum, max(spd.minimum, cmd.speed)),
-            "InvCmd_TorqueLimit": min(300.0, max(0.0, cmd.torque_limit)),
-        })
-        self.tx.send("CTRL_ValveCmd", {
-            "ValveCmd_LhPist": min(1.5, max(0.0, cmd.i_lh_pist)),
-            "ValveCmd_LhRod": min(1.5, max(0.0, cmd.i_lh_rod)),
-            "ValveCmd_DiffPist": int(cmd.diff_pist),
-            "ValveCmd_DiffRod": int(cmd.diff_rod),
-        })
+    def send_command(self, cmd: Command, now: float = 0.0) -> None:
+        self.inverter.send(cmd, now)
+        self.valves.send(cmd, now)
 
     def send_status(self, status: Status) -> None:
         drops = self.rx.drops
@@ -216,7 +330,7 @@ class ControlLoop:
                 continue
             last = now
             name = self.io.feed(msg, now)
-            if name == "HOST_Sync" or (name is None and msg.arbitration_id == 0x080):
+            if name == "HOST_Sync":
                 sync_seen = True
                 sync_count += 1
                 pending = set(INPUT_FRAMES)
