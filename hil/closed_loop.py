@@ -1,0 +1,132 @@
+"""Controller and simulated rig in one process, at the control period (1 kHz).
+
+Each period: the rig's sensors become the controller's inputs (all streams fresh, age 0,
+unless a test injects something else) -> ``Controller.step`` -> the command goes to the
+drives together with the rig's force set-point of the test case -> ``Plant.step``.
+The controller's command acts in the next period (read -> step -> write).
+
+>>> import numpy as np
+>>> res = run(lambda t: 0.05 if t > 0.05 else 0.0, lambda t: -10e3, 0.4, x0=0.1)
+>>> bool(res.v[-1] > 0.04)
+True
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from eha_ctrl.controller import Controller
+from eha_ctrl.params import ControllerParams
+from eha_ctrl.types import Event, Request, Sensors
+from hil.params import RigParams
+from hil.plant import Command as PlantCommand
+from hil.plant import Plant
+from hil.plant import layout as L
+
+Profile = Callable[[float], float]
+
+# status channels recorded per period
+STATUS_NAMES = ("live", "requested", "phase", "faults", "hold", "v_req", "p_load",
+                "throttle", "limits")
+
+
+@dataclass
+class Result:
+    """One closed-loop run, one row per period."""
+
+    t: np.ndarray  # [s] end of each period
+    v_case: np.ndarray  # velocity request of the case [m/s]
+    f_case: np.ndarray  # rig force set-point [N]
+    v: np.ndarray  # true rod velocity [m/s]
+    x: np.ndarray  # true rod position [m]
+    alg: np.ndarray  # (n, NALG) true pressures and forces
+    meas: np.ndarray  # (n, NM)
+    cmd: np.ndarray  # (n, NC) commands sent
+    status: np.ndarray  # (n, len(STATUS_NAMES))
+    energy: dict[str, float]
+    events: list[Event] = field(default_factory=list)
+    error: str = ""  # non-empty if the plant failed
+
+    def status_of(self, name: str) -> np.ndarray:
+        return self.status[:, STATUS_NAMES.index(name)]
+
+
+def sensors_of(m: np.ndarray) -> Sensors:
+    """Controller inputs from a sensor array (all streams fresh)."""
+    return Sensors(
+        float(m[L.M_P_PIST]), float(m[L.M_P_ROD]), float(m[L.M_P_A]), float(m[L.M_P_B]),
+        float(m[L.M_P_ACC]), float(m[L.M_X]), float(m[L.M_SPEED]), float(m[L.M_TORQUE]),
+        int(m[L.M_INV_STATE]), bool(m[L.M_DIFF_PIST] > 0.5), bool(m[L.M_DIFF_ROD] > 0.5),
+    )
+
+
+def run(
+    v_profile: Profile,
+    f_profile: Profile,
+    duration: float,
+    *,
+    x0: float = 0.05,
+    p_acc0: float = 3.0e5,
+    params: ControllerParams | None = None,
+    rig: RigParams | None = None,
+    seed: int = 0,
+    x_profile: Profile | None = None,
+    reset_at: float = math.inf,
+) -> Result:
+    """Run the closed loop for ``duration`` [s] under the case's request and force profiles."""
+    ctl = Controller(params)
+    dt = ctl.params.period
+    plant = Plant(rig, period=dt, x0=x0, force0=f_profile(0.0), p_acc0=p_acc0, seed=seed)
+    n = int(round(duration / dt))
+    t = dt * np.arange(1, n + 1)
+    v_case = np.zeros(n)
+    f_case = np.zeros(n)
+    vv = np.zeros(n)
+    xx = np.zeros(n)
+    alg = np.zeros((n, L.NALG))
+    meas = np.zeros((n, L.NM))
+    cmds = np.zeros((n, L.NC))
+    status = np.zeros((n, len(STATUS_NAMES)))
+    events: list[Event] = []
+    st = ctl.initial_state()
+    cmd = PlantCommand(enable=True, force=f_profile(0.0)).to_array()  # all streams fresh
+    m = plant.step(cmd).copy()
+    error = ""
+    k = 0
+    for k in range(n):
+        tk = k * dt
+        vr = v_profile(tk)
+        xr = x_profile(tk) if x_profile is not None else math.nan
+        st, c, stat, ev = ctl.step(st, sensors_of(m), Request(vr, xr, tk >= reset_at))
+        if ev:
+            events.extend(ev)
+        cmd[L.C_SPEED] = c.speed
+        cmd[L.C_ENABLE] = 1.0 if c.enable else 0.0
+        cmd[L.C_TORQUE_LIMIT] = c.torque_limit
+        cmd[L.C_I_LHP] = c.i_lh_pist
+        cmd[L.C_I_LHR] = c.i_lh_rod
+        cmd[L.C_DIFF_PIST] = 1.0 if c.diff_pist else 0.0
+        cmd[L.C_DIFF_ROD] = 1.0 if c.diff_rod else 0.0
+        fk = f_profile(tk)
+        cmd[L.C_FORCE] = fk
+        try:
+            m = plant.step(cmd)
+        except Exception as exc:  # the plant's integrator failed: keep what ran
+            error = f"{type(exc).__name__}: {exc}"[:400]
+            break
+        v_case[k], f_case[k] = vr, fk
+        vv[k], xx[k] = plant.y[L.V], plant.y[L.X]
+        alg[k] = plant.alg
+        meas[k] = m
+        cmds[k] = cmd
+        status[k] = (stat.live, stat.requested, stat.phase, stat.faults, stat.hold, stat.v_req,
+                     stat.p_load, stat.throttle_engaged, stat.limits)
+    else:
+        k = n
+    sl = slice(0, k)
+    return Result(t[sl], v_case[sl], f_case[sl], vv[sl], xx[sl], alg[sl], meas[sl], cmds[sl],
+                  status[sl], plant.energies(), events, error)

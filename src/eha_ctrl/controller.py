@@ -1,0 +1,148 @@
+"""The composed controller: one pure step of all blocks (CONTROL.md pipeline).
+
+Order within a period: supervisor (freshness, limits, HOLD) -> outer position loop ->
+stroke-end and power limits of the request -> quadrant request (hysteresis) ->
+synchroniser (valves, motor mode, which quadrant is live) -> active throttling / valve
+field -> motor speed synchronisation -> commands and status.
+
+``step`` touches no clock and no I/O: time enters as ``dt`` and the state's own clock,
+so the same controller runs in-process, on a bus and in replay, bit-identical.
+
+>>> from eha_ctrl.types import Sensors, Request
+>>> ctl = Controller()
+>>> st = ctl.initial_state()
+>>> sens = Sensors(p_pist=35e5, p_rod=3e5, p_a=3e5, p_b=3e5, p_acc=3e5, x=0.1)
+>>> st, cmd, status, ev = ctl.step(st, sens, Request(v=0.05))
+>>> status.requested.name, status.phase.name, cmd.diff_rod
+('Q1', 'OPENING', False)
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from eha_ctrl import position, quadrant, sequencer, speed_sync, supervisor, throttle
+from eha_ctrl.boundaries import v_max_power
+from eha_ctrl.params import ControllerParams, load_params
+from eha_ctrl.types import (
+    Command,
+    Event,
+    Fault,
+    Quadrant,
+    Request,
+    Sensors,
+    Status,
+    Valve,
+)
+
+
+@dataclass(frozen=True, slots=True)
+class ControllerState:
+    sup: supervisor.SupervisorState = supervisor.SupervisorState()
+    pos: position.PositionState = position.PositionState()
+    quad: quadrant.QuadrantState = quadrant.QuadrantState()
+    sync: sequencer.SyncState = sequencer.SyncState()
+    thr: throttle.ThrottleState = throttle.ThrottleState()
+    thr_valve: int = 0  # 0 none, 1 LH_pist, 2 LH_rod: which valve the throttle state is for
+    spd: speed_sync.SpeedState = speed_sync.SpeedState()
+    t: float = 0.0  # controller time [s]
+    pending: Fault = Fault.NONE  # fault raised by a block last period
+
+
+@dataclass(frozen=True, slots=True)
+class ControllerInputs:
+    sensors: Sensors
+    request: Request
+
+
+def _valve_current(
+    mode: Valve, peak: bool, pist: bool, v: float, s: Sensors, p_load: float,
+    thr_state: throttle.ThrottleState, params: ControllerParams, dt: float,
+) -> tuple[float, throttle.ThrottleState, bool]:
+    """(current [A], throttle state, throttle engaged) of one LH valve."""
+    a = params.actuator
+    if mode == Valve.CLOSED:
+        return 0.0, thr_state, False
+    if mode == Valve.OPEN:
+        return (a.lh_current_peak if peak else a.lh_current_full), thr_state, False
+    av = v if v >= 0.0 else -v
+    if pist:
+        q, p_ch, p_port, qd = a.area_piston * av, s.p_pist, s.p_a, Quadrant.Q3
+    else:
+        q, p_ch, p_port, qd = a.area_annulus * av, s.p_rod, s.p_b, Quadrant.Q1
+    if mode == Valve.FIELD:
+        dp = p_ch - p_port
+        tp = params.throttle
+        return throttle.field_current(a, q, dp if dp > tp.dp_floor else tp.dp_floor), \
+            throttle.ThrottleState(), False
+    if mode == Valve.PRESET:
+        dp = throttle.dp_setpoint(params, qd, p_load, s.p_acc, p_port)
+        return throttle.field_current(a, q, dp), throttle.ThrottleState(), False
+    st, out, _ = throttle.step(
+        thr_state, throttle.ThrottleInputs(qd, q, p_load, s.p_acc, p_ch, p_port), params, dt)
+    return out.current, st, out.engaged
+
+
+def step(
+    state: ControllerState, inp: ControllerInputs, params: ControllerParams, dt: float
+) -> tuple[ControllerState, Command, Status, tuple[Event, ...]]:
+    """One control period: (state, command, status, events)."""
+    s, r = inp.sensors, inp.request
+    t = state.t + dt
+    a = params.actuator
+    sup_st, sup, ev_sup = supervisor.step(
+        state.sup, supervisor.SupervisorInputs(s, r, t, state.pending), params, dt)
+    pos_st, v, _ = position.step(
+        state.pos, position.PositionInputs(r.v, r.x_ref, s.x), params, dt)
+    v = 0.0 if sup.hold else supervisor.stroke_limit(v, s.x, params)
+    # power limit of the drive at the present pump pressure difference
+    live = state.sync.live
+    area = a.area_piston if (live in (Quadrant.Q1, Quadrant.Q4) or
+                             (live == Quadrant.NONE and v >= 0.0)) else a.area_annulus
+    dp_pump = s.p_a - s.p_b
+    v_pow = v_max_power(a, area, dp_pump, params.speed.power_margin)
+    if v > v_pow:
+        v = v_pow
+    elif v < -v_pow:
+        v = -v_pow
+    quad_st, requested, ev_q = quadrant.step(
+        state.quad, quadrant.QuadrantInputs(v, s.p_pist, s.p_rod, t), params, dt)
+    sync_st, so, ev_s = sequencer.step(
+        state.sync, sequencer.SyncInputs(requested, v, s, sup.hold, t), params, dt)
+    p_load = quad_st.p_load
+    # one throttle state, for whichever valve meters
+    metering = (Valve.METER, Valve.FIELD, Valve.PRESET)
+    which = 1 if so.lhp in metering else (2 if so.lhr in metering else 0)
+    thr = state.thr if which == state.thr_valve else throttle.ThrottleState()
+    i_p, thr, eng_p = _valve_current(so.lhp, so.peak_pist, True, v, s, p_load, thr, params, dt)
+    i_r, thr, eng_r = _valve_current(so.lhr, so.peak_rod, False, v, s, p_load, thr, params, dt)
+    spd_st, sp, _ = speed_sync.step(
+        state.spd,
+        speed_sync.SpeedInputs(so.motor, int(so.motor_quadrant), so.v_motor, s.p_a, s.p_b,
+                               p_load, so.p_target, so.prepress_port_a),
+        params, dt)
+    cmd = Command(sp.speed, True, sp.torque_limit, i_p, i_r, so.diff_pist, so.diff_rod)
+    status = Status(so.live, requested, so.phase, sup.faults | sup_st.latched, sup.hold, v,
+                    p_load, eng_p or eng_r, sp.limits)
+    new = ControllerState(sup_st, pos_st, quad_st, sync_st, thr, which, spd_st, t, so.fault)
+    events = ev_sup + ev_q + ev_s
+    return new, cmd, status, events
+
+
+class Controller:
+    """The controller with its parameters; ``step`` is pure (state in, state out)."""
+
+    def __init__(self, params: ControllerParams | None = None) -> None:
+        self.params = params if params is not None else load_params()
+
+    def initial_state(self) -> ControllerState:
+        """At rest, standstill, valves closed, no fault."""
+        return ControllerState()
+
+    def step(
+        self, state: ControllerState, sensors: Sensors, request: Request,
+        dt: float | None = None,
+    ) -> tuple[ControllerState, Command, Status, tuple[Event, ...]]:
+        """One period (dt defaults to the parameter ``period``)."""
+        return step(state, ControllerInputs(sensors, request), self.params,
+                    self.params.period if dt is None else dt)

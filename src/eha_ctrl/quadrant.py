@@ -1,0 +1,138 @@
+"""Quadrant state machine with active hysteresis on the filtered load pressure.
+
+Direction comes from the velocity request with a dead band; inside the dead band the
+last direction is kept (a reversal passes through it) until the request has stayed
+there for ``standstill_time``, then the request is NONE. The mode within a direction
+comes from the hysteresis band on p_load = p_pist - alpha*p_rod (PHYSICS.md):
+
+========  =================  ==============================================
+from      to                 guard (first match wins)
+========  =================  ==============================================
+any       NONE               in the dead band for standstill_time
+NONE/Q3/Q4 Q1 or Q2          v_req > +deadband: Q2 if p_load < ext_enter_q2 else Q1
+NONE/Q1/Q2 Q3 or Q4          v_req < -deadband: Q4 if p_load > ret_enter_q4 else Q3
+Q1        Q2                 p_load < ext_enter_q2
+Q2        Q1                 p_load > ext_return_q1
+Q3        Q4                 p_load > ret_enter_q4
+Q4        Q3                 p_load < ret_return_q3
+========  =================  ==============================================
+
+The block only *requests* a quadrant; the synchroniser decides when it is live.
+Every change of the request is reported as an event with its cause.
+
+>>> from eha_ctrl.params import load_params
+>>> P = load_params()
+>>> s = QuadrantState()
+>>> s, q, ev = step(s, QuadrantInputs(0.1, 2.0e5, 1.0e5, 0.0), P, 1e-3)
+>>> q.name, ev[0].detail
+('Q1', 'NONE -> Q1: v_req +0.100 m/s, p_load +1.3 bar')
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from eha_ctrl.params import ControllerParams, QuadrantParams
+from eha_ctrl.types import NO_EVENTS, Event, Quadrant
+
+Q = Quadrant
+
+
+@dataclass(frozen=True, slots=True)
+class QuadrantState:
+    requested: Quadrant = Quadrant.NONE
+    direction: int = 0  # +1 extending, -1 retracting, 0 none
+    p_load: float = 0.0  # filtered load pressure [Pa]
+    t_dead: float = 0.0  # time in the dead band [s]
+    primed: bool = False  # filter initialised
+
+
+@dataclass(frozen=True, slots=True)
+class QuadrantInputs:
+    v_req: float  # [m/s]
+    p_pist: float  # [Pa]
+    p_rod: float  # [Pa]
+    t: float  # [s] for event stamps
+
+
+# Guard(direction, p_load_filtered, params) -> bool, ordered per current request.
+Guard = Callable[[int, float, QuadrantParams], bool]
+
+
+def _ext(d: int, p: float, qp: QuadrantParams) -> Quadrant:
+    return Q.Q2 if p < qp.ext_enter_q2 else Q.Q1
+
+
+def _ret(d: int, p: float, qp: QuadrantParams) -> Quadrant:
+    return Q.Q4 if p > qp.ret_enter_q4 else Q.Q3
+
+
+# (from-set, guard, to-function, cause text); first match wins.
+TRANSITIONS: tuple[tuple[frozenset[Quadrant], Guard, Callable[..., Quadrant], str], ...] = (
+    (frozenset({Q.NONE, Q.Q3, Q.Q4}), lambda d, p, qp: d > 0, _ext, "v_req"),
+    (frozenset({Q.NONE, Q.Q1, Q.Q2}), lambda d, p, qp: d < 0, _ret, "v_req"),
+    (frozenset({Q.Q1}), lambda d, p, qp: p < qp.ext_enter_q2, lambda *a: Q.Q2, "p_load < enter"),
+    (frozenset({Q.Q2}), lambda d, p, qp: p > qp.ext_return_q1, lambda *a: Q.Q1, "p_load > return"),
+    (frozenset({Q.Q3}), lambda d, p, qp: p > qp.ret_enter_q4, lambda *a: Q.Q4, "p_load > enter"),
+    (frozenset({Q.Q4}), lambda d, p, qp: p < qp.ret_return_q3, lambda *a: Q.Q3, "p_load < return"),
+)
+
+
+def p_load_of(p_pist: float, p_rod: float, alpha: float) -> float:
+    """Load pressure p_pist - alpha*p_rod [Pa] (force on the piston area)."""
+    return p_pist - alpha * p_rod
+
+
+def step(
+    state: QuadrantState, inp: QuadrantInputs, params: ControllerParams, dt: float
+) -> tuple[QuadrantState, Quadrant, tuple[Event, ...]]:
+    """One period: (new state, requested quadrant, events)."""
+    qp = params.quadrant
+    raw = inp.p_pist - params.actuator.alpha * inp.p_rod
+    if state.primed and qp.filter_time > 0.0:
+        a = dt / (qp.filter_time + dt)
+        pl = state.p_load + a * (raw - state.p_load)
+    else:
+        pl = raw
+    v = inp.v_req
+    db = qp.direction_deadband
+    t_dead = state.t_dead
+    if v > db:
+        d, t_dead = 1, 0.0
+    elif v < -db:
+        d, t_dead = -1, 0.0
+    else:
+        t_dead += dt
+        d = state.direction if t_dead < qp.standstill_time else 0
+    cur = state.requested
+    new = cur
+    cause = ""
+    if d == 0:
+        new, cause = Q.NONE, "standstill"
+    else:
+        for src, guard, to, why in TRANSITIONS:
+            if cur in src and guard(d, pl, qp):
+                cand = to(d, pl, qp)
+                # a direction guard only fires on a real direction change
+                if why == "v_req" and ((d > 0 and cur in (Q.Q1, Q.Q2)) or
+                                       (d < 0 and cur in (Q.Q3, Q.Q4))):
+                    continue
+                new, cause = cand, why
+                break
+    events = NO_EVENTS
+    if new != cur:
+        detail = f"{cur.name} -> {new.name}: "
+        if cause == "v_req":
+            detail += f"v_req {v:+.3f} m/s, p_load {pl / 1e5:+.1f} bar"
+        elif cause == "standstill":
+            detail += f"|v_req| <= {db} m/s for {qp.standstill_time} s"
+        else:
+            edge = {
+                (Q.Q1, Q.Q2): qp.ext_enter_q2, (Q.Q2, Q.Q1): qp.ext_return_q1,
+                (Q.Q3, Q.Q4): qp.ret_enter_q4, (Q.Q4, Q.Q3): qp.ret_return_q3,
+            }[(cur, new)]
+            op = "<" if cause.startswith("p_load <") else ">"
+            detail += f"p_load {pl / 1e5:+.2f} bar {op} {edge / 1e5:+.2f} bar"
+        events = (Event(inp.t, "quadrant_request", detail),)
+    return QuadrantState(new, d, pl, t_dead, True), new, events

@@ -1,0 +1,399 @@
+"""Valve/motor synchroniser: owns the valve states and the motor mode during a switch.
+
+Valve table per quadrant (outflow valve meters or is open, inflow goes through the check
+valve in parallel to the inflow LH valve, the Diff valve on the low-pressure side is open):
+
+=====  ==========  ==========  =========  ========  =============================
+quad   LH_pist     LH_rod      Diff_pist  Diff_rod  pump
+=====  ==========  ==========  =========  ========  =============================
+Q1     closed      METER       -          open      pump, A_pist*v, A high
+Q2     open        OPEN        open       -         motor, A_ann*v, B high
+Q3     METER       closed      open       -         pump, A_ann*v, B high
+Q4     OPEN        open        -          open      motor, A_pist*v, A high
+=====  ==========  ==========  =========  ========  =============================
+
+In the pump quadrants the LH valve of the loaded (inflow) chamber stays closed: the check
+valve carries the flow and the load stays held if the pump stops. Below
+``anticipate_velocity`` an *unloaded* inflow valve is opened in advance, so that a
+reversal at low load (Q1 -> Q3) needs no valve to open at v = 0.
+
+A switch runs a chain of timed phases; the new quadrant is live only at its end:
+
+- rest switches (start from standstill, and the ``rest_transitions``, by default
+  Q1->Q4, Q3->Q2, Q3->Q1) hold the motor at v = 0:
+  BREAK (old Diff closes) -> PREPRESS (pump port to the chamber pressure, if an LH valve
+  must open on a loaded chamber) -> OPENING (peak current) -> MAKE (new Diff opens) -> LIVE;
+- smooth reversals (Q1->Q3, Q2->Q3, Q4->Q1): the motor follows the request throughout,
+  unloaded valves open at once, BREAK -> MAKE -> LIVE;
+- force switches in one direction, pump -> motor (Q1->Q2, Q3->Q4): the outflow valve
+  meters by the field at the measured drop (the load is decoupled from the pump while
+  the Diff valves swap), BREAK -> MAKE -> OPENING -> LIVE;
+- motor -> pump (Q2->Q1, Q4->Q3): the outflow valve first moves to the throttle opening
+  of the target (PRESET), then BREAK -> MAKE -> LIVE.
+
+Diff valves always break before they make: both are never commanded open together.
+A phase that does not finish within ``prepress_timeout`` falls back to HOLD
+(SYNC_TIMEOUT). Phase changes are the rows of ``NEXT``: (phase, guard, next), first
+match wins.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from eha_ctrl.params import ControllerParams
+from eha_ctrl.types import NO_EVENTS, Event, Fault, Motor, Phase, Quadrant, Sensors, Valve
+
+Q = Quadrant
+C, O, M = Valve.CLOSED, Valve.OPEN, Valve.METER
+
+
+@dataclass(frozen=True, slots=True)
+class ValveSet:
+    lh_pist: Valve
+    lh_rod: Valve
+    diff_pist: bool
+    diff_rod: bool
+
+
+TABLE: dict[Quadrant, ValveSet] = {
+    Q.NONE: ValveSet(C, C, False, False),
+    Q.Q1: ValveSet(C, M, False, True),
+    Q.Q2: ValveSet(O, O, True, False),
+    Q.Q3: ValveSet(M, C, True, False),
+    Q.Q4: ValveSet(O, O, False, True),
+}
+
+
+def direction(q: Quadrant) -> int:
+    """+1 extending (Q1, Q2), -1 retracting (Q3, Q4), 0 NONE."""
+    return 0 if q == Q.NONE else (1 if q in (Q.Q1, Q.Q2) else -1)
+
+
+def is_pump(q: Quadrant) -> bool:
+    return q in (Q.Q1, Q.Q3)
+
+
+class Kind:
+    """Kinds of switch (how the chain runs)."""
+
+    REST = 0
+    SMOOTH = 1
+    TO_MOTOR = 2  # Q1->Q2, Q3->Q4
+    TO_PUMP = 3  # Q2->Q1, Q4->Q3
+    STOP = 4
+
+
+@dataclass(frozen=True, slots=True)
+class SyncState:
+    phase: Phase = Phase.IDLE
+    live: Quadrant = Quadrant.NONE  # in force
+    target: Quadrant = Quadrant.NONE  # being entered (== live when settled)
+    kind: int = Kind.REST
+    t_phase: float = 0.0  # [s]
+    lhp: Valve = Valve.CLOSED  # commanded modes
+    lhr: Valve = Valve.CLOSED
+    diff_pist: bool = False
+    diff_rod: bool = False
+    t_lhp: float = 1e9  # time since LH_pist was commanded open from closed [s]
+    t_lhr: float = 1e9
+
+
+@dataclass(frozen=True, slots=True)
+class SyncInputs:
+    requested: Quadrant
+    v_req: float  # [m/s]
+    sensors: Sensors
+    hold: bool
+    t: float  # [s]
+
+
+@dataclass(frozen=True, slots=True)
+class SyncOutputs:
+    live: Quadrant
+    phase: Phase
+    lhp: Valve
+    lhr: Valve
+    peak_pist: bool  # LH_pist in its peak-current window
+    peak_rod: bool
+    diff_pist: bool
+    diff_rod: bool
+    motor: Motor
+    motor_quadrant: Quadrant  # whose area formula the speed uses
+    v_motor: float  # [m/s]
+    prepress_port_a: bool
+    p_target: float  # [Pa] PREPRESS target
+    meter_quadrant: Quadrant  # which pump quadrant's throttle set-point METER/PRESET use
+    fault: Fault
+
+
+# ---------------------------------------------------------------- chamber bookkeeping
+def loaded(s: Sensors, pist: bool, params: ControllerParams) -> bool:
+    """The chamber holds load: its pressure exceeds the accumulator by loaded_dp."""
+    p = s.p_pist if pist else s.p_rod
+    return p - s.p_acc > params.sync.loaded_dp
+
+
+def prepressed(s: Sensors, pist: bool, params: ControllerParams) -> bool:
+    """The chamber's pump port is within tolerance of (or above) the chamber pressure."""
+    if pist:
+        return s.p_a >= s.p_pist - params.sync.prepress_tolerance
+    return s.p_b >= s.p_rod - params.sync.prepress_tolerance
+
+
+def may_open(s: Sensors, pist: bool, params: ControllerParams) -> bool:
+    """Opening an LH valve is allowed: chamber unloaded or its port pre-pressurised."""
+    return (not loaded(s, pist, params)) or prepressed(s, pist, params)
+
+
+def kind_of(a: Quadrant, b: Quadrant, params: ControllerParams) -> int:
+    if b == Q.NONE:
+        return Kind.STOP
+    if params.sync.rests(a, b):
+        return Kind.REST
+    if direction(a) == direction(b):
+        return Kind.TO_MOTOR if is_pump(a) else Kind.TO_PUMP
+    return Kind.SMOOTH
+
+
+def _needs_prepress(st: SyncState, s: Sensors, params: ControllerParams) -> int:
+    """0: none; 1: LH_pist (port A); 2: LH_rod (port B) must open on a loaded chamber."""
+    to = TABLE[st.target]
+    if st.lhp == C and to.lh_pist != C and not may_open(s, True, params):
+        return 1
+    if st.lhr == C and to.lh_rod != C and not may_open(s, False, params):
+        return 2
+    return 0
+
+
+# ---------------------------------------------------------------- the phase table
+Guard = Callable[[SyncState, SyncInputs, ControllerParams], bool]
+
+
+def _diff_closed(st: SyncState, i: SyncInputs, p: ControllerParams) -> bool:
+    a = p.actuator
+    return (st.t_phase >= a.diff_switch_time + p.sync.diff_margin
+            and not i.sensors.diff_pist_fb and not i.sensors.diff_rod_fb)
+
+
+def _diff_made(st: SyncState, i: SyncInputs, p: ControllerParams) -> bool:
+    to = TABLE[st.target]
+    s = i.sensors
+    return (st.t_phase >= p.actuator.diff_switch_time + p.sync.diff_margin
+            and s.diff_pist_fb == to.diff_pist and s.diff_rod_fb == to.diff_rod)
+
+
+def _opened(st: SyncState, i: SyncInputs, p: ControllerParams) -> bool:
+    return st.t_phase >= p.sync.peak_time + p.sync.open_time
+
+
+def _diff_changes(st: SyncState) -> bool:
+    to = TABLE[st.target]
+    return st.diff_pist != to.diff_pist or st.diff_rod != to.diff_rod
+
+
+def _rest_after_break(st: SyncState, i: SyncInputs, p: ControllerParams) -> Phase:
+    return Phase.PREPRESS if _needs_prepress(st, i.sensors, p) else Phase.OPENING
+
+
+def _after_opening(st: SyncState) -> Phase:
+    if st.kind == Kind.REST and _diff_changes(st):
+        return Phase.MAKE
+    return Phase.LIVE
+
+
+# (phase, guard, next phase or a function of the state); first match wins.
+NEXT: tuple[tuple[Phase, Guard, Callable[..., Phase]], ...] = (
+    (Phase.PRESET, lambda st, i, p: st.t_phase >= p.sync.preset_time,
+     lambda st, i, p: Phase.BREAK if _diff_changes(st) else Phase.LIVE),
+    (Phase.BREAK, _diff_closed,
+     lambda st, i, p: _rest_after_break(st, i, p) if st.kind == Kind.REST else Phase.MAKE),
+    (Phase.PREPRESS, lambda st, i, p: _needs_prepress(st, i.sensors, p) == 0,
+     lambda st, i, p: Phase.OPENING),
+    (Phase.OPENING, _opened, lambda st, i, p: _after_opening(st)),
+    (Phase.MAKE, _diff_made,
+     lambda st, i, p: Phase.OPENING if st.kind == Kind.TO_MOTOR else Phase.LIVE),
+    (Phase.CLOSING, lambda st, i, p: st.t_phase >= p.sync.close_time,
+     lambda st, i, p: Phase.IDLE),
+)
+
+TRANSIENT = frozenset({Phase.PRESET, Phase.BREAK, Phase.PREPRESS, Phase.OPENING, Phase.MAKE})
+
+
+def _begin(st: SyncState, target: Quadrant, i: SyncInputs, p: ControllerParams) -> SyncState:
+    """Start a switch from st.live to target: the first phase of its chain."""
+    k = kind_of(st.live, target, p)
+    if k == Kind.STOP:
+        return _replace(st, phase=Phase.CLOSING, target=Q.NONE, kind=k, t_phase=0.0)
+    st = _replace(st, target=target, kind=k, t_phase=0.0)
+    if k == Kind.SMOOTH and _needs_prepress(st, i.sensors, p):
+        st = _replace(st, kind=Kind.REST)  # a loaded valve must open: rest, for safety
+        k = Kind.REST
+    if k == Kind.TO_PUMP:
+        first = Phase.PRESET
+    elif _diff_changes(st) and (st.diff_pist or st.diff_rod):
+        first = Phase.BREAK
+    elif k == Kind.REST:
+        first = _rest_after_break(st, i, p)
+    elif k == Kind.TO_MOTOR:
+        first = Phase.MAKE if _diff_changes(st) else Phase.OPENING
+    else:
+        first = Phase.MAKE if _diff_changes(st) else Phase.LIVE
+    if first == Phase.LIVE:
+        return _replace(st, phase=first, live=target)
+    return _replace(st, phase=first)
+
+
+def _replace(st: SyncState, **kw: object) -> SyncState:
+    d = {f: getattr(st, f) for f in SyncState.__slots__}  # type: ignore[attr-defined]
+    d.update(kw)
+    return SyncState(**d)  # type: ignore[arg-type]
+
+
+# ---------------------------------------------------------------- valve commands
+def _lh_modes(st: SyncState, i: SyncInputs, p: ControllerParams) -> tuple[Valve, Valve]:
+    """Commanded LH modes for the state's phase (before the opening interlock)."""
+    ph = st.phase
+    s = i.sensors
+    if ph in (Phase.IDLE, Phase.HOLD, Phase.CLOSING):
+        return C, C
+    if ph == Phase.LIVE:
+        row = TABLE[st.live]
+        lhp, lhr = row.lh_pist, row.lh_rod
+        if abs(i.v_req) < p.sync.anticipate_velocity:
+            if st.live == Q.Q1 and not loaded(s, True, p):
+                lhp = O
+            elif st.live == Q.Q3 and not loaded(s, False, p):
+                lhr = O
+        return lhp, lhr
+    fr, to = TABLE[st.live], TABLE[st.target]
+    out_pist = direction(st.target) < 0  # outflow valve is LH_pist when retracting
+    if st.kind == Kind.TO_PUMP:
+        if out_pist:
+            return Valve.PRESET, fr.lh_rod
+        return fr.lh_pist, Valve.PRESET
+    if st.kind == Kind.TO_MOTOR:
+        if ph == Phase.OPENING:
+            return to.lh_pist, to.lh_rod
+        if out_pist:
+            return Valve.FIELD, to.lh_rod
+        return to.lh_pist, Valve.FIELD
+    # rest / smooth reversal: every valve goes to its new mode at once; the opening
+    # interlock in step() holds a closed valve on a loaded chamber until pre-pressurised
+    return to.lh_pist, to.lh_rod
+
+
+def _diffs(st: SyncState) -> tuple[bool, bool]:
+    ph = st.phase
+    if ph in (Phase.IDLE, Phase.HOLD, Phase.CLOSING):
+        return False, False
+    if ph == Phase.LIVE:
+        row = TABLE[st.live]
+        return row.diff_pist, row.diff_rod
+    if ph == Phase.PRESET:
+        return st.diff_pist, st.diff_rod
+    if ph == Phase.MAKE:
+        to = TABLE[st.target]
+        return to.diff_pist, to.diff_rod
+    if ph in (Phase.PREPRESS, Phase.OPENING) and st.kind == Kind.REST:
+        return st.diff_pist, st.diff_rod  # the new one opens in MAKE, after the LH valves
+    if ph == Phase.OPENING:
+        to = TABLE[st.target]
+        return to.diff_pist, to.diff_rod
+    return False, False  # BREAK
+
+
+def _motor(st: SyncState, i: SyncInputs, p: ControllerParams,
+           ) -> tuple[Motor, Quadrant, float, bool, float]:
+    """(mode, area quadrant, velocity, prepress port A, prepress target)."""
+    ph, s = st.phase, i.sensors
+    if ph in (Phase.IDLE, Phase.HOLD, Phase.CLOSING):
+        return Motor.ZERO, Q.NONE, 0.0, True, 0.0
+    if ph == Phase.LIVE:
+        return Motor.FOLLOW, st.live, i.v_req, True, 0.0
+    if st.kind == Kind.REST:
+        to = TABLE[st.target]
+        # hold the port of the loaded chamber whose valve opens, once it is isolated
+        if to.lh_pist == O and direction(st.target) < 0 and not st.diff_pist:
+            return Motor.PREPRESS, Q.NONE, 0.0, True, s.p_pist
+        if to.lh_rod == O and direction(st.target) > 0 and not st.diff_rod:
+            return Motor.PREPRESS, Q.NONE, 0.0, False, s.p_rod
+        return Motor.ZERO, Q.NONE, 0.0, True, 0.0
+    if st.kind == Kind.SMOOTH:
+        return Motor.FOLLOW, st.target, i.v_req, True, 0.0
+    # force switches: the pump speed changes where the surplus flow has a way out
+    switch_early = st.live in (Q.Q1, Q.Q2)
+    lead_ok = ph == Phase.BREAK and st.t_phase >= (
+        p.actuator.diff_switch_time + p.sync.diff_margin - p.sync.speed_lead)
+    if ph == Phase.PRESET or (ph == Phase.BREAK and not switch_early and not lead_ok):
+        return Motor.FOLLOW, st.live, i.v_req, True, 0.0
+    return Motor.FOLLOW, st.target, i.v_req, True, 0.0
+
+
+def step(
+    state: SyncState, inp: SyncInputs, params: ControllerParams, dt: float
+) -> tuple[SyncState, SyncOutputs, tuple[Event, ...]]:
+    """One period of the synchroniser."""
+    st = _replace(state, t_phase=state.t_phase + dt,
+                  t_lhp=state.t_lhp + dt, t_lhr=state.t_lhr + dt)
+    events: tuple[Event, ...] = NO_EVENTS
+    fault = Fault.NONE
+    ph0, live0 = st.phase, st.live
+    if inp.hold:
+        if st.phase != Phase.HOLD:
+            st = _replace(st, phase=Phase.HOLD, live=Q.NONE, target=Q.NONE, t_phase=0.0)
+    elif st.phase == Phase.HOLD:
+        st = _replace(st, phase=Phase.IDLE, t_phase=0.0)
+    elif st.phase == Phase.IDLE:
+        if inp.requested != Q.NONE:
+            st = _begin(st, inp.requested, inp, params)
+    elif st.phase == Phase.LIVE:
+        if inp.requested != st.live:
+            st = _begin(st, inp.requested, inp, params)
+    else:
+        for ph, guard, nxt in NEXT:
+            if st.phase == ph and guard(st, inp, params):
+                new = nxt(st, inp, params)
+                if new == Phase.LIVE:
+                    st = _replace(st, phase=Phase.LIVE, live=st.target, t_phase=0.0)
+                elif new == Phase.IDLE:
+                    st = _replace(st, phase=Phase.IDLE, live=Q.NONE, t_phase=0.0)
+                else:
+                    st = _replace(st, phase=new, t_phase=0.0)
+                break
+        else:
+            if st.phase in TRANSIENT and st.t_phase > params.sync.prepress_timeout:
+                fault = Fault.SYNC_TIMEOUT
+                events = (Event(inp.t, "sync_timeout",
+                                f"{st.phase.name} of {st.live.name} -> {st.target.name} "
+                                f"not done after {params.sync.prepress_timeout} s"),)
+                st = _replace(st, phase=Phase.HOLD, live=Q.NONE, target=Q.NONE, t_phase=0.0)
+    if st.live != live0 and st.phase == Phase.LIVE:
+        events = events + (Event(inp.t, "quadrant_live",
+                                 f"{live0.name} -> {st.live.name} live"),)
+    elif st.phase != ph0 and st.phase == Phase.IDLE:
+        events = events + (Event(inp.t, "quadrant_live", f"{live0.name} -> NONE"),)
+    lhp, lhr = _lh_modes(st, inp, params)
+    s = inp.sensors
+    # interlock: a closed valve opens on a loaded chamber only when pre-pressurised
+    if st.lhp == C and lhp != C and not may_open(s, True, params):
+        lhp = C
+    if st.lhr == C and lhr != C and not may_open(s, False, params):
+        lhr = C
+    t_lhp = 0.0 if (st.lhp == C and lhp != C) else st.t_lhp
+    t_lhr = 0.0 if (st.lhr == C and lhr != C) else st.t_lhr
+    dp, dr = _diffs(st)
+    if dp and dr:  # never both; keep the one that was already open
+        dp, dr = st.diff_pist and not st.diff_rod, st.diff_rod
+    if (dp and not st.diff_pist and st.diff_rod) or (dr and not st.diff_rod and st.diff_pist):
+        dp, dr = False, False  # break before make
+    mode, mq, v_m, port_a, p_t = _motor(st, inp, params)
+    meter_q = st.target if st.phase in TRANSIENT else st.live
+    st = _replace(st, lhp=lhp, lhr=lhr, diff_pist=dp, diff_rod=dr, t_lhp=t_lhp, t_lhr=t_lhr)
+    pt = params.sync.peak_time
+    out = SyncOutputs(
+        st.live, st.phase, lhp, lhr, lhp == O and t_lhp < pt, lhr == O and t_lhr < pt,
+        dp, dr, mode, mq, v_m, port_a, p_t, meter_q, fault,
+    )
+    return st, out, events

@@ -1,0 +1,108 @@
+"""Motor speed synchronisation: displacement control of the cylinder velocity.
+
+The pump must carry the flow of the high-pressure chamber: A_pist*v in Q1/Q4,
+A_ann*v in Q2/Q3. Leakage (laminar, from the high to the low port) is made up:
+
+    omega = (A_high*v + k_leak*(p_A - p_B)) / D        [rad/s], + = B -> A
+
+which is ``Q/(D*eta_v)`` in pump mode and ``Q*eta_v/D`` in motor mode with the
+volumetric efficiency eta_v = 1 - k_leak*|dp|/(D*|omega|): one signed formula divides in
+pump mode and multiplies in motor mode. A high-passed load-pressure feedback removes
+flow while the load pressure rises (damping of the oil-spring/mass mode). Limits: speed,
+the drive's power limit at the measured dp, and a torque limit from the measured dp
+(overload protection: the motor gets only the torque the present pressure needs plus a
+reserve, never more than the torque at ``p_max``).
+
+>>> from eha_ctrl.params import load_params
+>>> P = load_params()
+>>> s, out, _ = step(SpeedState(), SpeedInputs(Motor.FOLLOW, 1, 0.1, 50e5, 3e5, 0.0, 0.0), P, 1e-3)
+>>> round(out.speed)                       # 0.1 m/s extending in Q1
+370
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from eha_ctrl.boundaries import pump_torque
+from eha_ctrl.params import ControllerParams
+from eha_ctrl.types import Motor
+
+LIMIT_SPEED = 1
+LIMIT_POWER = 2
+PREPRESS_MAX_SPEED = 150.0  # [rad/s] pre-pressurisation moves tiny volumes
+
+
+@dataclass(frozen=True, slots=True)
+class SpeedState:
+    p_lp: float = 0.0  # low-passed p_load [Pa] (the high-pass is p_load - p_lp)
+    primed: bool = False
+
+
+@dataclass(frozen=True, slots=True)
+class SpeedInputs:
+    mode: Motor
+    quadrant: int  # 1..4: which chamber area carries the pump flow
+    v: float  # velocity to realise [m/s]
+    p_a: float  # [Pa]
+    p_b: float  # [Pa]
+    p_load: float  # [Pa]
+    p_target: float  # PREPRESS: chamber pressure the port is brought to [Pa]
+    port_a: bool = True  # PREPRESS: True = pressurise port A, False = port B
+
+
+@dataclass(frozen=True, slots=True)
+class SpeedOutputs:
+    speed: float  # [rad/s]
+    torque_limit: float  # [N*m]
+    limits: int
+
+
+def high_area(params: ControllerParams, quadrant: int) -> float:
+    """Area [m^2] whose flow the pump carries in a quadrant."""
+    a = params.actuator
+    return a.area_piston if quadrant in (1, 4) else a.area_annulus
+
+
+def step(
+    state: SpeedState, inp: SpeedInputs, params: ControllerParams, dt: float
+) -> tuple[SpeedState, SpeedOutputs, tuple[()]]:
+    """One period of speed synchronisation."""
+    a, sp = params.actuator, params.speed
+    d = a.disp_rad
+    dp = inp.p_a - inp.p_b
+    if state.primed:
+        p_lp = state.p_lp + dt / (sp.feedback_time + dt) * (inp.p_load - state.p_lp)
+    else:
+        p_lp = inp.p_load
+    leak = a.pump_leakage * dp
+    if inp.mode == Motor.FOLLOW:
+        q = high_area(params, inp.quadrant) * inp.v
+        q -= sp.pressure_feedback * (inp.p_load - p_lp)
+        w = (q + leak) / d
+    elif inp.mode == Motor.PREPRESS:
+        if inp.port_a:
+            w = leak / d + params.sync.prepress_gain * (inp.p_target - inp.p_a)
+        else:
+            w = leak / d - params.sync.prepress_gain * (inp.p_target - inp.p_b)
+        w = min(PREPRESS_MAX_SPEED, max(-PREPRESS_MAX_SPEED, w))
+    else:
+        w = leak / d
+        w = min(PREPRESS_MAX_SPEED, max(-PREPRESS_MAX_SPEED, w))
+    limits = 0
+    t_dp = pump_torque(a, dp)
+    w_max = a.max_speed_rad
+    w_pow = sp.power_margin * a.power_limit / t_dp
+    if w_pow < w_max:
+        w_max = w_pow
+        if abs(w) > w_max:
+            limits |= LIMIT_POWER
+    elif abs(w) > w_max:
+        limits |= LIMIT_SPEED
+    if w > w_max:
+        w = w_max
+    elif w < -w_max:
+        w = -w_max
+    t_cap = min(a.peak_torque, pump_torque(a, sp.p_max) + sp.torque_reserve)
+    t_lim = min(t_cap, max(sp.torque_min, t_dp + sp.torque_reserve))
+    return SpeedState(p_lp, True), SpeedOutputs(w, t_lim, limits), ()

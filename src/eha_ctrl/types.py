@@ -1,0 +1,151 @@
+"""Shared value types of the controller: quadrants, phases, faults, inputs and outputs.
+
+Everything here is an immutable value. Units are SI: pressures [Pa abs], positions [m],
+velocities [m/s], motor speed [rad/s], torque [N*m], currents [A], times and ages [s].
+
+Every input stream carries its age (time since its last fresh sample). The supervisor
+treats a stream older than its limit as *absent*: the controller then goes to HOLD and
+never runs its loops on the old value.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from enum import IntEnum, IntFlag
+
+
+class Quadrant(IntEnum):
+    """Operating quadrant (PHYSICS.md); NONE = standstill, load held by closed LH valves."""
+
+    NONE = 0
+    Q1 = 1  # extend, resistive, pump mode, piston side high
+    Q2 = 2  # extend, assistive, motor mode, rod side high
+    Q3 = 3  # retract, resistive, pump mode, rod side high
+    Q4 = 4  # retract, assistive, motor mode, piston side high
+
+
+class Valve(IntEnum):
+    """How the synchroniser drives one load-holding valve."""
+
+    CLOSED = 0
+    OPEN = 1  # fully open (peak current first, then hold current)
+    METER = 2  # metering by the active-throttling PI (pump quadrants)
+    FIELD = 3  # meter-out by the characteristic field at the measured drop (bridge)
+    PRESET = 4  # characteristic field at the throttle drop set-point of the target quadrant
+
+
+class Motor(IntEnum):
+    """How the synchroniser wants the motor speed made."""
+
+    ZERO = 0  # speed request 0 (leakage compensation only)
+    FOLLOW = 1  # displacement control of the velocity request in the given quadrant
+    PREPRESS = 2  # speed from a pressure loop on the pump port to be pre-pressurised
+
+
+class Phase(IntEnum):
+    """Phase of the synchroniser (timed chain of a quadrant switch)."""
+
+    IDLE = 0  # standstill, valves closed
+    LIVE = 1  # the quadrant in ``live`` is in force
+    PRESET = 2  # outflow valve moved to the target quadrant's metering opening
+    BREAK = 3  # old differential valve closing (both closed)
+    MAKE = 4  # new differential valve opening
+    PREPRESS = 5  # pump port brought to the chamber pressure (rest)
+    OPENING = 6  # LH valve opening with peak current
+    CLOSING = 7  # going to standstill: LH valves closing
+    HOLD = 8  # supervisor hold: motor 0, LH closed, Diff valves de-energised
+
+
+class Fault(IntFlag):
+    """Causes the supervisor knows; any of them drives HOLD."""
+
+    NONE = 0
+    STALE_PRESSURE = 1
+    STALE_POSITION = 2
+    STALE_DRIVE = 4
+    STALE_VALVES = 8
+    STALE_REQUEST = 16
+    IMPLAUSIBLE = 32
+    OVERPRESSURE = 64
+    ACC_LOW = 128
+    ACC_HIGH = 256
+    DRIVE_FAULT = 512
+    SYNC_TIMEOUT = 1024
+    OVERTEMPERATURE = 2048
+
+
+@dataclass(frozen=True, slots=True)
+class Sensors:
+    """One control period's measurements, each stream with its age [s].
+
+    Streams: pressures (p_*), position (x), drive (speed, torque, inverter_state),
+    valve driver (diff_*_fb), temperature (oil_temp, NaN if not fitted).
+    """
+
+    p_pist: float
+    p_rod: float
+    p_a: float
+    p_b: float
+    p_acc: float
+    x: float
+    speed: float = 0.0
+    torque: float = 0.0
+    inverter_state: int = 1  # 0 disabled, 1 enabled, 2 timeout/fault
+    diff_pist_fb: bool = False
+    diff_rod_fb: bool = False
+    oil_temp: float = math.nan  # [K]
+    age_pressure: float = 0.0
+    age_position: float = 0.0
+    age_drive: float = 0.0
+    age_valves: float = 0.0
+
+
+@dataclass(frozen=True, slots=True)
+class Request:
+    """What the host asks: velocity feed-forward [m/s], optional position [m] (NaN = none)."""
+
+    v: float = 0.0
+    x_ref: float = math.nan
+    reset: bool = False
+    age: float = 0.0
+
+
+@dataclass(frozen=True, slots=True)
+class Command:
+    """Motor and valve commands of one period (to the inverter and valve driver)."""
+
+    speed: float = 0.0  # [rad/s], + = pump B -> A (extending)
+    enable: bool = False
+    torque_limit: float = 0.0  # [N*m]
+    i_lh_pist: float = 0.0  # [A]
+    i_lh_rod: float = 0.0  # [A]
+    diff_pist: bool = False
+    diff_rod: bool = False
+
+
+@dataclass(frozen=True, slots=True)
+class Status:
+    """Status record of one period (bus and logs)."""
+
+    live: Quadrant = Quadrant.NONE
+    requested: Quadrant = Quadrant.NONE
+    phase: Phase = Phase.IDLE
+    faults: Fault = Fault.NONE
+    hold: bool = False
+    v_req: float = 0.0  # velocity the loops work on [m/s]
+    p_load: float = 0.0  # filtered load pressure [Pa]
+    throttle_engaged: bool = False
+    limits: int = 0  # bit set of active limits (see speed_sync.LIMIT_*)
+
+
+@dataclass(frozen=True, slots=True)
+class Event:
+    """Something worth a log line: a quadrant request, a live switch, a fault, a reset."""
+
+    t: float
+    kind: str
+    detail: str
+
+
+NO_EVENTS: tuple[Event, ...] = ()
