@@ -5,6 +5,7 @@
     python -m hil diagnose RECORDING [--model ...]        locate, explain and fit a mismatch
     python -m hil make-recording --case CASE --effect ID:NAME=VALUE --seed N --out FILE
     python -m hil check PATH                              validate a rig parameter file
+    python -m hil rig --interface socketcan --channel vcan0 [--lockstep]   the rig on a bus
 
 Bad input ends with one line on stderr naming what was wrong, exit status 2,
 and nothing written.
@@ -92,6 +93,7 @@ COMMANDS: dict[str, tuple[Callable[[list[str]], int], str]] = {
     "make-recording": (_delegate("hil.diagnose.recording_cli", "make_recording_main"),
                        "simulate a recording with effects switched on"),
     "check": (_check, "validate a rig parameter file"),
+    "rig": (_delegate("hil.rig_process", "main"), "run the simulated rig on a bus"),
 }
 
 

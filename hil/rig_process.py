@@ -57,6 +57,13 @@ class RigProcess:
             self.bus.send(frame)
         self.stats.periods += 1
 
+    def on_message(self, msg: can.Message) -> bool:
+        """Lockstep handler of one frame; True if it was a SYNC and the plant advanced."""
+        if self.nodes.on_frame(msg) == SYNC:
+            self._step_and_publish()
+            return True
+        return False
+
     def run_lockstep(
         self, *, max_periods: int | None = None, idle_timeout: float = 30.0
     ) -> RigStats:
@@ -70,8 +77,7 @@ class RigProcess:
                     break
                 continue
             last = time.monotonic()
-            if self.nodes.on_frame(msg) == SYNC:
-                self._step_and_publish()
+            if self.on_message(msg):
                 if max_periods is not None and self.stats.periods >= max_periods:
                     break
         self.stats.drops = dict(self.nodes.drops)

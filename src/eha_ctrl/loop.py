@@ -280,6 +280,9 @@ class ControlLoop:
         self.stats = LoopStats()
         self._keep = keep_step_times
         self.last_status: Status | None = None
+        self._sync_count = 0
+        self._sync_seen = False
+        self._pending: set[str] = set()
 
     def _do_step(self, now: float, t_sim: float) -> None:
         t0 = time.perf_counter()
@@ -315,31 +318,39 @@ class ControlLoop:
                 break
         return self.stats
 
+    def on_message_lockstep(self, msg: can.Message) -> bool:
+        """Lockstep handler of one frame; True if the controller stepped.
+
+        Time is the SYNC count times the period (not the wall clock), so ages and
+        results depend on the frames alone: the same run over any bus, or with
+        direct calls, gives bit-identical commands.
+        """
+        now = self._sync_count * self.period
+        name = self.io.feed(msg, now)
+        if name == "HOST_Sync":
+            self._sync_count += 1
+            self._sync_seen = True
+            self._pending = set(INPUT_FRAMES)
+            return False
+        if name in self._pending:
+            self._pending.discard(name)
+        if self._sync_seen and not self._pending:
+            self._sync_seen = False
+            self._do_step(now, now)
+            return True
+        return False
+
     def run_lockstep(self, idle_timeout: float = 30.0, max_steps: int | None = None) -> LoopStats:
         """One step per SYNC, once all of INPUT_FRAMES of that period have arrived."""
-        pending: set[str] = set()
-        sync_seen = False
-        sync_count = 0
-        last = self.clock()
+        last = time.monotonic()
         while not self.stop_event.is_set():
             msg = self.io.bus.recv(timeout=0.1)
-            now = self.clock()
             if msg is None:
-                if now - last > idle_timeout:
+                if time.monotonic() - last > idle_timeout:
                     break
                 continue
-            last = now
-            name = self.io.feed(msg, now)
-            if name == "HOST_Sync":
-                sync_seen = True
-                sync_count += 1
-                pending = set(INPUT_FRAMES)
-            elif name in pending:
-                pending.discard(name)
-            if sync_seen and not pending:
-                sync_seen = False
-                # in lockstep every input of the period is fresh by construction
-                self._do_step(now, sync_count * self.period)
+            last = time.monotonic()
+            if self.on_message_lockstep(msg):
                 if max_steps is not None and self.stats.steps >= max_steps:
                     break
         return self.stats

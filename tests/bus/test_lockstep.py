@@ -1,0 +1,121 @@
+"""Host, controller and rig over a bus in lockstep: the same frames as with direct calls.
+
+On the host these run on python-can's ``virtual`` bus (one process, three threads:
+nothing real can carry frames between processes on a kernel without CAN). The
+separate-process variant over a real SocketCAN vcan0 is marked ``vcan`` and runs in
+the vcan VM (scripts/test-vcan).
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import threading
+from pathlib import Path
+
+import can
+import numpy as np
+import pytest
+
+from eha_ctrl.cli import make_step
+from eha_ctrl.loop import BusIO, ControlLoop
+from hil.bus_runner import BusRunner, HostProfile
+from hil.direct import run_direct
+from hil.plant import Plant
+from hil.recorder import Recorder, read_log
+from hil.rig_process import RigProcess
+
+IDS = {0x100, 0x110, 0x200, 0x210, 0x220, 0x230, 0x300}
+
+
+def profile(n: int = 900) -> HostProfile:
+    t = np.arange(n) * 1e-3
+    v = np.where((t > 0.1) & (t < 0.6), 0.08, 0.0)
+    return HostProfile(v=v, x=np.full(n, np.nan), force=np.full(n, -20e3))
+
+
+def frames_of(msgs: list[can.Message]) -> list[tuple[int, bytes]]:
+    return [(m.arbitration_id, bytes(m.data)) for m in msgs if m.arbitration_id in IDS]
+
+
+@pytest.fixture(scope="module")
+def direct_frames() -> list[tuple[int, bytes]]:
+    return frames_of(run_direct(profile(), Plant(x0=0.1, force0=-20e3), make_step()))
+
+
+def test_direct_run_moves_the_actuator(direct_frames: list[tuple[int, bytes]]) -> None:
+    from eha_ctrl.io.codec import Codec
+
+    codec = Codec()
+    xs = [codec.decode(i, d)[1]["Motion_RodPosition"] for i, d in direct_frames if i == 0x230]
+    assert len(xs) == 900
+    # 80 mm/s for 0.5 s, less the controller's start-up (pre-pressurise, valve, motor lag)
+    assert 0.5 * 0.04 < xs[-1] - xs[0] < 1.05 * 0.04
+
+
+def test_virtual_bus_threads_bit_identical_to_direct(direct_frames: list[tuple[int, bytes]],
+                                                     tmp_path: Path) -> None:
+    ch = f"lockstep-{os.getpid()}"
+    buses = [can.Bus(interface="virtual", channel=ch, fd=True) for _ in range(3)]
+    rig = RigProcess(buses[0], Plant(x0=0.1, force0=-20e3))
+    loop = ControlLoop(BusIO(buses[1]), make_step())
+    rec = Recorder(tmp_path / "run.blf")
+    runner = BusRunner(buses[2], listeners=[rec])
+    threads = [threading.Thread(target=rig.run_lockstep, kwargs={"idle_timeout": 5}),
+               threading.Thread(target=loop.run_lockstep, kwargs={"idle_timeout": 5})]
+    for th in threads:
+        th.start()
+    try:
+        assert runner.run(profile()) == 900
+    finally:
+        rig.stop_event.set()
+        loop.stop_event.set()
+        for th in threads:
+            th.join()
+        rec.stop()
+        for b in buses:
+            b.shutdown()
+    got = frames_of(read_log(tmp_path / "run.blf"))
+    n = min(len(got), len(direct_frames))
+    assert n >= len(direct_frames) - 2  # the last status frame may still be in flight
+    assert got[:n] == direct_frames[:n]
+
+
+def _vcan_available() -> bool:
+    return os.path.exists("/sys/class/net/vcan0")
+
+
+@pytest.mark.vcan
+@pytest.mark.skipif(not _vcan_available(), reason="no vcan0 here: run scripts/test-vcan")
+def test_separate_processes_over_vcan_bit_identical(direct_frames: list[tuple[int, bytes]],
+                                                     tmp_path: Path) -> None:
+    env = dict(os.environ)
+    rig = subprocess.Popen([sys.executable, "-m", "hil", "rig", "--interface", "socketcan",
+                            "--channel", "vcan0", "--lockstep", "--x0", "0.1", "--force0",
+                            "-20000", "--max-periods", "900"], stdout=subprocess.PIPE,
+                           text=True, env=env)
+    ctl = subprocess.Popen([sys.executable, "-m", "eha_ctrl.cli", "run", "--interface",
+                            "socketcan", "--channel", "vcan0", "--lockstep", "--max-steps", "900"],
+                           stdout=subprocess.PIPE, text=True, env=env)
+    try:
+        assert rig.stdout is not None and ctl.stdout is not None
+        assert rig.stdout.readline().strip() == "rig ready"
+        assert ctl.stdout.readline().strip() == "controller ready"
+        bus = can.Bus(interface="socketcan", channel="vcan0", fd=True)
+        rec = Recorder(tmp_path / "run.blf")
+        try:
+            BusRunner(bus, listeners=[rec], answer_timeout=20.0).run(profile())
+        finally:
+            rec.stop()
+            bus.shutdown()
+        assert rig.wait(timeout=60) == 0
+        assert ctl.wait(timeout=60) == 0
+    finally:
+        for p in (rig, ctl):
+            if p.poll() is None:
+                p.kill()
+    got = frames_of(read_log(tmp_path / "run.blf"))
+    n = min(len(got), len(direct_frames))
+    assert n >= len(direct_frames) - 2
+    assert got[:n] == direct_frames[:n]
