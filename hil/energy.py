@@ -46,6 +46,7 @@ __all__ = [
     "eha_stored_energy",
     "eta2",
     "loss_breakdown",
+    "trace_energies",
     "quasi_stationary_efficiency",
 ]
 
