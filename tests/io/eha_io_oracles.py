@@ -14,7 +14,7 @@ def crc8_sae_j1850(data: bytes) -> int:
 
 
 def pack_le(length: int, fields: list[tuple[int, int, int]]) -> bytes:
-    """Pack (start bit, bit length, raw unsigned value) little-endian (Intel) into ``length`` bytes."""
+    """Pack (start bit, bit length, raw unsigned value) little-endian into ``length`` bytes."""
     acc = 0
     for start, n, raw in fields:
         assert 0 <= raw < (1 << n)

@@ -47,7 +47,7 @@ def round_trip_all(tx_bus: can.BusABC, rx_bus: can.BusABC, timeout: float = 5.0)
             raise AssertionError(f"frames missing: got {dict(rx.accepted)} of {sorted(sent)}")
         t += 1.0
         rx.on_frame(msg, t_rx=t)
-    for name, values in sent.items():
+    for values in sent.values():
         for k, v in values.items():
             got = rx.store.get(k, now=t, max_age=float("inf"))
             assert got is not None, k

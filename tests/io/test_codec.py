@@ -47,7 +47,10 @@ def test_range_bounds_in_si_encode_exactly(codec):
     [
         (inv_cmd(InvCmd_SpeedReq=1e6), "0x100"),
         (inv_cmd(Bogus=1.0), "unknown \\['Bogus'\\]"),
-        ({k: v for k, v in inv_cmd().items() if k != "InvCmd_Enable"}, "missing \\['InvCmd_Enable'\\]"),
+        (
+            {k: v for k, v in inv_cmd().items() if k != "InvCmd_Enable"},
+            "missing \\['InvCmd_Enable'\\]",
+        ),
     ],
 )
 def test_strict_encode_errors_name_the_frame(codec, signals, match):

@@ -3,11 +3,10 @@
 from __future__ import annotations
 
 import pytest
+from eha_io_oracles import crc8_sae_j1850
 
 from eha_ctrl.errors import ProtocolError
 from eha_ctrl.io.e2e import E2EReceiver, Verdict, crc8
-
-from eha_io_oracles import crc8_sae_j1850
 
 VALVE = {"ValveCmd_DiffPist": 1, "ValveCmd_DiffRod": 0, "ValveCmd_LhPist": 0.75,
          "ValveCmd_LhRod": 0.0}

@@ -8,11 +8,10 @@ Nothing of the frame table is written down here.
 from __future__ import annotations
 
 import pytest
+from eha_io_oracles import crc8_sae_j1850, pack_le
 
 import can_db
 from eha_ctrl.io.codec import si_unit
-
-from eha_io_oracles import crc8_sae_j1850, pack_le
 
 MESSAGES = [m.name for m in can_db.load_database().messages]
 

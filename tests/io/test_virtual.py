@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import can
 import pytest
+from roundtrip_cases import message_values, round_trip_all
 
 from eha_ctrl.io.bus import BusError, open_bus
 from eha_ctrl.io.rx import Receiver
 from eha_ctrl.io.tx import Transmitter
-from roundtrip_cases import message_values, round_trip_all
 
 
 @pytest.fixture

@@ -118,7 +118,9 @@ def read_lines(p: subprocess.Popen, n: int) -> list[str]:
     return [line + "\n" for line in buf.decode().splitlines()]
 
 
-LOG_FD = re.compile(r"\((?P<t>[0-9.]+)\) (?P<ch>\S+) (?P<id>[0-9A-F]+)##(?P<flags>[0-9A-F])(?P<data>[0-9A-F]*)")
+LOG_FD = re.compile(
+    r"\((?P<t>[0-9.]+)\) (?P<ch>\S+) (?P<id>[0-9A-F]+)##(?P<flags>[0-9A-F])(?P<data>[0-9A-F]*)"
+)
 
 
 def test_candump_shows_the_frames(can_utils, pair, codec):

@@ -31,8 +31,8 @@ from __future__ import annotations
 import argparse
 import math
 import sys
-from dataclasses import dataclass
 from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
 
 import cantools.database
 
@@ -60,7 +60,9 @@ def frame_bits(
     """
     if fd:
         if n_bytes not in FD_LENGTHS:
-            raise ProtocolError(f"busload: expected a CAN FD data length {FD_LENGTHS}, but got {n_bytes}")
+            raise ProtocolError(
+                f"busload: expected a CAN FD data length {FD_LENGTHS}, but got {n_bytes}"
+            )
         arb = 36 if extended else 17  # SOF + ID (+SRR/IDE/ID ext) + RRS/IDE/FDF/res/BRS
         ctrl_data = 1 + 4 + 8 * n_bytes  # ESI, DLC, data
         stuff_total = _stuff(arb + ctrl_data)
@@ -133,7 +135,9 @@ def bus_rates(db: cantools.database.Database) -> tuple[float, float]:
     try:
         nominal = float(attrs["Baudrate"].value)
     except KeyError:
-        raise ProtocolError("busload: expected a 'Baudrate' attribute in the DBC, but got none") from None
+        raise ProtocolError(
+            "busload: expected a 'Baudrate' attribute in the DBC, but got none"
+        ) from None
     data = float(attrs["BaudrateCANFD"].value) if "BaudrateCANFD" in attrs else nominal
     return nominal, data
 

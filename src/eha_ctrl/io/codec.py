@@ -49,6 +49,15 @@ class SignalInfo:
     is_integer: bool  #: scale 1, offset 0: decoded as int
 
 
+def _bound(msg: Message, signal: str, value: float | None) -> float:
+    if value is None:
+        raise ProtocolError(
+            f"codec: frame 0x{msg.frame_id:03X} {msg.name}: expected a [min|max] range for "
+            f"{signal}, but got none"
+        )
+    return float(value)
+
+
 def si_unit(dbc_unit: str | None) -> tuple[str, float]:
     """SI unit and factor for a DBC unit (``value_si = value_dbc * factor``)."""
     unit = dbc_unit or "-"
@@ -79,8 +88,8 @@ class Codec:
                     frame_id=m.frame_id,
                     unit=unit,
                     factor=factor,
-                    minimum=float(s.minimum) * factor,
-                    maximum=float(s.maximum) * factor,
+                    minimum=_bound(m, s.name, s.minimum) * factor,
+                    maximum=_bound(m, s.name, s.maximum) * factor,
                     resolution=float(s.scale) * factor,
                     is_integer=(s.scale == 1 and s.offset == 0 and not s.is_float),
                 )
@@ -145,14 +154,18 @@ class Codec:
             raw = msg.decode(bytes(data), decode_choices=False, scaling=True)
         except (cantools.database.DecodeError, ValueError) as exc:  # pragma: no cover
             raise ProtocolError(f"codec: frame 0x{frame_id:03X} {msg.name}: {exc}") from exc
+        if not isinstance(raw, dict):  # pragma: no cover - no container messages in the DBC
+            raise ProtocolError(f"codec: frame 0x{frame_id:03X} {msg.name}: container frame")
         out: dict[str, Value] = {}
         for k, v in raw.items():
+            if not isinstance(v, int | float):  # pragma: no cover - decode_choices=False
+                raise ProtocolError(f"codec: frame 0x{frame_id:03X}: {k}: non-numeric {v!r}")
             factor = self.signals[k].factor
-            out[k] = v * factor if factor != 1.0 else v  # type: ignore[operator]
+            out[k] = v * factor if factor != 1.0 else v
         return msg.name, out
 
     def in_range(self, signal: str, value_si: Value) -> bool:
-        """True if ``value_si`` lies within the DBC's [min, max] of ``signal`` (half a step slack)."""
+        """True if ``value_si`` is within the DBC's [min, max] of ``signal`` (+- half a step)."""
         info = self.signals[signal]
         slack = 0.5 * info.resolution
         return info.minimum - slack <= value_si <= info.maximum + slack

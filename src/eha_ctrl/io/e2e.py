@@ -103,7 +103,9 @@ class E2E:
         try:
             return self._by_name[name]
         except KeyError:
-            raise ProtocolError(f"e2e: expected an E2E-protected message, but got {name!r}") from None
+            raise ProtocolError(
+                f"e2e: expected an E2E-protected message, but got {name!r}"
+            ) from None
 
     def is_protected(self, frame_id: int) -> bool:
         """True if frames with this ID carry counter + CRC."""

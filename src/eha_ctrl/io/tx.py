@@ -47,7 +47,9 @@ class Transmitter:
             data=data,
         )
 
-    def send(self, name: str, signals: Mapping[str, Value], timeout: float | None = None) -> can.Message:
+    def send(
+        self, name: str, signals: Mapping[str, Value], timeout: float | None = None
+    ) -> can.Message:
         """Build and send one frame now; returns it."""
         m = self.frame(name, signals)
         self.bus.send(m, timeout=timeout)
