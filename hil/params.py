@@ -28,6 +28,10 @@ class Cylinder:
     leakage: float = param("m^3/(s*Pa)", 0.0, 1e-9, doc="internal piston-seal leakage, laminar")
     stop_stiffness: float = param("N/m", 1e6, 1e11, doc="end-stop contact stiffness")
     stop_damping: float = param("N*s/m", 0.0, 1e8, doc="end-stop contact damping")
+    force_offset: float = param("N", -1e5, 1e5, doc="constant external force opposing +x")
+    hose_c1: float = param("Pa/(m^3/s)^1.75", 0.0, 1e18,
+                           doc="pipe loss valve block -> chamber, c1*|q|^1.75")
+    hose_c2: float = param("Pa/(m^3/s)^2", 0.0, 1e20, doc="pipe loss valve block -> chamber, c2*q^2")
 
     @property
     def area_piston(self) -> float:
@@ -91,6 +95,7 @@ class Inverter:
     loss_speed: float = param("W*s/rad", 0.0, 10.0, doc="loss = k*|w|")
     loss_idle: float = param("W", 0.0, 1000.0, doc="constant while enabled")
     command_timeout: float = param("s", 1e-3, 10.0, doc="no command for this long -> stop")
+    speed_lag: float = param("s", 0.0, 1.0, doc="first-order filter on the speed request")
 
 
 @dataclass(frozen=True)
@@ -103,6 +108,7 @@ class LoadHoldingValve:
     time_constant: float = param("s", 1e-4, 1.0, doc="spool lag")
     coil_time_constant: float = param("s", 1e-5, 0.1, doc="driver current loop")
     leakage: float = param("m^3/(s*Pa)", 0.0, 1e-12, doc="closed poppet, laminar")
+    dead_time: float = param("s", 0.0, 0.12, doc="command to coil, all valves (driver latency)")
 
     @property
     def k_flow(self) -> float:

@@ -17,7 +17,7 @@ import numpy as np
 from eha_ctrl.errors import ParamError, SimulationError
 from hil.params import RigParams, load_rig
 from hil.plant import layout as L
-from hil.plant.core import NAUX_TOTAL, advance, run_profile, stored_energy
+from hil.plant.core import NAUX_ALL, advance, run_profile, stored_energy
 from hil.plant.pack import MODE_REPLAY, MODE_RIG, pack
 
 __all__ = ["Command", "InitialConditions", "Plant", "Trace", "L"]
@@ -113,7 +113,7 @@ def initial_state(rig: RigParams, ic: InitialConditions) -> tuple[np.ndarray, np
         )
     y[L.OIL_L1] = v1 * math.exp((p1 - rig.oil.reference_pressure) / rig.oil.bulk_modulus)
     y[L.OIL_L2] = v2 * math.exp((p2 - rig.oil.reference_pressure) / rig.oil.bulk_modulus)
-    aux = np.zeros(NAUX_TOTAL)
+    aux = np.zeros(NAUX_ALL)
     aux[L.F_LC] = f
     return y, aux
 

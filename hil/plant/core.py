@@ -38,6 +38,7 @@ from hil.plant.laws import (
     orifice,
     reg_sqrt,
     relief,
+    valve_block_flow,
 )
 from hil.plant.pack import (
     K_AA,
@@ -53,6 +54,7 @@ from hil.plant.pack import (
     K_DISP,
     K_DLEAK,
     K_DPLAM,
+    K_F0,
     K_FCL,
     K_FCN,
     K_FCP,
@@ -64,6 +66,8 @@ from hil.plant.pack import (
     K_FTAU,
     K_FV,
     K_FVL,
+    K_HC1,
+    K_HC2,
     K_ICR,
     K_IFULL,
     K_IMAX,
@@ -128,12 +132,14 @@ from hil.plant.pack import (
     K_TV,
     K_UDC,
     K_V0,
+    K_VDEAD,
     K_VEPS,
     K_VGAS,
     K_VL0,
     K_VLINE,
     K_VPORT,
     K_VS,
+    K_WLAG,
     K_WMAX,
     K_WSV,
     K_ZSV,
@@ -210,10 +216,11 @@ def rhs(
     q_lea = p[K_PLE] * (pa - pl)
     q_leb = p[K_PLE] * (pb - pl)
     # --- load-holding valves (A->pist, B->rod) with poppet leakage, parallel check valves
-    q_lhp = orifice(p[K_KLH], s_lhp, pa - pp, lam) + p[K_LHLEAK] * (pa - pp)
-    q_lhr = orifice(p[K_KLH], s_lhr, pb - pr, lam) + p[K_LHLEAK] * (pb - pr)
-    q_cvp = check_valve(p[K_KCV], p[K_CVCR], p[K_CVFULL], pa - pp, lam)
-    q_cvr = check_valve(p[K_KCV], p[K_CVCR], p[K_CVFULL], pb - pr, lam)
+    c1, c2 = p[K_HC1], p[K_HC2]
+    q_lhp, q_cvp = valve_block_flow(p[K_KLH], s_lhp, p[K_LHLEAK], p[K_KCV], p[K_CVCR],
+                                    p[K_CVFULL], pa - pp, lam, c1, c2)
+    q_lhr, q_cvr = valve_block_flow(p[K_KLH], s_lhr, p[K_LHLEAK], p[K_KCV], p[K_CVCR],
+                                    p[K_CVFULL], pb - pr, lam, c1, c2)
     # --- differential valves (port -> accumulator), pump-inlet check valves (accumulator -> port)
     q_dp = orifice(p[K_KD], s_dp, pa - pl, lam) + p[K_DLEAK] * (pa - pl)
     q_dr = orifice(p[K_KD], s_dr, pb - pl, lam) + p[K_DLEAK] * (pb - pl)
@@ -247,7 +254,7 @@ def rhs(
     dy[L.VSV] = wsv * wsv * (ub[U_USV] - xs) - 2.0 * p[K_ZSV] * wsv * y[L.VSV]
 
     # --- mechanics: EHA rod + crossbeam move as one body, load cell between them
-    f_cyl = pp * p[K_AP] - pr * p[K_AA]
+    f_cyl = pp * p[K_AP] - pr * p[K_AA] - p[K_F0]
     f_fric = friction_force(v, p[K_FCP], p[K_FCN], p[K_FS], p[K_VS], p[K_FV], p[K_VEPS])
     f_l = p1 * p[K_ALP] - p2 * p[K_ALA]
     f_fric_l = p[K_FCL] * math.tanh(v / p[K_VEPS]) + p[K_FVL] * v
@@ -678,6 +685,24 @@ D_WREF, D_ENABLE, D_TLIM, D_ILHP, D_ILHR, D_DP, D_DR, D_FSET = range(8)
 ND = 8
 
 
+NDELAY = 128  # periods the valve-command delay line holds
+DELAY0 = NAUX_TOTAL  # four rings of NDELAY after the held command
+NAUX_ALL = DELAY0 + 4 * NDELAY
+
+
+@njit(cache=True)
+def _delay_valves(aux: np.ndarray, dev: np.ndarray, nd: int) -> None:
+    """Valve driver latency: the valves act on the command of ``nd`` periods ago."""
+    if nd >= NDELAY:
+        nd = NDELAY - 1
+    w = int(aux[L.DELAY_IDX])
+    r = (w - nd) % NDELAY
+    for q, d in enumerate((D_ILHP, D_ILHR, D_DP, D_DR)):
+        aux[DELAY0 + q * NDELAY + w] = dev[d]
+        dev[d] = aux[DELAY0 + q * NDELAY + r]
+    aux[L.DELAY_IDX] = (w + 1) % NDELAY
+
+
 @njit(cache=True)
 def begin_period(aux: np.ndarray, cmd: np.ndarray, y: np.ndarray, p: np.ndarray,
                  period: float, dev: np.ndarray) -> None:
@@ -717,6 +742,8 @@ def begin_period(aux: np.ndarray, cmd: np.ndarray, y: np.ndarray, p: np.ndarray,
         dev[D_DR] = 0.0
         aux[HELD0 + L.C_DIFF_PIST] = 0.0
         aux[HELD0 + L.C_DIFF_ROD] = 0.0
+    if p[K_VDEAD] > 0.0:
+        _delay_valves(aux, dev, int(p[K_VDEAD] / period + 0.5))
     dev[D_FSET] = cmd[L.C_FORCE]  # the rig's own set-point, not a drive command
     if p[K_MODE] > 0.5:
         # replay: inputs are measurements, always applied; keep last period's for interpolation
@@ -775,7 +802,11 @@ def devices(aux: np.ndarray, y: np.ndarray, dev: np.ndarray, p: np.ndarray, hs: 
         _replay_devices(aux, dev, p, hs, ub)
         return
     enable = dev[D_ENABLE] > 0.5
-    t_ref, aux[L.T_INT] = inverter_torque(aux[L.T_INT], dev[D_WREF], y[L.OMEGA], enable,
+    w_ref = dev[D_WREF]
+    if p[K_WLAG] > 0.0:
+        aux[L.W_FILT] = w_ref + (aux[L.W_FILT] - w_ref) * math.exp(-hs / p[K_WLAG])
+        w_ref = aux[L.W_FILT]
+    t_ref, aux[L.T_INT] = inverter_torque(aux[L.T_INT], w_ref, y[L.OMEGA], enable,
                                           dev[D_TLIM], p[K_KP], p[K_KI], p[K_TPEAK],
                                           p[K_PMAX], p[K_WMAX], hs)
     tm = aux[L.T_MOTOR]

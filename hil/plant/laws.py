@@ -29,6 +29,55 @@ def orifice(k: float, opening: float, dp: float, dp_lam: float) -> float:
     return k * opening * reg_sqrt(dp, dp_lam)
 
 
+@njit(cache=True)
+def valve_block_flow(
+    k_lh: float, opening: float, leak: float, k_cv: float, crack: float, full: float,
+    dp: float, dp_lam: float, c1: float, c2: float,
+) -> tuple[float, float]:
+    """(q_lh, q_cv) [m^3/s] from a valve-block port into a chamber through a hose.
+
+    The load-holding valve (with poppet leakage) and its parallel check valve sit in the
+    valve block; the hose to the chamber adds dp_pipe = c1*|q|^1.75 + c2*q^2 on their sum.
+    Solves dp = dp_valves + dp_pipe(q_lh + q_cv) for the drop over the valves (monotone:
+    bracketed Newton on the valve drop).
+    """
+    q_lh = k_lh * opening * reg_sqrt(dp, dp_lam) + leak * dp
+    q_cv = check_valve(k_cv, crack, full, dp, dp_lam)
+    if (c1 == 0.0 and c2 == 0.0) or dp == 0.0:
+        return q_lh, q_cv
+    lo, hi = (0.0, dp) if dp > 0.0 else (dp, 0.0)
+    x = 0.5 * dp
+    for _ in range(80):
+        q_lh = k_lh * opening * reg_sqrt(x, dp_lam) + leak * x
+        q_cv = check_valve(k_cv, crack, full, x, dp_lam)
+        q = q_lh + q_cv
+        aq = abs(q)
+        pipe = c1 * aq**1.75 + c2 * aq * aq
+        if q < 0.0:
+            pipe = -pipe
+        g = x + pipe - dp
+        if g > 0.0:
+            hi = x
+        else:
+            lo = x
+        # secant-free Newton with a numerical slope of q(x)
+        eps = 1e-6 * (abs(x) + dp_lam)
+        q2 = (k_lh * opening * reg_sqrt(x + eps, dp_lam) + leak * (x + eps)
+              + check_valve(k_cv, crack, full, x + eps, dp_lam))
+        dq = (q2 - q) / eps
+        dg = 1.0 + (1.75 * c1 * aq**0.75 + 2.0 * c2 * aq) * dq
+        xn = x - g / dg
+        if not lo < xn < hi:
+            xn = 0.5 * (lo + hi)
+        if abs(xn - x) <= 1e-12 * abs(dp) + 1e-9:
+            x = xn
+            break
+        x = xn
+    q_lh = k_lh * opening * reg_sqrt(x, dp_lam) + leak * x
+    q_cv = check_valve(k_cv, crack, full, x, dp_lam)
+    return q_lh, q_cv
+
+
 @njit(cache=True, inline="always")
 def softplus(x: float, w: float) -> float:
     """Smooth max(x, 0) with transition width w."""

@@ -42,7 +42,9 @@ REPLAY_SLOT = 16  # replay mode: fraction of the period done
 REPLAY_W_PREV = 17  # replay mode: speed input of the previous period [rad/s]
 REPLAY_F_PREV = 18  # replay mode: load-cell force input of the previous period [N]
 CMD_AGE_VALVES = 19  # time since the valve driver saw a valid command [s]
-NAUX = 20
+W_FILT = 20  # speed request after the drive's request filter [rad/s]
+DELAY_IDX = 21  # write index of the valve-command delay line
+NAUX = 22
 
 # --- command, zero-order hold over one control period --------------------------------------
 C_SPEED = 0  # motor speed request [rad/s]

@@ -24,6 +24,7 @@ MRIG ALP ALA LSTROKE VL0 FCL FVL PS PT KSV WSV ZSV KSVL
 FKP FKI FKD FTAU FFF
 SPR SPN SPQ SXR SXN SXQ SFR SFN SFQ SWQ STQ
 NSUB NSLOT NTOL NMAX MODE JREUSE
+F0 HC1 HC2 VDEAD WLAG
 """.split()
 
 #: name -> index into the packed parameter array
@@ -129,6 +130,11 @@ K_NTOL = 93
 K_NMAX = 94
 K_MODE = 95
 K_JREUSE = 96
+K_F0 = 97
+K_HC1 = 98
+K_HC2 = 99
+K_VDEAD = 100
+K_WLAG = 101
 
 assert all(globals()[f"K_{n}"] == i for n, i in IDX.items())
 
@@ -246,6 +252,11 @@ def pack(rig: RigParams, mode: float = MODE_RIG) -> np.ndarray:
         "NMAX": float(rig.solver.newton_max_iter),
         "MODE": float(mode),
         "JREUSE": rig.solver.jacobian_reuse,
+        "F0": c.force_offset,
+        "HC1": c.hose_c1,
+        "HC2": c.hose_c2,
+        "VDEAD": lh.dead_time,
+        "WLAG": inv.speed_lag,
     }
     missing = set(_NAMES) - set(values)
     if missing:  # pragma: no cover - a programming error

@@ -200,3 +200,36 @@ def test_invariants_under_random_commands(segs: list, x0: float) -> None:
     assert -margin <= tr.x.min() and tr.x.max() <= RIG.cylinder.stroke + margin
     assert plant.total_oil() == pytest.approx(oil0, rel=1e-11)
     assert stored_energy(plant.y, plant.params) >= 0.0
+
+
+def test_valve_dead_time_delays_the_opening() -> None:
+    rig = replace(RIG, {"lh_valve.dead_time": 0.02})
+    cmds = np.tile(Command(enable=True, force=-10e3).to_array(), (200, 1))
+    cmds[50:, L.C_I_LHP] = 1.3
+    a = Plant(RIG, x0=0.1, force0=-10e3).run(cmds).aux[:, L.S_LHP]
+    b = Plant(rig, x0=0.1, force0=-10e3).run(cmds).aux[:, L.S_LHP]
+    first = lambda s: int(np.argmax(s > 0.05))  # noqa: E731
+    assert first(b) - first(a) == 20  # periods of 1 ms
+
+
+def test_hose_pipe_loss_adds_the_pressure_drop() -> None:
+    """With a pipe loss c2*q^2 in the hose, p_A - p_pist grows by c2*q^2 at steady flow."""
+    cmds, ic = bench_profile(RIG, 1.2)
+    c2 = 2e12  # 0.8 bar at 0.2 L/s... scaled below
+    rig = replace(RIG, {"cylinder.hose_c2": c2})
+    k = slice(900, 1100)
+    base = Plant(RIG, initial=ic).run(cmds)
+    with_pipe = Plant(rig, initial=ic).run(cmds)
+    q = RIG.cylinder.area_piston * with_pipe.v[k].mean()
+    d0 = (base.alg[k, L.A_P_A] - base.alg[k, L.A_P_PIST]).mean()
+    d1 = (with_pipe.alg[k, L.A_P_A] - with_pipe.alg[k, L.A_P_PIST]).mean()
+    assert d1 - d0 == pytest.approx(c2 * q * q, rel=0.05)
+
+
+def test_force_offset_shifts_the_static_balance() -> None:
+    rig = replace(RIG, {"cylinder.force_offset": 2000.0, "lh_valve.leakage": 0.0})
+    plant = Plant(rig, x0=0.2, force0=-20e3)
+    plant.run(hold(-20e3, 1500))
+    c = rig.cylinder
+    f_cyl = plant.pressure("p_pist") * c.area_piston - plant.pressure("p_rod") * c.area_annulus
+    assert f_cyl == pytest.approx(20e3 + 2000.0, rel=2e-3)
