@@ -29,6 +29,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, fields
+from typing import Any
 
 import numpy as np
 
@@ -46,6 +47,7 @@ __all__ = [
     "eha_stored_energy",
     "eta2",
     "loss_breakdown",
+    "run_energies",
     "trace_energies",
     "quasi_stationary_efficiency",
 ]
@@ -295,33 +297,39 @@ def eha_stored_energy(y: np.ndarray, packed: np.ndarray) -> float:
     return float(e + 0.5 * packed[K_KSTOP] * over**2)
 
 
-def trace_energies(trace: object, rig: RigParams, *, accumulator_flow: str,
-                   stored_change: float, start: int = 0,
-                   stop: int | None = None) -> CycleEnergies:
-    """Boundary energies of a plant ``Trace`` (rows ``start:stop``).
+def run_energies(t: np.ndarray, v: np.ndarray, alg: np.ndarray, meas: np.ndarray,
+                 rig: RigParams, *, accumulator_flow: str, stored_change: float,
+                 start: int = 0, stop: int | None = None) -> CycleEnergies:
+    """Boundary energies of a run given as the plant's per-period arrays (rows start:stop).
 
-    The force is the true load-cell force, the velocity the true rod velocity, the electric
+    ``t`` [s], ``v`` true rod velocity [m/s], ``alg`` (n, NALG) true algebraic outputs,
+    ``meas`` (n, NM) sensor outputs. The force is the true load-cell force, the electric
     power the inverter's DC voltage times current. ``accumulator_flow`` selects the flow out
     of the accumulator: ``"estimate"`` = (A_pist - A_ann)*v (paper 002, Eq. 4.5) or
-    ``"true"`` = the simulated net flow. The stored-energy change inside the boundaries is
-    ``stored_change`` [J] (see :func:`eha_stored_energy`) is subtracted from the boundary
-    sum to give the loss; pass 0.0 for a closed cycle that starts and ends at rest.
+    ``"true"`` = the simulated net flow. ``stored_change`` [J] (see
+    :func:`eha_stored_energy`) is subtracted from the boundary sum to give the loss; pass
+    0.0 for a closed cycle that starts and ends at rest.
     """
     from hil.plant import L
 
     if accumulator_flow not in ("estimate", "true"):
         raise ValueError(f"accumulator_flow: expected 'estimate' or 'true', but got "
                          f"{accumulator_flow!r}")
-    tr = trace
     sl = slice(start, stop)
-    t = tr.t[sl]  # type: ignore[attr-defined]
-    v = tr.y[sl, L.V]  # type: ignore[attr-defined]
-    if accumulator_flow == "estimate":
-        q = accumulator_flow_estimate(rig, v)
-    else:
-        q = -tr.alg[sl, L.A_Q_ACC]  # type: ignore[attr-defined]
-    return cycle_energies(
-        t, tr.alg[sl, L.A_F_LC], v,  # type: ignore[attr-defined]
-        tr.meas[sl, L.M_U_DC], tr.meas[sl, L.M_I_DC],  # type: ignore[attr-defined]
-        tr.alg[sl, L.A_P_LP], q, stored_change=stored_change,  # type: ignore[attr-defined]
-    )
+    vv = np.asarray(v)[sl]
+    q = accumulator_flow_estimate(rig, vv) if accumulator_flow == "estimate" else \
+        -alg[sl, L.A_Q_ACC]
+    return cycle_energies(np.asarray(t)[sl], alg[sl, L.A_F_LC], vv, meas[sl, L.M_U_DC],
+                          meas[sl, L.M_I_DC], alg[sl, L.A_P_LP], q,
+                          stored_change=stored_change)
+
+
+def trace_energies(trace: Any, rig: RigParams, *, accumulator_flow: str,
+                   stored_change: float, start: int = 0,
+                   stop: int | None = None) -> CycleEnergies:
+    """:func:`run_energies` of a plant ``Trace``."""
+    from hil.plant import L
+
+    return run_energies(trace.t, trace.y[:, L.V], trace.alg, trace.meas, rig,
+                        accumulator_flow=accumulator_flow, stored_change=stored_change,
+                        start=start, stop=stop)

@@ -40,7 +40,7 @@ class MapSettings:
 
 
 REFERENCE_MAP = MapSettings(window=0.4, margin=0.02, valving=REFERENCE_VALVING, p_acc0=3.0e5,
-                            period=1e-3, force_tolerance=0.1)
+                            period=1e-3, force_tolerance=0.05)
 REFERENCE_SPEEDS = (0.025, 0.05, 0.075, 0.1, 0.125, 0.15, 0.175, 0.2)  # [m/s]
 REFERENCE_FORCES = (2.5e3, 5e3, 10e3, 20e3, 30e3, 40e3)  # [N]
 

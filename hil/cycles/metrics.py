@@ -1,0 +1,72 @@
+"""Tracking metrics of a load-cycle run: RMSE, ITAE, request-to-speed delay.
+
+>>> t = np.arange(0.0, 10.0, 1e-3)
+>>> ref = np.sin(t)
+>>> round(delay_ms(t, ref, np.sin(t - 0.05), max_lag=0.3), 1)
+50.0
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["itae", "rmse_mm", "delay_ms"]
+
+
+def _pair(t: np.ndarray, a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray,
+                                                                  np.ndarray]:
+    t, a, b = (np.asarray(z, dtype=float) for z in (t, a, b))
+    if not (t.ndim == 1 and a.shape == t.shape and b.shape == t.shape and t.size >= 2):
+        raise ValueError(f"expected t, reference and actual of equal length >= 2, but got "
+                         f"{t.shape}, {a.shape}, {b.shape}")
+    return t, a, b
+
+
+def rmse_mm(x_ref: np.ndarray, x: np.ndarray) -> float:
+    """Root-mean-square position error [mm] from positions in [m]."""
+    e = np.asarray(x_ref, dtype=float) - np.asarray(x, dtype=float)
+    if e.size == 0:
+        raise ValueError("expected at least one sample, but got none")
+    return float(np.sqrt(np.mean(e * e)) * 1e3)
+
+
+def itae(t: np.ndarray, x_ref: np.ndarray, x: np.ndarray) -> float:
+    """Integral of time times absolute error [m*s^2]: int (t - t0)*|x_ref - x| dt.
+
+    The paper reports 34 (in m*s^2, printed "ms^2") over its 55 s cycle with 75 mm RMSE.
+    """
+    t, a, b = _pair(t, x_ref, x)
+    tt = t - t[0]
+    y = tt * np.abs(a - b)
+    return float(np.sum(0.5 * (y[1:] + y[:-1]) * np.diff(t)))
+
+
+def delay_ms(t: np.ndarray, request: np.ndarray, actual: np.ndarray, *,
+             max_lag: float) -> float:
+    """Delay of ``actual`` behind ``request`` [ms] by cross-correlation, 0 ... max_lag [s].
+
+    Both are resampled onto a uniform grid, their means removed; the lag of the largest
+    correlation is refined by a parabola through its neighbours.
+    """
+    t, a, b = _pair(t, request, actual)
+    dt = float(np.median(np.diff(t)))
+    tu = t[0] + dt * np.arange(int((t[-1] - t[0]) / dt) + 1)
+    a = np.interp(tu, t, a)
+    b = np.interp(tu, t, b)
+    a = a - a.mean()
+    b = b - b.mean()
+    if not (np.any(a) and np.any(b)):
+        raise ValueError("expected signals that vary, but got a constant")
+    kmax = int(round(max_lag / dt))
+    if kmax < 1 or kmax >= tu.size - 1:
+        raise ValueError(f"max_lag [s]: expected between {dt} and the run length, but got "
+                         f"{max_lag}")
+    n = tu.size
+    c = np.array([np.dot(a[: n - k], b[k:]) / (n - k) for k in range(kmax + 1)])
+    k = int(np.argmax(c))
+    frac = 0.0
+    if 0 < k < kmax:
+        den = c[k - 1] - 2 * c[k] + c[k + 1]
+        if den != 0:
+            frac = 0.5 * (c[k - 1] - c[k + 1]) / den
+    return float((k + frac) * dt * 1e3)
