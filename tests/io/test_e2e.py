@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import random
+
 import pytest
 from eha_io_oracles import crc8_sae_j1850
 
@@ -10,6 +12,16 @@ from eha_ctrl.io.e2e import E2EReceiver, Verdict, crc8
 
 VALVE = {"ValveCmd_DiffPist": 1, "ValveCmd_DiffRod": 0, "ValveCmd_LhPist": 0.75,
          "ValveCmd_LhRod": 0.0}
+
+
+def test_crc_matches_crccheck_sae_j1850():
+    from crccheck.crc import Crc8SaeJ1850
+
+    rng = random.Random(1)
+    for n in range(0, 70):
+        data = bytes(rng.randrange(256) for _ in range(n + 2))
+        did = data[0] | data[1] << 8
+        assert crc8(did, data[2:]) == Crc8SaeJ1850.calc(data) == crc8_sae_j1850(data)
 
 
 def test_crc_is_sae_j1850():

@@ -25,7 +25,7 @@ from collections import Counter
 from collections.abc import Mapping
 from dataclasses import dataclass
 
-from crccheck.crc import Crc8SaeJ1850
+from crccheck.crc import Crc
 
 from eha_ctrl.errors import ProtocolError
 from eha_ctrl.io.codec import Codec, Value
@@ -58,9 +58,27 @@ class Layout:
     counter_bit: int  #: LSB position of the counter (little-endian bit numbering)
 
 
+# CRC-8/SAE-J1850: poly 0x1D, init 0xFF, not reflected, final XOR 0xFF (crccheck's
+# Crc8SaeJ1850; the tests compare with it). Its bitwise per-byte loop costs ~18 µs per
+# frame, so the byte-wise table (register update for one byte from 0) is built from
+# crccheck's generic Crc once and used here (~1 µs per frame).
+_POLY, _INIT, _XOROUT = 0x1D, 0xFF, 0xFF
+_TABLE = tuple(int(Crc(8, _POLY).calc([i])) for i in range(256))
+
+
 def crc8(data_id: int, payload: bytes) -> int:
-    """CRC-8/SAE-J1850 over the data ID (low byte first) followed by ``payload``."""
-    return int(Crc8SaeJ1850.calc(bytes((data_id & 0xFF, data_id >> 8)) + payload))
+    """CRC-8/SAE-J1850 over the data ID (low byte first) followed by ``payload``.
+
+    >>> hex(crc8(0x3231, b"3456789"))  # the catalogue check string "123456789"
+    '0x4b'
+    """
+    c = _INIT
+    t = _TABLE
+    c = t[c ^ (data_id & 0xFF)]
+    c = t[c ^ ((data_id >> 8) & 0xFF)]
+    for b in payload:
+        c = t[c ^ b]
+    return c ^ _XOROUT
 
 
 def _layout(codec: Codec, name: str) -> Layout | None:

@@ -1,0 +1,228 @@
+"""Bus I/O speed: decode cost, bus load, and reaction latency with a stand-in responder.
+
+* ``decode_us_per_frame``: cantools decode + SI conversion, averaged over every DBC frame;
+  ``rx_us_per_frame``: the whole receive path (E2E check, decode, range check, store).
+* ``bus_load_pct``: worst-case load of the default set-up from the DBC (eha_ctrl.io.busload).
+* reaction latency: a sensor node sends SENS_Pressures; a responder receives it, stores it,
+  runs a TRIVIAL STAND-IN step (valve current from one pressure; not the controller) and
+  sends CTRL_ValveCmd. ``reaction_latency_*`` is measured in the responder, from recv()
+  returning the sensor frame to send() returning for the command; ``round_trip_*`` at the
+  sensor node, from sending the sensor frame to receiving the command.
+  Measured on python-can ``virtual`` (threads, one process) and, with ``--udp``, on
+  ``udp_multicast`` between two processes inside a private network namespace
+  (``unshare -n``, loopback only; needs root; skipped otherwise).
+
+Last line: a JSON object.
+
+    .venv/bin/python bench/bus.py [--n 2000] [--udp]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import subprocess
+import sys
+import threading
+import time
+
+import can
+import numpy as np
+
+import can_db
+from eha_ctrl.io.busload import bus_load
+from eha_ctrl.io.codec import Codec, si_unit
+from eha_ctrl.io.rx import Receiver
+from eha_ctrl.io.tx import Transmitter
+
+STAND_IN = "trivial stand-in responder (valve current = f(p_pist)), not the controller"
+NETNS_SETUP = "ip link set lo up && ip link set lo multicast on && ip route add 224.0.0.0/4 dev lo"
+
+
+def values(codec: Codec, name: str, k: int) -> dict[str, float]:
+    """In-range SI values for every signal of ``name`` except CRC and counter."""
+    out = {}
+    for i, s in enumerate(codec.message(name).signals):
+        if s.name.endswith(("_Crc", "_Counter")) and name != "HOST_Sync":
+            continue
+        frac = ((i * 7 + k * 3) % 11) / 10.0
+        out[s.name] = (s.minimum + frac * (s.maximum - s.minimum)) * si_unit(s.unit)[1]
+    return out
+
+
+def decode_cost(codec: Codec, reps: int = 300) -> tuple[float, float]:
+    """Mean decode time and mean full receive-path time per frame [µs]."""
+    tx = Transmitter(None, codec)
+    frames = [tx.frame(m.name, values(codec, m.name, 1)) for m in codec.db.messages]
+    t0 = time.perf_counter()
+    for _ in range(reps):
+        for f in frames:
+            codec.decode(f.arbitration_id, f.data)
+    dec = (time.perf_counter() - t0) / (reps * len(frames)) * 1e6
+    # the full receive path needs a fresh counter each time: pre-build the frame sequence
+    names = [m.name for m in codec.db.messages]
+    seq = [tx.frame(n, values(codec, n, 1)) for _ in range(reps) for n in names]
+    rx = Receiver(codec)
+    t0 = time.perf_counter()
+    for i, f in enumerate(seq):
+        rx.on_frame(f, float(i))
+    full = (time.perf_counter() - t0) / len(seq) * 1e6
+    assert not rx.drops, dict(rx.drops)
+    return dec, full
+
+
+def responder(bus: can.BusABC, codec: Codec, n: int, out: list[float]) -> None:
+    """Receive n sensor frames, answer each with a valve command (the stand-in step)."""
+    rx = Receiver(codec)
+    tx = Transmitter(bus, codec)
+    while len(out) < n:
+        msg = bus.recv(5.0)
+        if msg is None:
+            break
+        t_rx = time.perf_counter()
+        if rx.on_frame(msg, t_rx) != "SENS_Pressures":
+            continue
+        p = rx.store.get("Press_Pist", t_rx, 0.01)
+        current = 0.0 if p is None else min(1.5, p / 400e5 * 1.5)  # the stand-in "step"
+        tx.send("CTRL_ValveCmd", {"ValveCmd_DiffPist": 0, "ValveCmd_DiffRod": 0,
+                                  "ValveCmd_LhPist": current, "ValveCmd_LhRod": 0.0})
+        out.append((time.perf_counter() - t_rx) * 1e6)
+
+
+def sensor(bus: can.BusABC, codec: Codec, n: int) -> list[float]:
+    """Send n sensor frames, each after the previous command came back; round trips [µs]."""
+    tx = Transmitter(bus, codec)
+    rtt = []
+    for k in range(n):
+        t0 = time.perf_counter()
+        tx.send("SENS_Pressures", values(codec, "SENS_Pressures", k))
+        while True:
+            msg = bus.recv(5.0)
+            if msg is None:
+                raise RuntimeError(f"no command back after {k} frames")
+            if msg.arbitration_id == 0x110:
+                break
+        rtt.append((time.perf_counter() - t0) * 1e6)
+    return rtt
+
+
+def pct(a: list[float], q: float) -> float:
+    return float(np.percentile(np.asarray(a), q)) if a else float("nan")
+
+
+def virtual_latency(codec: Codec, n: int) -> dict[str, float]:
+    a = can.Bus(interface="virtual", channel="eha-bench", fd=True)
+    b = can.Bus(interface="virtual", channel="eha-bench", fd=True)
+    react: list[float] = []
+    th = threading.Thread(target=responder, args=(b, codec, n, react), daemon=True)
+    th.start()
+    try:
+        rtt = sensor(a, codec, n)
+    finally:
+        th.join(10)
+        a.shutdown()
+        b.shutdown()
+    return {"p50": pct(react, 50), "p99": pct(react, 99), "rtt_p50": pct(rtt, 50),
+            "rtt_p99": pct(rtt, 99), "n": len(react)}
+
+
+def udp_bus() -> can.BusABC:
+    from can.interfaces.udp_multicast import UdpMulticastBus
+
+    return can.Bus(interface="udp_multicast", channel=UdpMulticastBus.DEFAULT_GROUP_IPv4, fd=True)
+
+
+def udp_inner(n: int) -> dict[str, float]:
+    """Inside the private namespace: responder in a child process, sensor here."""
+    child = subprocess.Popen([sys.executable, __file__, "--udp-responder", str(n)],
+                             stdout=subprocess.PIPE, text=True)
+    time.sleep(2.0)  # let the child join the group
+    codec = Codec()
+    bus = udp_bus()
+    try:
+        rtt = sensor(bus, codec, n)
+    finally:
+        bus.shutdown()
+    out, _ = child.communicate(timeout=60)
+    react = json.loads(out.strip().splitlines()[-1])
+    return {"p50": pct(react, 50), "p99": pct(react, 99), "rtt_p50": pct(rtt, 50),
+            "rtt_p99": pct(rtt, 99), "n": len(react)}
+
+
+def udp_latency(n: int) -> dict[str, float] | str:
+    """Run udp_inner in a fresh network namespace (never on the host's interfaces)."""
+    if os.geteuid() != 0 or shutil.which("unshare") is None or shutil.which("ip") is None:
+        return "skipped: needs root, unshare and ip for a private network namespace"
+    cmd = f"{NETNS_SETUP} && exec {sys.executable} {__file__} --udp-inner {n}"
+    res = subprocess.run(["unshare", "-n", "sh", "-c", cmd], capture_output=True, text=True,
+                         timeout=600)
+    if res.returncode != 0:
+        return f"failed: {res.stderr.strip()[-300:]}"
+    return json.loads(res.stdout.strip().splitlines()[-1])
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--n", type=int, default=2000, help="latency samples per bus")
+    ap.add_argument("--udp", action="store_true", help="also measure udp_multicast (netns)")
+    ap.add_argument("--udp-inner", type=int, help=argparse.SUPPRESS)
+    ap.add_argument("--udp-responder", type=int, help=argparse.SUPPRESS)
+    args = ap.parse_args()
+    if args.udp_responder:
+        react: list[float] = []
+        bus = udp_bus()
+        try:
+            responder(bus, Codec(), args.udp_responder, react)
+        finally:
+            bus.shutdown()
+        print(json.dumps(react))
+        return 0
+    if args.udp_inner:
+        print(json.dumps(udp_inner(args.udp_inner)))
+        return 0
+
+    codec = Codec()
+    load = bus_load(can_db.load_database())
+    dec, full = decode_cost(codec)
+    print(f"decode: {dec:.1f} µs/frame; full receive path (E2E+decode+store): {full:.1f} µs/frame")
+    print(f"bus load (worst case, default set-up): {100 * load.total:.1f} %")
+    virt = virtual_latency(codec, args.n)
+    print(f"virtual, {STAND_IN}: reaction p50 {virt['p50']:.0f} µs p99 {virt['p99']:.0f} µs; "
+          f"round trip p50 {virt['rtt_p50']:.0f} µs p99 {virt['rtt_p99']:.0f} µs")
+    result: dict[str, object] = {
+        "decode_us_per_frame": round(dec, 2),
+        "rx_us_per_frame": round(full, 2),
+        "bus_load_pct": round(100 * load.total, 2),
+        "where": "python-can virtual (one process, responder thread)",
+        "responder": STAND_IN,
+        "reaction_latency_p50_us": round(virt["p50"], 1),
+        "reaction_latency_p99_us": round(virt["p99"], 1),
+        "round_trip_p50_us": round(virt["rtt_p50"], 1),
+        "round_trip_p99_us": round(virt["rtt_p99"], 1),
+        "samples": virt["n"],
+    }
+    if args.udp:
+        udp = udp_latency(args.n)
+        if isinstance(udp, dict):
+            print(f"udp_multicast (2 processes, private netns): reaction p50 {udp['p50']:.0f} µs "
+                  f"p99 {udp['p99']:.0f} µs; round trip p50 {udp['rtt_p50']:.0f} µs "
+                  f"p99 {udp['rtt_p99']:.0f} µs")
+            result["udp_multicast"] = {
+                "where": "python-can udp_multicast, 2 processes, private network namespace",
+                "reaction_latency_p50_us": round(udp["p50"], 1),
+                "reaction_latency_p99_us": round(udp["p99"], 1),
+                "round_trip_p50_us": round(udp["rtt_p50"], 1),
+                "round_trip_p99_us": round(udp["rtt_p99"], 1),
+                "samples": udp["n"],
+            }
+        else:
+            print(f"udp_multicast: {udp}")
+            result["udp_multicast"] = udp
+    print(json.dumps(result))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
