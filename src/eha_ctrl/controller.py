@@ -78,8 +78,9 @@ def _valve_current(
     if mode == Valve.PRESET:
         dp = throttle.dp_setpoint(params, qd, p_load, s.p_acc, p_port)
         return throttle.field_current(a, q, dp), throttle.ThrottleState(), False
+    p_in = s.p_rod if pist else s.p_pist
     st, out, _ = throttle.step(
-        thr_state, throttle.ThrottleInputs(qd, q, p_load, s.p_acc, p_ch, p_port), params, dt)
+        thr_state, throttle.ThrottleInputs(qd, q, p_load, s.p_acc, p_in, p_port), params, dt)
     return out.current, st, out.engaged
 
 

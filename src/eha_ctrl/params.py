@@ -137,6 +137,7 @@ class SyncParams:
     prepress_timeout: float = param("s", 0.01, 5.0, doc="not ready by then: HOLD")
     peak_time: float = param("s", 0.0, 1.0, doc="peak current after an LH open command")
     open_time: float = param("s", 0.0, 1.0, doc="wait after the peak before the mode is live")
+    rest_time: float = param("s", 0.0, 1.0, doc="shortest rest at v = 0 of a rest reversal")
     preset_time: float = param("s", 0.0, 1.0, doc="outflow valve to the new opening")
     diff_margin: float = param("s", 0.0, 0.5, doc="added to the Diff switch time")
     close_time: float = param("s", 0.0, 2.0, doc="LH valves closing before IDLE")
@@ -162,11 +163,11 @@ class ThrottleParams:
     inflow_margin: float = param("Pa", 0.0, 1e7, doc="inflow chamber kept this above p_acc")
     dp_min: float = param("Pa", 0.0, 1e7, doc="smallest throttle pressure drop set-point")
     dp_max: float = param("Pa", 1e4, 1e8, doc="largest throttle pressure drop set-point")
-    engage_margin: float = param("Pa", 0.0, 1e7, doc="engage when needed dp > open dp - this")
-    kp: float = param("A/Pa", 0.0, 1e-3)
-    ki: float = param("A/(Pa*s)", 0.0, 1e-1)
+    kp: float = param("-", 0.0, 100.0, doc="drop per inflow-chamber pressure error")
+    ki: float = param("1/s", 0.0, 1e4)
     i_min: float = param("A", 0.0, 5.0, doc="lowest metering current")
     dp_floor: float = param("Pa", 1e2, 1e7, doc="field: smallest dp used")
+    load_filter_time: float = param("s", 1e-3, 10.0, doc="p_load filter of the set-point")
 
 
 @dataclass(frozen=True)

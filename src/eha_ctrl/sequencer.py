@@ -98,6 +98,7 @@ class SyncState:
     diff_rod: bool = False
     t_lhp: float = 1e9  # time since LH_pist was commanded open from closed [s]
     t_lhr: float = 1e9
+    t_switch: float = 0.0  # time since the switch began [s]
 
 
 @dataclass(frozen=True, slots=True)
@@ -185,7 +186,10 @@ def _diff_made(st: SyncState, i: SyncInputs, p: ControllerParams) -> bool:
 
 
 def _opened(st: SyncState, i: SyncInputs, p: ControllerParams) -> bool:
-    return st.t_phase >= p.sync.peak_time + p.sync.open_time
+    done = st.t_phase >= p.sync.peak_time + p.sync.open_time
+    if st.kind == Kind.REST and st.live != Q.NONE:  # reversal: rest at least rest_time
+        return done and st.t_switch >= p.sync.rest_time
+    return done
 
 
 def _diff_changes(st: SyncState) -> bool:
@@ -226,7 +230,7 @@ def _begin(st: SyncState, target: Quadrant, i: SyncInputs, p: ControllerParams) 
     k = kind_of(st.live, target, p)
     if k == Kind.STOP:
         return _replace(st, phase=Phase.CLOSING, target=Q.NONE, kind=k, t_phase=0.0)
-    st = _replace(st, target=target, kind=k, t_phase=0.0)
+    st = _replace(st, target=target, kind=k, t_phase=0.0, t_switch=0.0)
     if k == Kind.SMOOTH and _needs_prepress(st, i.sensors, p):
         st = _replace(st, kind=Kind.REST)  # a loaded valve must open: rest, for safety
         k = Kind.REST
@@ -335,7 +339,7 @@ def step(
     state: SyncState, inp: SyncInputs, params: ControllerParams, dt: float
 ) -> tuple[SyncState, SyncOutputs, tuple[Event, ...]]:
     """One period of the synchroniser."""
-    st = _replace(state, t_phase=state.t_phase + dt,
+    st = _replace(state, t_phase=state.t_phase + dt, t_switch=state.t_switch + dt,
                   t_lhp=state.t_lhp + dt, t_lhr=state.t_lhr + dt)
     events: tuple[Event, ...] = NO_EVENTS
     fault = Fault.NONE

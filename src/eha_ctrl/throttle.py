@@ -4,20 +4,29 @@ Characteristic field: the current that makes an LH valve pass flow q [m^3/s] at 
 pressure drop dp [Pa], from the valve's orifice law q = k*s*sqrt(dp) and its linear
 current-to-opening map s = (i - i_crack)/(i_full - i_crack).
 
-Set-point: the outflow valve is throttled so that the *inflow* chamber (fed by the pump)
-stays ``inflow_margin`` above the accumulator, which keeps displacement control. In steady
-state p_load is fixed by the external force, so the outflow chamber pressure this needs is
-known; the drop over the valve is that minus the port pressure:
+Objective: in a pump quadrant the pump feeds the *inflow* chamber; displacement control
+holds only while that chamber stays above the accumulator (else the accumulator's check
+valve feeds it past the pump and an assistive load runs away). The outflow valve is
+throttled so that the inflow chamber stays ``inflow_margin`` above the accumulator.
 
-    Q1 (outflow rod):    dp_set = (p_acc + margin - p_load)/alpha - p_B
-    Q3 (outflow piston): dp_set = p_load + alpha*(p_acc + margin) - p_A
+- Feed-forward: in steady state p_load is fixed by the external force, so the drop the
+  outflow valve must hold is known (a fixed drop, as in paper 002, is the special case of
+  a constant p_load):
 
-clamped to [dp_min, dp_max]. A fixed drop (paper 002) is the special case of a constant
-p_load. Where the fully open valve already gives more than dp_set the throttle is not
-engaged and the valve is fully open: no efficiency is spent away from the boundary.
+      Q1 (outflow rod):    dp_set = (p_acc + margin - p_load)/alpha - p_B
+      Q3 (outflow piston): dp_set = p_load + alpha*(p_acc + margin) - p_A
 
-PI on the drop error with conditional-integration anti-windup: the integrator is frozen
-while the output is saturated in the direction of the error.
+  clamped to [dp_min, dp_max]; the field gives the current for (q, dp_set). p_load is
+  filtered slowly here: p_load itself falls as the valve closes (the outflow chamber
+  pressure rises), so a fast set-point would feed back positively through the field.
+- Feedback: PI on the inflow-chamber pressure error e = p_acc + margin - p_inflow
+  (e > 0: close) that corrects the *drop* command, dp_cmd = dp_set + kp*e + integral;
+  the field turns dp_cmd into current, so the loop sees the valve linearised. Anti-windup
+  by conditional integration: the integrator is frozen while dp_cmd is clamped, or the
+  valve is already fully open, in the direction of the error.
+
+Away from the boundary the field asks for more than full opening and the PI saturates:
+the valve is fully open and no efficiency is spent. "Engaged" = metering below full.
 
 >>> from eha_ctrl.params import load_params
 >>> A = load_params().actuator
@@ -56,6 +65,8 @@ def field_current(a: Actuator, q: float, dp: float) -> float:
 class ThrottleState:
     integ: float = 0.0  # PI integrator [A] (subtracted from the field current)
     engaged: bool = False
+    p_load: float = 0.0  # slowly filtered load pressure of the set-point [Pa]
+    primed: bool = False
 
 
 @dataclass(frozen=True, slots=True)
@@ -64,8 +75,8 @@ class ThrottleInputs:
     q_out: float  # flow through the outflow valve [m^3/s] (>= 0)
     p_load: float  # filtered load pressure [Pa]
     p_acc: float  # [Pa]
-    p_chamber: float  # outflow chamber pressure [Pa]
-    p_port: float  # its pump port [Pa]
+    p_inflow: float  # inflow chamber pressure [Pa] (piston in Q1, rod in Q3)
+    p_port: float  # pump port of the outflow valve [Pa]
 
 
 @dataclass(frozen=True, slots=True)
@@ -90,24 +101,26 @@ def dp_setpoint(params: ControllerParams, q: Quadrant, p_load: float, p_acc: flo
 def step(
     state: ThrottleState, inp: ThrottleInputs, params: ControllerParams, dt: float
 ) -> tuple[ThrottleState, ThrottleOutputs, tuple[()]]:
-    """One period of the throttle: field feed-forward + PI with anti-windup."""
+    """One period of the throttle: field feed-forward + PI on the drop, anti-windup."""
     tp, a = params.throttle, params.actuator
-    dp_set = dp_setpoint(params, inp.quadrant, inp.p_load, inp.p_acc, inp.p_port)
-    dp_open = (inp.q_out / a.lh_k) ** 2
-    # hysteresis: engage above dp_open + margin, release below dp_open - margin
-    band = -tp.engage_margin if state.engaged else tp.engage_margin
-    engaged = dp_set > dp_open + band
-    i_hi = a.lh_current_full
-    if not engaged:
-        return ThrottleState(0.0, False), ThrottleOutputs(i_hi, dp_set, False), ()
-    i_ff = field_current(a, inp.q_out, dp_set)
-    e = dp_set - (inp.p_chamber - inp.p_port)  # > 0: too little drop -> close (less current)
+    if state.primed:
+        pl = state.p_load + dt / (tp.load_filter_time + dt) * (inp.p_load - state.p_load)
+    else:
+        pl = inp.p_load
+    dp_set = dp_setpoint(params, inp.quadrant, pl, inp.p_acc, inp.p_port)
+    dp_open = (inp.q_out / a.lh_k) ** 2  # drop of the fully open valve at this flow
+    e = inp.p_acc + tp.inflow_margin - inp.p_inflow  # > 0: inflow chamber too low -> close
     integ = state.integ
-    u = i_ff - tp.kp * e - integ
-    sat_hi = u >= i_hi and e < 0.0
-    sat_lo = u <= tp.i_min and e > 0.0
-    if not (sat_hi or sat_lo):
+    raw = dp_set + tp.kp * e + integ
+    lo = max(tp.dp_min, dp_open)
+    if not ((raw >= tp.dp_max and e > 0.0) or (raw <= lo and e < 0.0)):
         integ += tp.ki * e * dt
-    u = i_ff - tp.kp * e - integ
-    u = min(i_hi, max(tp.i_min, u))
-    return ThrottleState(integ, True), ThrottleOutputs(u, dp_set, True), ()
+        raw = dp_set + tp.kp * e + integ
+    # the integrator never holds the command below "fully open" (no wind-up there)
+    if raw < lo and integ < 0.0:
+        integ = min(0.0, integ + (lo - raw))
+    dp_cmd = min(tp.dp_max, max(tp.dp_min, raw))
+    u = field_current(a, inp.q_out, dp_cmd)
+    u = max(tp.i_min, u)
+    engaged = u < a.lh_current_full - 1e-3
+    return (ThrottleState(integ, engaged, pl, True), ThrottleOutputs(u, dp_cmd, engaged), ())

@@ -1,0 +1,125 @@
+"""Metrics of one closed-loop case and the pass/fail verdict against the suite criteria.
+
+Velocity is the true rod velocity of the simulated rig [m/s] (reported in mm/s); the
+deviation is taken from the case's request. Pressures are the true absolute pressures.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+from eha_ctrl.types import Phase
+from hil.closed_loop import Result
+from hil.plant import layout as L
+from hil.suite.cases import Case
+
+
+def sequence_of(live: np.ndarray) -> list[str]:
+    """Live quadrants in order, standstill (NONE) left out, repeats collapsed."""
+    seq: list[str] = []
+    for q in live.astype(int):
+        if q == 0:
+            continue
+        name = f"Q{q}"
+        if not seq or seq[-1] != name:
+            seq.append(name)
+    return seq
+
+
+def _longest(mask: np.ndarray, dt: float) -> float:
+    best = run = 0
+    for m in mask:
+        run = run + 1 if m else 0
+        best = max(best, run)
+    return best * dt
+
+
+def _f(x: float) -> float | None:
+    return None if not math.isfinite(x) else round(float(x), 4)
+
+
+def evaluate(case: Case, res: Result) -> dict[str, Any]:
+    """Metrics and verdict of one run (a JSON-ready mapping)."""
+    tm = case.timing
+    t = res.t
+    dt = float(t[1] - t[0]) if len(t) > 1 else 1e-3
+    t0, t1 = case.window
+    he = case.hold_end
+    dev = res.v - res.v_case
+    win = (t >= t0) & (t <= t1 + tm.settle)
+    after = (t >= t1) & (t <= he)
+    late = (t >= t1 + tm.settle) & (t <= he)
+    complete = not res.error and len(t) > 0 and t[-1] >= case.duration - 2 * dt
+    peak = float(np.max(np.abs(dev[win]))) if win.any() else math.nan
+    rms = float(np.sqrt(np.mean(dev[win] ** 2))) if win.any() else math.nan
+    late_dev = float(np.max(np.abs(dev[late]))) if late.any() else math.nan
+    bad = np.abs(dev) >= tm.tolerance
+    idx = np.nonzero(bad & after)[0]
+    if not after.any():
+        settling = math.nan
+    elif len(idx) == 0:
+        settling = 0.0
+    else:
+        last = t[idx[-1]]
+        settling = math.inf if last >= he - dt else float(last - t1 + dt)
+    seq = sequence_of(res.status_of("live"))
+    exp = list(case.expected)
+    extra = max(0, len(seq) - len(exp))
+    # rest: longest stay with |v| small inside the transition
+    rest_s = _longest(np.abs(res.v[(t >= t0) & (t <= t1 + tm.settle)]) < tm.rest_speed, dt)
+    ports = np.minimum(res.alg[:, L.A_P_A], res.alg[:, L.A_P_B])
+    chambers = np.minimum(res.alg[:, L.A_P_PIST], res.alg[:, L.A_P_ROD])
+    p_all = res.alg[:, [L.A_P_PIST, L.A_P_ROD, L.A_P_A, L.A_P_B]]
+    hold_seen = bool(np.any(res.status_of("phase") == Phase.HOLD))
+    v_cmd = res.status_of("v_req")
+    limited = bool(np.any(np.abs(v_cmd[after]) < np.abs(res.v_case[after]) - 1e-3))
+    e = res.energy
+    loss = sum(e[n] for i, n in enumerate(L.POWER_NAMES) if i in L.LOSS_SLOTS)
+    checks = {
+        "completed": complete,
+        "sequence": seq == exp,
+        "settled": math.isfinite(late_dev) and late_dev < tm.tolerance,
+        "rest_visible": (rest_s >= tm.rest_min) if case.spec.rest else True,
+        "inlet_pressure": float(ports.min()) >= tm.p_inlet_min if len(ports) else False,
+        "no_hold": not hold_seen,
+    }
+    if case.spec.kind == "force_reversal" and 0.0 < case.spec.df <= tm.peak_limit_df:
+        checks["peak_deviation"] = peak <= tm.peak_limit
+    checks = {k: bool(v) for k, v in checks.items()}
+    reasons = [k for k, ok in checks.items() if not ok]
+    if limited and not checks["settled"]:
+        reasons.append("power_limited_request")
+    return {
+        "case": case.name,
+        "group": case.spec.group,
+        "kind": case.spec.kind,
+        "v0_mm_s": round(case.spec.v0 * 1e3, 1),
+        "force_kN": round((case.spec.force if case.spec.kind == "velocity_reversal"
+                           else case.spec.f_mean) / 1e3, 3),
+        "df_kN": round(case.spec.df / 1e3, 3),
+        "expected_sequence": exp,
+        "sequence": seq,
+        "extra_switches": extra,
+        "peak_velocity_deviation_mm_s": _f(peak * 1e3),
+        "rms_velocity_deviation_mm_s": _f(rms * 1e3),
+        "late_velocity_deviation_mm_s": _f(late_dev * 1e3),
+        "settling_time_s": _f(settling),
+        "rest_s": round(rest_s, 4),
+        "rest_expected": case.spec.rest,
+        "min_abs_pressure_bar": _f(float(ports.min()) / 1e5) if len(ports) else None,
+        "min_chamber_pressure_bar": _f(float(chambers.min()) / 1e5) if len(chambers) else None,
+        "peak_pressure_bar": _f(float(p_all.max()) / 1e5) if len(p_all) else None,
+        "power_limited": limited,
+        "energy_electric_J": round(e["electric"], 1),
+        "energy_accumulator_J": round(e["accumulator"], 1),
+        "energy_load_J": round(e["load"], 1),
+        "energy_loss_J": round(loss, 1),
+        "events": len(res.events),
+        "error": res.error,
+        "checks": checks,
+        "passed": bool(not reasons),
+        "fail_reasons": reasons,
+    }
