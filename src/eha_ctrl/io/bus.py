@@ -43,14 +43,18 @@ def open_bus(
         opts["bitrate"] = int(bitrate)
     if data_bitrate is not None:
         if not fd:
-            raise BusError(f"open_bus: expected fd=True with data_bitrate, but got fd=False")
+            raise BusError("open_bus: expected fd=True with data_bitrate, but got fd=False")
         opts["data_bitrate"] = int(data_bitrate)
     where = f"open_bus(interface={interface!r}, channel={channel!r}, fd={fd})"
     if interface not in can.VALID_INTERFACES:
-        raise BusError(f"{where}: expected one of {sorted(can.VALID_INTERFACES)}, but got {interface!r}")
+        raise BusError(
+            f"{where}: expected one of {sorted(can.VALID_INTERFACES)}, but got {interface!r}"
+        )
     try:
         return can.Bus(interface=interface, channel=channel, fd=fd, **opts)
     except (can.CanError, OSError, ImportError, ValueError, TypeError) as exc:
         hint = _HINTS.get(interface, "")
         hint = ("; " + hint.format(ch=channel)) if hint else ""
-        raise BusError(f"{where}: expected an open bus, but got {type(exc).__name__}: {exc}{hint}") from exc
+        raise BusError(
+            f"{where}: expected an open bus, but got {type(exc).__name__}: {exc}{hint}"
+        ) from exc
