@@ -234,13 +234,20 @@ LOSS_GROUPS: dict[str, tuple[str, ...]] = {
 
 @dataclass(frozen=True)
 class LossBreakdown:
-    """Losses per component group [J] and the closure of the plant's energy balance."""
+    """Losses per component group [J] and the closure of the energy balances.
+
+    Two balances: the whole plant (electric + rig supply = all losses + stored change) and
+    the EHA alone (electric + load work on the rod - energy into the accumulator = EHA
+    losses + change of the energy stored inside the EHA).
+    """
 
     groups: dict[str, float]  # [J] per LOSS_GROUPS key
     inputs: float  # electric + rig supply [J]
-    stored_change: float  # [J]
+    stored_change: float  # whole plant [J]
     residual: float  # inputs - losses - stored_change [J]
-    throughput: float  # scale of the balance [J]
+    throughput: float  # scale of the plant balance [J]
+    eha_residual: float  # [J]
+    eha_throughput: float  # [J]
 
     @property
     def eha_loss(self) -> float:
@@ -249,18 +256,26 @@ class LossBreakdown:
 
     @property
     def closure(self) -> float:
-        """|residual| / throughput [-]."""
+        """|residual| / throughput of the whole plant [-]."""
         return abs(self.residual) / self.throughput if self.throughput > 0 else 0.0
 
+    @property
+    def eha_closure(self) -> float:
+        """|EHA residual| / EHA throughput [-]."""
+        return abs(self.eha_residual) / self.eha_throughput if self.eha_throughput > 0 else 0.0
 
-def loss_breakdown(energies: Mapping[str, float], stored_change: float) -> LossBreakdown:
+
+def loss_breakdown(energies: Mapping[str, float], *, stored_change: float,
+                   eha_stored_change: float) -> LossBreakdown:
     """Group a plant's integrated energies (``Plant.energies()``) into component losses.
 
     ``stored_change`` is the plant's stored energy at the end minus at the start [J]
-    (``Plant.stored_energy()``). The balance is electric + supply = losses + stored change.
+    (``Plant.stored_energy()``), ``eha_stored_change`` the same inside the EHA's
+    boundaries (:func:`eha_stored_energy`, accumulator gas excluded).
     """
-    missing = sorted(({n for g in LOSS_GROUPS.values() for n in g} | {"electric", "supply"})
-                     - set(energies))
+    need = {n for g in LOSS_GROUPS.values() for n in g} | {"electric", "supply", "load",
+                                                            "accumulator"}
+    missing = sorted(need - set(energies))
     if missing:
         raise KeyError(f"energies: expected the plant's energy names, but {missing} are missing")
     groups = {k: float(sum(energies[n] for n in names)) for k, names in LOSS_GROUPS.items()}
@@ -268,8 +283,14 @@ def loss_breakdown(energies: Mapping[str, float], stored_change: float) -> LossB
     losses = sum(groups.values())
     through = sum(abs(v) for v in groups.values()) + abs(energies["electric"]) + abs(
         energies["supply"])
+    eha = sum(v for k, v in groups.items() if not k.startswith("rig"))
+    eha_res = (energies["electric"] + energies["load"] - energies["accumulator"] - eha
+               - eha_stored_change)
+    eha_through = abs(energies["electric"]) + abs(energies["load"]) + abs(
+        energies["accumulator"]) + eha
     return LossBreakdown(groups, inputs, float(stored_change),
-                         inputs - losses - float(stored_change), float(through))
+                         inputs - losses - float(stored_change), float(through),
+                         float(eha_res), float(eha_through))
 
 
 def eha_stored_energy(y: np.ndarray, packed: np.ndarray) -> float:

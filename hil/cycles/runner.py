@@ -18,7 +18,7 @@ import numpy as np
 from hil.cycles.metrics import delay_ms, itae, rmse_mm
 from hil.cycles.openloop import REFERENCE_VALVING, feedforward_commands
 from hil.cycles.scaling import ScaledCycle
-from hil.energy import CycleEnergies, run_energies
+from hil.energy import CycleEnergies, eha_stored_energy, run_energies
 from hil.params import RigParams
 from hil.plant import L, Plant
 
@@ -54,6 +54,8 @@ class CycleRun:
     v_req: np.ndarray  # [m/s] velocity the EHA was asked for (after the position loop)
     quadrant: np.ndarray  # live quadrant 0..4 (0 = standstill), nan if unknown
     energy: dict[str, float]  # the plant's integrated energies [J]
+    stored_change: float  # plant stored energy end - start [J], nan if not known
+    eha_stored_change: float  # the same inside the EHA boundaries [J], nan if not known
     events: list[Any] = field(default_factory=list)
     error: str = ""
 
@@ -97,11 +99,12 @@ def run_cycle(sc: ScaledCycle, rig: RigParams, *, mode: str, p_acc0: float,
         vr = np.append(sc.v, sc.v[-1])[ref]
         return CycleRun(sc.name, mode, res.t, xr, vr, res.f_case, res.x, res.v, res.alg,
                         res.meas, res.cmd, res.status_of("v_req"), res.status_of("live"),
-                        res.energy, list(res.events), res.error)
+                        res.energy, math.nan, math.nan, list(res.events), res.error)
     cmds = feedforward_commands(rig, sc.v, sc.force, valving=REFERENCE_VALVING,
                                 moving_velocity=2e-3, hysteresis=(-10e5, -6e5))
     plant = Plant(rig, period=dt, x0=float(sc.x[0]), force0=float(sc.force[0]),
                   p_acc0=p_acc0, seed=seed)
+    e0, s0 = plant.stored_energy(), eha_stored_energy(plant.y, plant.params)
     tr = plant.run(cmds)
     n = tr.t.shape[0]
     xr = np.append(sc.x, sc.x[-1])[1:n + 1]
@@ -110,7 +113,9 @@ def run_cycle(sc: ScaledCycle, rig: RigParams, *, mode: str, p_acc0: float,
                     np.where(sc.v > 0, np.where(cmds[:, L.C_DIFF_ROD] > 0, 1, 2),
                              np.where(cmds[:, L.C_DIFF_PIST] > 0, 3, 4)))
     return CycleRun(sc.name, mode, tr.t, xr, vr, sc.force.copy(), tr.x, tr.v, tr.alg,
-                    tr.meas, cmds, sc.v.copy(), quad.astype(float), plant.energies(), [], "")
+                    tr.meas, cmds, sc.v.copy(), quad.astype(float), plant.energies(),
+                    plant.stored_energy() - e0, eha_stored_energy(plant.y, plant.params) - s0,
+                    [], "")
 
 
 @dataclass(frozen=True)

@@ -104,11 +104,11 @@ ARM_1P8T = Spec(
         (1.00, 0.220, (-5.0e3,)),                    # hold, bucket above the trench
         (2.00, 0.040, (-4.0e3, -3.0e3)),             # arm out to reach (Q4, gravity assists)
         (0.50, 0.040, (-12.0e3,)),                   # bucket meets the soil, held
-        (2.70, 0.265, (-20.0e3, -23.5e3, -13.0e3, 2.5e3)),  # dig (Q1), past vertical -> Q2
+        (2.70, 0.265, (-20.0e3, -23.5e3, -12.0e3, 4.5e3, 3.0e3)),  # dig (Q1), -> Q2
         (1.30, 0.265, (-8.0e3, -8.0e3)),             # boom lift and swing, arm held
         (1.50, 0.160, (-7.0e3, -4.0e3)),             # dump: arm out (Q4)
         (1.00, 0.160, (1.5e3,)),                     # swing back, arm held
-        (2.30, 0.240, (-3.0e3, -1.0e3, 3.5e3)),      # arm in on the way back (Q1 -> Q2)
+        (2.30, 0.240, (-2.5e3, 4.0e3, 4.5e3, 2.0e3)),  # arm in on the way back (Q1 -> Q2)
         (1.45, 0.220, (-2.0e3, -5.0e3)),             # settle (Q4)
     ),
     x_start=0.220, repetitions=4, x_unit="m", load_unit="N", rate=100.0,

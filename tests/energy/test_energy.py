@@ -122,6 +122,19 @@ def test_cycle_energies_signs_and_loss() -> None:
     assert dissipation_ratio(ce) == pytest.approx(0.6, rel=1e-2)
 
 
+def test_loss_breakdown_detects_a_missing_loss() -> None:
+    """Drop one component's loss: the EHA balance no longer closes (the check can fail)."""
+    cmds, ic = bench_profile(RIG, 3.0)
+    plant = Plant(RIG, initial=ic)
+    e0, s0 = plant.stored_energy(), eha_stored_energy(plant.y, plant.params)
+    plant.run(cmds)
+    en = plant.energies()
+    en["pump_leakage"] = 0.0
+    lb = loss_breakdown(en, stored_change=plant.stored_energy() - e0,
+                        eha_stored_change=eha_stored_energy(plant.y, plant.params) - s0)
+    assert lb.eha_closure > 0.02
+
+
 def test_negative_inputs_are_rejected_with_the_field_named() -> None:
     with pytest.raises(ValueError, match="cyl_in"):
         CycleEnergies(cyl_in=-1.0, cyl_out=0.0, elec_in=0.0, elec_out=0.0, acc_in=0.0,
@@ -139,14 +152,16 @@ def test_loss_breakdown_closes_the_plant_balance_on_an_open_loop_run() -> None:
     plant = Plant(RIG, initial=ic)
     e0, s0 = plant.stored_energy(), eha_stored_energy(plant.y, plant.params)
     tr = plant.run(cmds)
-    lb = loss_breakdown(plant.energies(), plant.stored_energy() - e0)
+    s1 = eha_stored_energy(plant.y, plant.params)
+    lb = loss_breakdown(plant.energies(), stored_change=plant.stored_energy() - e0,
+                        eha_stored_change=s1 - s0)
     assert lb.closure <= 0.01
+    assert lb.eha_closure <= 0.01  # the EHA alone, not hidden by the rig's large losses
     assert all(v >= -1e-6 for v in lb.groups.values())
     assert lb.groups["inverter + motor"] > 0 and lb.groups["LH valves incl. throttling"] > 0
     # the EHA's boundary view agrees with its components: loss from the boundary
     # energies (true accumulator flow) = EHA component losses + what the EHA stored
-    ce = trace_energies(tr, RIG, accumulator_flow="true",
-                        stored_change=eha_stored_energy(plant.y, plant.params) - s0)
+    ce = trace_energies(tr, RIG, accumulator_flow="true", stored_change=s1 - s0)
     en = plant.energies()
     assert ce.elec_in + ce.elec_out == pytest.approx(en["electric"], rel=1e-2)
     assert ce.cyl_in + ce.cyl_out == pytest.approx(en["load"], rel=1e-2, abs=5.0)
