@@ -80,14 +80,15 @@ REGISTRY.register(Effect(
     params=(
         Param("Fc", 0.0, "N", 0.0, 5000.0, "sliding friction level"),
         Param("Fs_minus_Fc", 0.0, "N", 0.0, 5000.0, "static (breakaway) minus sliding level"),
-        Param("vs", 0.01, "m/s", 1e-4, 0.5, "Stribeck velocity"),
+        Param("vs", 0.01, "m/s", 1e-4, 0.05,
+              "Stribeck velocity (the low-speed range where friction falls to Fc)"),
     ),
     slots=frozenset({"coulomb_pos", "coulomb_neg", "stribeck_peak", "stribeck_vs"}),
     contribute=_stribeck,
     enters="force -= (Fc + (Fs-Fc)*exp(-(v/vs)^2))*sign(v)",
     signature=Signature("near-zero velocity, low speed band", "exp(-(v/vs)^2)*sign(v)"),
     main="Fs_minus_Fc",
-    starts=({"vs": 0.003}, {"vs": 0.03}), rank=1,
+    starts=({"vs": 0.002}, {"vs": 0.03}), rank=1,
 ))
 
 

@@ -87,6 +87,8 @@ class EmpsModel:
     effects: Mapping[str, Mapping[str, float]] = field(default_factory=dict)
     thresholds: MotionThresholds = field(default_factory=MotionThresholds)
     name: str = "emps"
+    #: slots that only re-parameterise a nominal parameter (M, Fv)
+    nominal_slots: frozenset[str] = frozenset({"mass", "viscous"})
 
     @property
     def inputs(self) -> dict[str, str]:
@@ -112,9 +114,54 @@ class EmpsModel:
         return motion_regimes(recording, "qm", self.thresholds)
 
     def simulate(self, params: Mapping[str, float], recording: Recording) -> dict[str, np.ndarray]:
-        """Closed-loop run over the whole recording: {"qm": [m], "vir": [V]}."""
+        """Closed-loop run over the whole recording: {"qm": [m], "vir": [V], "v": [m/s]}."""
         check_vector(self, params)
+        check_constants(self.p, recording)
         return run(self.p, params, recording)
+
+    def with_params(self, values: Mapping[str, float]) -> EmpsModel:
+        """A copy with nominal ``M`` [kg] and/or ``Fv`` [N*s/m] replaced (validated)."""
+        keys = {"M": "axis.mass", "Fv": "axis.viscous"}
+        for k in values:
+            if k not in keys:
+                raise ParamError(f"model 'emps': expected a parameter in {sorted(keys)}, "
+                                 f"but got '{k}'")
+        p = paramfile.replace(self.p, {keys[k]: float(v) for k, v in values.items()})
+        return EmpsModel(p, self.effects, self.thresholds, self.name, self.nominal_slots)
+
+    def with_effects(self, values: Mapping[str, Mapping[str, float]]) -> EmpsModel:
+        """A copy with these effect values added to the ones already in the model.
+
+        Values of an effect already present are added parameter by parameter.
+        """
+        merged = {k: dict(v) for k, v in self.effects.items()}
+        for eid, vals in values.items():
+            REGISTRY.get(eid)
+            cur = merged.setdefault(eid, {})
+            for k, v in vals.items():
+                cur[k] = cur.get(k, 0.0) + float(v)
+        return EmpsModel(self.p, merged, self.thresholds, self.name, self.nominal_slots)
+
+    def to_toml(self) -> str:
+        """The model file text (see :func:`load_model`)."""
+        return dumps_model(self, "EMPS axis model: nominal parameters and identified effects")
+
+
+#: relative difference between a recording's stored gains and the model's tolerated [-]
+GAIN_TOLERANCE = 1e-3
+
+
+def check_constants(p: EmpsParams, rec: Recording) -> None:
+    """Raise RecordingError if the recording's stored kp, kv, gtau differ from the model's."""
+    c = p.controller
+    for key, mine in (("kp", c.kp), ("kv", c.kv), ("gtau", c.gtau)):
+        if key in rec.constants:
+            got = rec.constants[key]
+            if abs(got - mine) > GAIN_TOLERANCE * abs(mine):
+                raise RecordingError(
+                    f"{rec.source}: constant '{key}': expected {mine} as in the model, "
+                    f"but got {got}"
+                )
 
 
 class _Bare:
@@ -126,8 +173,9 @@ class _Bare:
 
 
 def run(p: EmpsParams, vec: Mapping[str, float], rec: Recording,
-        noise: np.ndarray | None = None) -> dict[str, np.ndarray]:
-    """Simulate; ``noise`` [m] is added to the position the controller reads (synthesis).
+        noise: np.ndarray | None = None, resolution: float = 0.0) -> dict[str, np.ndarray]:
+    """Simulate; ``noise`` [m] is added to the position the controller reads, which is
+    then rounded to ``resolution`` [m] if > 0 (both for synthesis; a model run has none).
 
     ``vec`` holds the nominal ``M`` [kg], ``Fv`` [N*s/m] and every slot of :data:`SLOTS`.
     Returns {"qm": [m], "vir": [V], "v": true velocity [m/s]}.
@@ -153,6 +201,7 @@ def run(p: EmpsParams, vec: Mapping[str, float], rec: Recording,
     arr[K.P_SOFF], arr[K.P_SGAIN], arr[K.P_STAU] = (
         vec["sensor_offset"], vec["sensor_gain"], vec["sensor_tau"])
     arr[K.P_VREG] = p.numerics.v_reg
+    arr[K.P_QUANT] = resolution
     qm = rec["qm"]
     dt = rec.dt
     y, u, v = K.simulate_emps(qg, fext, nz, dt, arr, int(p.numerics.substeps),

@@ -7,8 +7,8 @@ import numpy as np
 
 #: indices into the flat parameter array of :func:`simulate_emps`
 P_KP, P_KV, P_GTAU, P_UMAX, P_MASS, P_VISC, P_FCP, P_FCN, P_SPEAK, P_SVS, P_OFF, \
-    P_SOFF, P_SGAIN, P_STAU, P_VREG = range(15)
-NP = 15
+    P_SOFF, P_SGAIN, P_STAU, P_VREG, P_QUANT = range(16)
+NP = 16
 
 
 @numba.njit(cache=True, fastmath=False)
@@ -19,7 +19,7 @@ def simulate_emps(
     """Closed-loop run from the reference ``qg`` [m] and external force ``fext`` [N].
 
     Each period dt [s]: the controller reads the measured position y_k [m] (sensor model
-    plus ``noise`` [m]), estimates the velocity (y_k - y_{k-2})/(2 dt), outputs
+    plus ``noise`` [m], rounded to the resolution p[P_QUANT] [m] if > 0), estimates the velocity (y_k - y_{k-2})/(2 dt), outputs
     nu_k = kp*kv*(qg_k - y_k) - kv*v_est clipped to +-umax [V]; the force gtau*nu_k [N]
     is held over the period, integrated with ``nsub`` linearly implicit Euler substeps
     of M*a = F + fext - F0 - Fv*v - friction(v). Returns (y, nu, v_true).
@@ -34,6 +34,7 @@ def simulate_emps(
     fv, fcp, fcn = p[P_VISC], p[P_FCP], p[P_FCN]
     speak, svs, off = p[P_SPEAK], p[P_SVS], p[P_OFF]
     soff, sg, stau, vreg = p[P_SOFF], 1.0 + p[P_SGAIN], p[P_STAU], p[P_VREG]
+    quant = p[P_QUANT]
     h = dt / nsub
     lag = np.exp(-h / stau) if stau > 0.0 else 0.0
     q = (y0 - soff) / sg
@@ -43,6 +44,8 @@ def simulate_emps(
     ym2 = y0 - 2.0 * v0 * dt
     for k in range(n):
         yk = soff + sg * s + noise[k]
+        if quant > 0.0:
+            yk = quant * np.round(yk / quant)
         nu = kp * kv * (qg[k] - yk) - kv * (yk - ym2) / (2.0 * dt)
         if nu > umax:
             nu = umax

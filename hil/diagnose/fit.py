@@ -14,7 +14,7 @@ Selection rule (named constants below):
    effect using disjoint slots (warm-started from the single fits); a pair is kept if
    it beats each of its members' single fits by the same margins (so an effect that
    only shows once another is modelled, like a force offset behind Coulomb friction,
-   is still found); the best kept pair is extended the same way, up to ``max_effects``;
+   is still found); the ``TOP_BASES`` best kept pairs are extended the same way, up to ``max_effects``;
 3. of the kept sets, those within ``TIE_BAND_PCT`` % of the best held-out rms are equally
    supported; the one with the fewest parameters, then the lowest ``rank`` sum (textbook
    terms before refinements), then the lowest held-out rms is reported; the others are
@@ -40,7 +40,7 @@ from tqdm import tqdm
 
 from eha_ctrl.errors import ParamError
 from hil.diagnose.effects import REGISTRY
-from hil.diagnose.model import Effect, Model, compose, full_vector, supports
+from hil.diagnose.model import Effect, Model, Param, compose, full_vector, supports
 from hil.recordings import Recording
 
 MIN_GAIN_PCT = 2.0
@@ -50,6 +50,12 @@ TOP_BASES = 3
 HOLDOUT_FRACTION = 0.3
 #: starts are moved this fraction of the bound span inside the bounds [-]
 START_INSET = 1e-3
+#: key of the model's own parameters in CandidateFit.values when they are fitted too
+NOMINAL = "nominal"
+#: relative tolerance on cost and step of each least-squares fit [-]
+FIT_TOL = 1e-6
+#: most cost evaluations per start (the finite-difference Jacobian comes on top)
+MAX_NFEV = 60
 
 
 @dataclass(frozen=True)
@@ -63,6 +69,8 @@ class Problem:
     heldout: np.ndarray  # bool mask
     weights: Mapping[str, float]
     base: Mapping[str, float]
+    #: fit the model's own parameters together with every candidate
+    free_nominal: bool = False
 
     def weighted(self, sim: Mapping[str, np.ndarray], mask: np.ndarray) -> np.ndarray:
         """Weighted residuals of all channels over ``mask``, concatenated."""
@@ -92,8 +100,14 @@ class CandidateFit:
         return sum(REGISTRY.get(i).rank for i in self.ids)
 
 
-def make_problem(model: Model, rec: Recording, holdout: float = HOLDOUT_FRACTION) -> Problem:
-    """Split (first part training, last ``holdout`` fraction held out) and weight."""
+def make_problem(model: Model, rec: Recording, holdout: float = HOLDOUT_FRACTION,
+                 free_nominal: bool = False) -> Problem:
+    """Split (first part training, last ``holdout`` fraction held out) and weight.
+
+    With ``free_nominal`` the nominal model's parameters are fitted with every candidate
+    (they are nuisance parameters); the weights then come from the nominal model at its
+    best fit, and effects that only duplicate a nominal parameter are not candidates.
+    """
     if not 0.05 <= holdout <= 0.8:
         raise ParamError(f"holdout fraction: expected 0.05 <= value <= 0.8, but got {holdout}")
     channels = tuple(c for c in model.outputs if c in rec.channels)
@@ -111,7 +125,18 @@ def make_problem(model: Model, rec: Recording, holdout: float = HOLDOUT_FRACTION
     for c in channels:
         rms = float(np.sqrt(np.mean((sim[c][train] - rec[c][train]) ** 2)))
         weights[c] = 1.0 / max(rms, 1e-12 * (float(np.std(rec[c])) or 1.0))
-    return Problem(model, rec, channels, train, ~train, weights, base)
+    prob = Problem(model, rec, channels, train, ~train, weights, base, free_nominal)
+    if free_nominal:
+        # reweight with the residual of the calibrated nominal model
+        nom = fit_candidate(prob, ())
+        vec = dict(base)
+        vec.update(nom.values[NOMINAL])
+        sim = model.simulate(vec, rec)
+        for c in channels:
+            rms = float(np.sqrt(np.mean((sim[c][train] - rec[c][train]) ** 2)))
+            weights[c] = 1.0 / max(rms, 1e-12 * (float(np.std(rec[c])) or 1.0))
+        prob = Problem(model, rec, channels, train, ~train, weights, vec, free_nominal)
+    return prob
 
 
 def _layout(effects: Sequence[Effect]) -> list[tuple[str, str]]:
@@ -130,39 +155,64 @@ def _info(rss: float, m: int, k: int) -> tuple[float, float]:
     return float(ll + k * np.log(m)), float(ll + 2 * k)
 
 
+def _spec(prob: Problem, eid: str, pname: str) -> Param:
+    if eid == NOMINAL:
+        return next(p for p in prob.model.params if p.name == pname)
+    return REGISTRY.get(eid).param(pname)
+
+
 def fit_candidate(prob: Problem, ids: Sequence[str],
                   warm: Mapping[str, Mapping[str, float]] | None = None) -> CandidateFit:
-    """Fit the effects ``ids`` jointly on the training part; score on the held-out part."""
+    """Fit the effects ``ids`` jointly on the training part; score on the held-out part.
+
+    With ``prob.free_nominal`` the model's own parameters are fitted alongside (their
+    values are reported under the key :data:`NOMINAL`). Warm-started fits use the warm
+    start only; cold fits also use each effect's extra ``starts``.
+    """
     effects = [REGISTRY.get(i) for i in ids]
     for e in effects:
         if not supports(prob.model, e):
             raise ParamError(f"model '{prob.model.name}': expected a supported effect, "
                              f"but got '{e.id}'")
     layout = _layout(effects)
-    lo = np.array([REGISTRY.get(i).param(p).lo for i, p in layout])
-    hi = np.array([REGISTRY.get(i).param(p).hi for i, p in layout])
-    x_base = np.array([REGISTRY.get(i).param(p).value for i, p in layout])
+    if prob.free_nominal:
+        layout += [(NOMINAL, p.name) for p in prob.model.params]
+    specs = [_spec(prob, i, p) for i, p in layout]
+    lo = np.array([q.lo for q in specs])
+    hi = np.array([q.hi for q in specs])
+    x_base = np.array([prob.base[p] if i == NOMINAL else q.value
+                       for (i, p), q in zip(layout, specs, strict=True)])
     if warm:
         for j, (i, p) in enumerate(layout):
             if i in warm and p in warm[i]:
                 x_base[j] = warm[i][p]
     starts = [x_base]
-    for e in effects:
-        for s in e.starts:
+    for e in effects if not warm else []:
+        for st in e.starts:
             x = x_base.copy()
             for j, (i, p) in enumerate(layout):
-                if i == e.id and p in s:
-                    x[j] = s[p]
+                if i == e.id and p in st:
+                    x[j] = st[p]
             starts.append(x)
 
     def simulate(x: np.ndarray) -> dict[str, np.ndarray]:
-        vec = compose(prob.model, effects, _values(layout, x), prob.base)
+        vals = _values(layout, x)
+        base = dict(prob.base)
+        base.update(vals.pop(NOMINAL, {}))
+        vec = compose(prob.model, effects, vals, base)
         return prob.model.simulate(vec, prob.recording)
 
     def resid(x: np.ndarray) -> np.ndarray:
         r = prob.weighted(simulate(x), prob.train)
         return np.where(np.isfinite(r), r, 1e6)
 
+    if not layout:
+        sim = simulate(x_base)
+        tr = prob.weighted(sim, prob.train)
+        ho = prob.weighted(sim, prob.heldout)
+        bic, aic = _info(float(np.sum(tr**2)), tr.size, 0)
+        return CandidateFit((), {}, {}, float(np.sqrt(np.mean(tr**2))),
+                            float(np.sqrt(np.mean(ho**2))), bic, aic, 0, 1, True)
     # start strictly inside the bounds: a start on a bound may stall the trust region
     inset = START_INSET * (hi - lo)
     best = None
@@ -170,7 +220,7 @@ def fit_candidate(prob: Problem, ids: Sequence[str],
     for x0 in starts:
         x0 = np.clip(x0, lo + inset, hi - inset)
         r = least_squares(resid, x0, bounds=(lo, hi), x_scale="jac", method="trf",
-                          max_nfev=60 * len(layout) + 60)
+                          ftol=FIT_TOL, xtol=FIT_TOL, max_nfev=MAX_NFEV)
         nfev += r.nfev
         if best is None or r.cost < best.cost:
             best = r
@@ -190,13 +240,8 @@ def fit_candidate(prob: Problem, ids: Sequence[str],
 
 
 def nominal_fit(prob: Problem) -> CandidateFit:
-    """The nominal model scored like a candidate."""
-    sim = prob.model.simulate(dict(prob.base), prob.recording)
-    tr = prob.weighted(sim, prob.train)
-    ho = prob.weighted(sim, prob.heldout)
-    bic, aic = _info(float(np.sum(tr**2)), tr.size, 0)
-    return CandidateFit((), {}, {}, float(np.sqrt(np.mean(tr**2))),
-                        float(np.sqrt(np.mean(ho**2))), bic, aic, 0, 1, True)
+    """The nominal model scored like a candidate (its parameters fitted if free)."""
+    return fit_candidate(prob, ())
 
 
 def _gain(new: CandidateFit, ref: CandidateFit) -> float:
@@ -273,6 +318,9 @@ def select(prob: Problem, *, candidates: Sequence[str] | None = None, max_effect
     workers = workers if workers is not None else min(2, os.cpu_count() or 1)
     ids = list(candidates) if candidates is not None else [
         e.id for e in REGISTRY.for_model(prob.model)]
+    if prob.free_nominal:
+        dup = set(getattr(prob.model, "nominal_slots", ()))
+        ids = [i for i in ids if not REGISTRY.get(i).slots <= dup]
     nominal = nominal_fit(prob)
     singles = fit_many(prob, [((i,), None) for i in ids], workers, "single effects")
     singles = [_with_gain(f, nominal) for f in singles]
@@ -306,7 +354,7 @@ def select(prob: Problem, *, candidates: Sequence[str] | None = None, max_effect
                 frontier.append(f)
         frontier.sort(key=lambda f: f.heldout_rms)
         kept.extend(frontier)
-        frontier = frontier[:1]
+        frontier = frontier[:TOP_BASES]
     if not kept:
         return Selection(nominal, tuple(singles), tuple(combos), nominal)
     best = min(kept, key=lambda f: f.heldout_rms)

@@ -104,6 +104,18 @@ class Model(Protocol):
         """Named boolean masks (one value per sample) of operating regimes."""
         ...
 
+    def with_params(self, values: Mapping[str, float]) -> Model:
+        """A copy with these nominal parameter values."""
+        ...
+
+    def with_effects(self, values: Mapping[str, Mapping[str, float]]) -> Model:
+        """A copy of the model with these effect values made part of it."""
+        ...
+
+    def to_toml(self) -> str:
+        """The model as a parameter file its simulator loads."""
+        ...
+
 
 def full_vector(model: Model, overrides: Mapping[str, float] | None = None) -> dict[str, float]:
     """Nominal parameters and neutral slots, with ``overrides`` applied (keys checked)."""
