@@ -180,6 +180,7 @@ def _cycle(argv: list[str]) -> int:
           f"| metric | value |\n|---|---|\n| position RMSE | {m.rmse_mm:.2f} mm |\n"
           f"| ITAE | {m.itae:.3f} m*s^2 |\n"
           f"| delay v reference -> rod velocity | {m.delay_ms:.1f} ms |\n"
+          f"| delay EHA velocity request -> rod velocity | {m.delay_request_ms:.1f} ms |\n"
           f"| delay v reference -> pump-speed velocity | {m.delay_speed_ms:.1f} ms |\n"
           f"| peak rod power | {m.peak_power / 1e3:.2f} kW |\n\n"
           "## Energies (accumulator flow: simulated / estimated (A_pist-A_ann)*v)\n\n"

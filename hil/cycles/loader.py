@@ -125,7 +125,8 @@ def load_cycle(path: str | os.PathLike[str], name: str | None = None) -> LoadCyc
         with p.open("r", encoding="utf-8", newline="") as fh:
             return parse_cycle(fh, str(p), name if name is not None else p.stem)
     except OSError as exc:
-        raise RecordingError(f"{p}: expected a readable CSV file, but got: {exc.strerror}") from None
+        raise RecordingError(f"{p}: expected a readable CSV file, but got: "
+                             f"{exc.strerror}") from None
     except UnicodeDecodeError as exc:
         raise RecordingError(f"{p}: expected UTF-8 text, but got byte {exc.start}") from None
 

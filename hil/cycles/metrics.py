@@ -8,6 +8,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 __all__ = ["itae", "rmse_mm", "delay_ms"]
@@ -41,28 +43,34 @@ def itae(t: np.ndarray, x_ref: np.ndarray, x: np.ndarray) -> float:
     return float(np.sum(0.5 * (y[1:] + y[:-1]) * np.diff(t)))
 
 
+def _corr(a: np.ndarray, b: np.ndarray) -> float:
+    a = a - a.mean()
+    b = b - b.mean()
+    den = math.sqrt(float(np.dot(a, a)) * float(np.dot(b, b)))
+    return float(np.dot(a, b)) / den if den > 0 else 0.0
+
+
 def delay_ms(t: np.ndarray, request: np.ndarray, actual: np.ndarray, *,
              max_lag: float) -> float:
     """Delay of ``actual`` behind ``request`` [ms] by cross-correlation, 0 ... max_lag [s].
 
-    Both are resampled onto a uniform grid, their means removed; the lag of the largest
-    correlation is refined by a parabola through its neighbours.
+    Both are resampled onto a uniform grid; for every lag k the correlation coefficient of
+    the overlapping parts request[:n-k] and actual[k:] is computed, and the lag of the
+    largest one is refined by a parabola through its neighbours.
     """
     t, a, b = _pair(t, request, actual)
     dt = float(np.median(np.diff(t)))
     tu = t[0] + dt * np.arange(int((t[-1] - t[0]) / dt) + 1)
     a = np.interp(tu, t, a)
     b = np.interp(tu, t, b)
-    a = a - a.mean()
-    b = b - b.mean()
-    if not (np.any(a) and np.any(b)):
+    if np.ptp(a) == 0 or np.ptp(b) == 0:
         raise ValueError("expected signals that vary, but got a constant")
     kmax = int(round(max_lag / dt))
     if kmax < 1 or kmax >= tu.size - 1:
         raise ValueError(f"max_lag [s]: expected between {dt} and the run length, but got "
                          f"{max_lag}")
     n = tu.size
-    c = np.array([np.dot(a[: n - k], b[k:]) / (n - k) for k in range(kmax + 1)])
+    c = np.array([_corr(a[: n - k], b[k:]) for k in range(kmax + 1)])
     k = int(np.argmax(c))
     frac = 0.0
     if 0 < k < kmax:

@@ -20,8 +20,8 @@ from hil.params import RigParams
 from hil.plant import InitialConditions
 from hil.plant import layout as L
 
-__all__ = ["QUADRANTS", "REFERENCE_VALVING", "SteadyPoint", "Valving", "quadrant_of", "steady_point",
-           "feedforward_commands"]
+__all__ = ["QUADRANTS", "REFERENCE_VALVING", "SteadyPoint", "Valving", "quadrant_of",
+           "steady_point", "feedforward_commands"]
 
 QUADRANTS = ("Q1", "Q2", "Q3", "Q4")
 

@@ -65,9 +65,9 @@ def synthesise(spec: Spec) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
                 knots_f.append(f * amp)
             t0, x0 = t0 + d, x1
     if spec.total is not None:
-        k = spec.total / t0
-        segs = [(a * k, b * k, xa, xb) for a, b, xa, xb in segs]
-        knots_t = [tk * k for tk in knots_t]
+        stretch = spec.total / t0
+        segs = [(a * stretch, b * stretch, xa, xb) for a, b, xa, xb in segs]
+        knots_t = [tk * stretch for tk in knots_t]
         t0 = spec.total
     n = int(np.floor(t0 * spec.rate)) + 1
     t = np.arange(n) / spec.rate
