@@ -219,7 +219,7 @@ DEFAULT_TIMING: dict[str, float] = dict(
     vr_rest=0.3, vr_ramp=0.3, vr_hold=0.7, vr_reversal=0.6,
     fr_rest=0.2, fr_ramp=0.3, fr_t0=0.9, fr_ramp_force=0.5, fr_hold=0.6,
     settle=0.3, f_establish=2.0e3, tolerance=0.005, peak_limit=0.025, peak_limit_df=5.0e3,
-    rest_min=0.03, rest_speed=0.0015, p_inlet_min=1.2e5,
+    rest_min=0.05, rest_speed=0.003, p_inlet_min=1.2e5,
 )
 
 # reference actuator and arm hysteresis band (PHYSICS.md)

@@ -99,6 +99,7 @@ class SyncState:
     t_lhp: float = 1e9  # time since LH_pist was commanded open from closed [s]
     t_lhr: float = 1e9
     t_switch: float = 0.0  # time since the switch began [s]
+    held: bool = False  # in HOLD, the supervisor's hold has been seen (leave when it clears)
 
 
 @dataclass(frozen=True, slots=True)
@@ -345,10 +346,12 @@ def step(
     fault = Fault.NONE
     ph0, live0 = st.phase, st.live
     if inp.hold:
-        if st.phase != Phase.HOLD:
-            st = _replace(st, phase=Phase.HOLD, live=Q.NONE, target=Q.NONE, t_phase=0.0)
+        if st.phase != Phase.HOLD or not st.held:
+            st = _replace(st, phase=Phase.HOLD, live=Q.NONE, target=Q.NONE, t_phase=0.0,
+                          held=True)
     elif st.phase == Phase.HOLD:
-        st = _replace(st, phase=Phase.IDLE, t_phase=0.0)
+        if st.held:  # the supervisor held and has released (reset): start again at rest
+            st = _replace(st, phase=Phase.IDLE, t_phase=0.0, held=False)
     elif st.phase == Phase.IDLE:
         if inp.requested != Q.NONE:
             st = _begin(st, inp.requested, inp, params)
@@ -372,7 +375,8 @@ def step(
                 events = (Event(inp.t, "sync_timeout",
                                 f"{st.phase.name} of {st.live.name} -> {st.target.name} "
                                 f"not done after {params.sync.prepress_timeout} s"),)
-                st = _replace(st, phase=Phase.HOLD, live=Q.NONE, target=Q.NONE, t_phase=0.0)
+                st = _replace(st, phase=Phase.HOLD, live=Q.NONE, target=Q.NONE, t_phase=0.0,
+                              held=False)
     if st.live != live0 and st.phase == Phase.LIVE:
         events = events + (Event(inp.t, "quadrant_live",
                                  f"{live0.name} -> {st.live.name} live"),)

@@ -20,7 +20,8 @@ throttled so that the inflow chamber stays ``inflow_margin`` above the accumulat
   filtered slowly here: p_load itself falls as the valve closes (the outflow chamber
   pressure rises), so a fast set-point would feed back positively through the field.
 - Feedback: PI on the inflow-chamber pressure error e = p_acc + margin - p_inflow
-  (e > 0: close) that corrects the *drop* command, dp_cmd = dp_set + kp*e + integral;
+  (e > 0: close; scaled by 1/alpha in Q1 and alpha in Q3 to outflow-chamber units) that
+  corrects the *drop* command, dp_cmd = dp_set + kp*e + integral;
   the field turns dp_cmd into current, so the loop sees the valve linearised. Anti-windup
   by conditional integration: the integrator is frozen while dp_cmd is clamped, or the
   valve is already fully open, in the direction of the error.
@@ -109,7 +110,10 @@ def step(
         pl = inp.p_load
     dp_set = dp_setpoint(params, inp.quadrant, pl, inp.p_acc, inp.p_port)
     dp_open = (inp.q_out / a.lh_k) ** 2  # drop of the fully open valve at this flow
+    # error in outflow-chamber pressure units, so the loop gain is kp in Q1 and Q3 alike:
+    # the outflow chamber moves the inflow one by alpha (Q1) or 1/alpha (Q3) in steady state
     e = inp.p_acc + tp.inflow_margin - inp.p_inflow  # > 0: inflow chamber too low -> close
+    e = e / a.alpha if inp.quadrant == Quadrant.Q1 else e * a.alpha
     integ = state.integ
     raw = dp_set + tp.kp * e + integ
     lo = max(tp.dp_min, dp_open)
@@ -120,7 +124,9 @@ def step(
     if raw < lo and integ < 0.0:
         integ = min(0.0, integ + (lo - raw))
     dp_cmd = min(tp.dp_max, max(tp.dp_min, raw))
-    u = field_current(a, inp.q_out, dp_cmd)
-    u = max(tp.i_min, u)
+    if raw <= tp.dp_min:  # no throttling needed: fully open
+        u = a.lh_current_full
+    else:
+        u = max(tp.i_min, field_current(a, inp.q_out, dp_cmd))
     engaged = u < a.lh_current_full - 1e-3
     return (ThrottleState(integ, engaged, pl, True), ThrottleOutputs(u, dp_cmd, engaged), ())

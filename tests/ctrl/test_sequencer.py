@@ -1,0 +1,139 @@
+"""Valve/motor synchroniser: valve table, every switch's chain of phases, interlocks."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import pytest
+
+from eha_ctrl import sequencer as sq
+from eha_ctrl.sequencer import TABLE, SyncInputs, SyncState
+from eha_ctrl.types import Motor, Phase, Sensors, Valve
+from eha_ctrl.types import Quadrant as Q
+from tests.ctrl.helpers import BAR, P, sensors
+
+DT = 1e-3
+C, O, M = Valve.CLOSED, Valve.OPEN, Valve.METER
+
+
+def live(q: Q) -> SyncState:
+    row = TABLE[q]
+    return SyncState(Phase.LIVE, q, q, sq.Kind.REST, 1.0, row.lh_pist, row.lh_rod,
+                     row.diff_pist, row.diff_rod)
+
+
+def run(state: SyncState, requested: Q, v: float, sens: Sensors, n: int,
+        prepress_follows: bool = True):
+    """Step n periods; the Diff feedback follows the commands one period late and, if
+    asked, a port under PREPRESS reaches its chamber pressure one period later."""
+    trace = []
+    for k in range(n):
+        state, out, ev = sq.step(state, SyncInputs(requested, v, sens, False, k * DT), P, DT)
+        trace.append((state, out, ev))
+        sens = replace(sens, diff_pist_fb=out.diff_pist, diff_rod_fb=out.diff_rod)
+        if prepress_follows and out.motor == Motor.PREPRESS:
+            sens = replace(sens, p_a=sens.p_pist) if out.prepress_port_a else \
+                replace(sens, p_b=sens.p_rod)
+    return state, trace
+
+
+def phases(trace) -> list[Phase]:
+    seq: list[Phase] = []
+    for st, out, _ in trace:
+        if not seq or seq[-1] != out.phase:
+            seq.append(out.phase)
+    return seq
+
+
+def test_valve_table() -> None:
+    assert TABLE[Q.Q1] == sq.ValveSet(C, M, False, True)
+    assert TABLE[Q.Q2] == sq.ValveSet(O, O, True, False)
+    assert TABLE[Q.Q3] == sq.ValveSet(M, C, True, False)
+    assert TABLE[Q.Q4] == sq.ValveSet(O, O, False, True)
+    for row in TABLE.values():
+        assert not (row.diff_pist and row.diff_rod)
+
+
+def _fb(q: Q, **kw: float) -> Sensors:
+    row = TABLE[q]
+    return sensors(diff_pist_fb=row.diff_pist, diff_rod_fb=row.diff_rod, **kw)
+
+
+# loaded chamber pressures for each reversal of the velocity reversal test case
+PIST_LOADED = dict(p_pist=100 * BAR, p_a=5 * BAR)   # pushing load, pump stopped
+ROD_LOADED = dict(p_rod=100 * BAR, p_b=5 * BAR)     # pulling load
+
+
+@pytest.mark.parametrize(
+    ("a", "b", "v", "press", "chain", "rest"),
+    [
+        (Q.Q1, Q.Q4, -0.01, PIST_LOADED, [Phase.PREPRESS, Phase.OPENING, Phase.LIVE], True),
+        (Q.Q3, Q.Q2, 0.01, ROD_LOADED, [Phase.PREPRESS, Phase.OPENING, Phase.LIVE], True),
+        (Q.Q3, Q.Q1, 0.01, {}, [Phase.BREAK, Phase.OPENING, Phase.MAKE, Phase.LIVE], True),
+        (Q.Q1, Q.Q3, -0.01, {}, [Phase.BREAK, Phase.MAKE, Phase.LIVE], False),
+        (Q.Q2, Q.Q3, -0.01, ROD_LOADED, [Phase.LIVE], False),
+        (Q.Q4, Q.Q1, 0.01, PIST_LOADED, [Phase.LIVE], False),
+        (Q.Q1, Q.Q2, 0.1, {}, [Phase.BREAK, Phase.MAKE, Phase.OPENING, Phase.LIVE], False),
+        (Q.Q3, Q.Q4, -0.1, {}, [Phase.BREAK, Phase.MAKE, Phase.OPENING, Phase.LIVE], False),
+        (Q.Q2, Q.Q1, 0.1, {}, [Phase.PRESET, Phase.BREAK, Phase.MAKE, Phase.LIVE], False),
+        (Q.Q4, Q.Q3, -0.1, {}, [Phase.PRESET, Phase.BREAK, Phase.MAKE, Phase.LIVE], False),
+    ],
+)
+def test_each_switch_runs_its_chain(a: Q, b: Q, v: float, press: dict, chain: list,
+                                    rest: bool) -> None:
+    st, trace = run(live(a), b, v, _fb(a, **press), 300)
+    seen = phases(trace)
+    assert seen == chain
+    assert st.live == b and st.phase == Phase.LIVE
+    transient = [out for _, out, _ in trace if out.phase != Phase.LIVE]
+    if rest:  # motor at standstill during the whole chain
+        assert all(out.motor in (Motor.ZERO, Motor.PREPRESS) for out in transient)
+        assert all(out.v_motor == 0.0 for out in transient)
+        assert sum(1 for _ in transient) * DT >= P.sync.rest_time - DT
+    else:
+        assert all(out.motor == Motor.FOLLOW for out in transient)
+    # the switch is reported live once
+    lives = [e for _, _, ev in trace for e in ev if e.kind == "quadrant_live"]
+    assert len(lives) == 1 and lives[0].detail == f"{a.name} -> {b.name} live"
+    # the new valve table is in force at the end
+    row = TABLE[b]
+    last = trace[-1][1]
+    assert (last.diff_pist, last.diff_rod) == (row.diff_pist, row.diff_rod)
+
+
+def test_start_from_standstill_pre_pressurises_a_loaded_outflow_chamber() -> None:
+    sens = sensors(**PIST_LOADED)
+    st, trace = run(SyncState(), Q.Q4, -0.01, sens, 200)
+    assert phases(trace)[:3] == [Phase.PREPRESS, Phase.OPENING, Phase.MAKE]
+    assert st.live == Q.Q4
+    first_open = next(i for i, (_, out, _) in enumerate(trace) if out.lhp != C)
+    assert trace[first_open - 1][1].motor == Motor.PREPRESS
+
+
+def test_peak_current_window_on_opening() -> None:
+    st, trace = run(live(Q.Q1), Q.Q4, -0.01, _fb(Q.Q1, **PIST_LOADED), 200)
+    peaks = [out.peak_pist for _, out, _ in trace if out.lhp == O]
+    n_peak = sum(peaks)
+    assert peaks[0] and n_peak == pytest.approx(P.sync.peak_time / DT, abs=1)
+
+
+def test_prepress_timeout_falls_back_to_hold() -> None:
+    st, trace = run(live(Q.Q1), Q.Q4, -0.01, _fb(Q.Q1, **PIST_LOADED), 600,
+                    prepress_follows=False)
+    assert st.phase == Phase.HOLD
+    faults = [out.fault for _, out, _ in trace if out.fault]
+    assert faults and any(e.kind == "sync_timeout" for _, _, ev in trace for e in ev)
+
+
+def test_stop_closes_the_lh_valves() -> None:
+    st, trace = run(live(Q.Q1), Q.NONE, 0.0, _fb(Q.Q1), 100)
+    assert st.phase == Phase.IDLE
+    last = trace[-1][1]
+    assert (last.lhp, last.lhr, last.diff_pist, last.diff_rod) == (C, C, False, False)
+
+
+def test_hold_everything_closed_motor_zero() -> None:
+    st, out, _ = sq.step(live(Q.Q2), SyncInputs(Q.Q2, 0.1, _fb(Q.Q2), True, 0.0), P, DT)
+    assert out.phase == Phase.HOLD
+    assert (out.lhp, out.lhr, out.diff_pist, out.diff_rod) == (C, C, False, False)
+    assert out.motor == Motor.ZERO

@@ -1,0 +1,83 @@
+"""Motor speed synchronisation: volumetric efficiency, limits, pre-pressurisation."""
+
+from __future__ import annotations
+
+import pytest
+
+from eha_ctrl import speed_sync as ss
+from eha_ctrl.boundaries import pump_torque
+from eha_ctrl.speed_sync import SpeedInputs, SpeedState
+from eha_ctrl.types import Motor
+from tests.ctrl.helpers import BAR, P
+
+A = P.actuator
+D = A.disp_rad
+DT = 1e-3
+
+
+def _w(q: int, v: float, pa: float, pb: float, mode: Motor = Motor.FOLLOW, **kw) -> ss.SpeedOutputs:
+    return ss.step(SpeedState(), SpeedInputs(mode, q, v, pa, pb, 0.0, 0.0, **kw), P, DT)[1]
+
+
+@pytest.mark.parametrize(
+    ("q", "v", "pa", "pb", "pump_mode"),
+    [
+        (1, 0.1, 100 * BAR, 3 * BAR, True),    # Q1: pump, A high
+        (2, 0.1, 3 * BAR, 100 * BAR, False),   # Q2: motor, B high
+        (3, -0.1, 3 * BAR, 100 * BAR, True),   # Q3: pump, B high
+        (4, -0.1, 100 * BAR, 3 * BAR, False),  # Q4: motor, A high
+    ],
+)
+def test_volumetric_efficiency_divides_in_pump_and_multiplies_in_motor_mode(
+        q: int, v: float, pa: float, pb: float, pump_mode: bool) -> None:
+    area = A.area_piston if q in (1, 4) else A.area_annulus
+    ideal = area * v / D
+    out = _w(q, v, pa, pb)
+    w_geo = abs(ideal)
+    eta = 1.0 - A.pump_leakage * abs(pa - pb) / (D * abs(out.speed))
+    assert out.speed * ideal > 0
+    if pump_mode:
+        assert abs(out.speed) == pytest.approx(w_geo / (1.0 - A.pump_leakage * abs(pa - pb) /
+                                                         (D * abs(out.speed))))
+        assert abs(out.speed) > w_geo
+    else:
+        assert abs(out.speed) == pytest.approx(w_geo * (1.0 - A.pump_leakage * abs(pa - pb) /
+                                                         (D * w_geo)))
+        assert abs(out.speed) < w_geo
+    assert 0.9 < eta < 1.0
+
+
+def test_speed_limit() -> None:
+    out = _w(1, 1.0, 3 * BAR, 3 * BAR)
+    assert out.speed == pytest.approx(A.max_speed_rad)
+    assert out.limits & ss.LIMIT_SPEED
+
+
+def test_power_limit() -> None:
+    dp = 200 * BAR
+    out = _w(1, 0.2, dp + 3 * BAR, 3 * BAR)
+    assert out.limits & ss.LIMIT_POWER
+    assert out.speed * pump_torque(A, dp) == pytest.approx(
+        P.speed.power_margin * A.power_limit)
+
+
+def test_torque_limit_follows_the_measured_pressure() -> None:
+    low = _w(1, 0.05, 10 * BAR, 3 * BAR).torque_limit
+    high = _w(1, 0.05, 150 * BAR, 3 * BAR).torque_limit
+    assert low == pytest.approx(max(P.speed.torque_min,
+                                    pump_torque(A, 7 * BAR) + P.speed.torque_reserve))
+    assert high == pytest.approx(pump_torque(A, 147 * BAR) + P.speed.torque_reserve)
+    assert _w(1, 0.05, 400 * BAR, 3 * BAR).torque_limit <= A.peak_torque
+
+
+@pytest.mark.parametrize("port_a", [True, False])
+def test_prepress_turns_the_pump_towards_the_port(port_a: bool) -> None:
+    out = ss.step(SpeedState(), SpeedInputs(Motor.PREPRESS, 0, 0.0, 3 * BAR, 3 * BAR, 0.0,
+                                            50 * BAR, port_a), P, DT)[1]
+    assert (out.speed > 0) == port_a
+    assert abs(out.speed) <= ss.PREPRESS_MAX_SPEED
+
+
+def test_zero_mode_only_makes_up_leakage() -> None:
+    out = _w(0, 0.0, 100 * BAR, 3 * BAR, Motor.ZERO)
+    assert out.speed == pytest.approx(A.pump_leakage * 97 * BAR / D)
