@@ -32,7 +32,7 @@ def sample_values(msg, k: int) -> dict[str, tuple[float, int]]:
 def test_golden_bytes(codec, e2e, db, name, k):
     msg = db.get_message_by_name(name)
     values = sample_values(msg, k)
-    protected = e2e._by_name.get(name)
+    protected = e2e.layout(name) if e2e.is_protected(msg.frame_id) else None
     fields = []
     si = {}
     for s in msg.signals:

@@ -106,3 +106,8 @@ def test_unknown_ids_and_error_frames_are_counted(codec):
 def test_open_bus_errors_are_clear():
     with pytest.raises(BusError, match="expected one of"):
         open_bus("no-such-interface", "x")
+
+
+def test_open_bus_names_a_missing_socketcan_interface():
+    with pytest.raises(BusError, match="no-such-can9|socketcan"):
+        open_bus("socketcan", "no-such-can9")

@@ -166,3 +166,19 @@ def test_canplayer_replays_a_recorded_log(can_utils, pair, codec, tmp_path):
     # and python-can reads the same log
     frames = list(can.LogReader(str(log)))
     assert len(frames) == n_frames and all(f.is_fd for f in frames)
+
+
+def test_open_bus_refuses_fd_on_a_classic_mtu_interface():
+    import subprocess as sp
+
+    from eha_ctrl.io.bus import BusError
+
+    sp.run(["ip", "link", "add", "dev", "vcanc", "type", "vcan"], check=True)
+    try:
+        sp.run(["ip", "link", "set", "vcanc", "mtu", "16"], check=True)  # classic CAN MTU
+        sp.run(["ip", "link", "set", "up", "vcanc"], check=True)
+        with pytest.raises(BusError, match="MTU 72"):
+            open_bus("socketcan", "vcanc", fd=True)
+        open_bus("socketcan", "vcanc", fd=False).shutdown()
+    finally:
+        sp.run(["ip", "link", "del", "vcanc"], check=False)

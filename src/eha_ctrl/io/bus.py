@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
 import can
@@ -21,6 +22,24 @@ _HINTS = {
     ),
     "udp_multicast": "needs msgpack; run it only inside a private network namespace",
 }
+
+
+def _check_socketcan(where: str, channel: str, fd: bool) -> None:
+    """Name the usual SocketCAN set-up mistakes before python-can reports an errno."""
+    sys_net = Path("/sys/class/net")
+    if not sys_net.is_dir():
+        return  # not Linux: let python-can report
+    iface = sys_net / channel
+    hint = _HINTS["socketcan"].format(ch=channel)
+    if not iface.exists():
+        raise BusError(f"{where}: expected an existing network interface {channel!r}, but got "
+                       f"none; {hint}")
+    try:
+        mtu = int((iface / "mtu").read_text())
+    except (OSError, ValueError):
+        return
+    if fd and mtu != 72:
+        raise BusError(f"{where}: expected a CAN FD interface (MTU 72), but got MTU {mtu}; {hint}")
 
 
 def open_bus(
@@ -46,6 +65,8 @@ def open_bus(
             raise BusError("open_bus: expected fd=True with data_bitrate, but got fd=False")
         opts["data_bitrate"] = int(data_bitrate)
     where = f"open_bus(interface={interface!r}, channel={channel!r}, fd={fd})"
+    if interface == "socketcan":
+        _check_socketcan(where, str(channel), fd)
     if interface not in can.VALID_INTERFACES:
         raise BusError(
             f"{where}: expected one of {sorted(can.VALID_INTERFACES)}, but got {interface!r}"
