@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import os
 import shutil
 import sys
 from pathlib import Path
@@ -12,12 +11,7 @@ import pytest
 # the round-trip cases are shared with tests/io (same scenario, other bus)
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "io"))
 
-CHANNEL = os.environ.get("EHA_VCAN_CHANNEL", "vcan0")
-REPLAY_CHANNEL = os.environ.get("EHA_VCAN_REPLAY_CHANNEL", "vcan1")
-
-
-def have_iface(name: str) -> bool:
-    return Path("/sys/class/net", name).exists()
+from vcan_env import CHANNEL, have_iface  # noqa: E402
 
 
 def pytest_collection_modifyitems(config, items):

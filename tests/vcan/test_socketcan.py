@@ -11,8 +11,8 @@ import time
 
 import can
 import pytest
-from conftest import CHANNEL, REPLAY_CHANNEL, have_iface
 from roundtrip_cases import message_values, round_trip_all
+from vcan_env import CHANNEL, REPLAY_CHANNEL, have_iface
 
 from eha_ctrl.io.bus import open_bus
 from eha_ctrl.io.rx import Receiver
