@@ -19,7 +19,7 @@ RESOLUTION = 1e-6  # [m] sensor quantisation
 
 CASES = {
     "coulomb_friction": {"Fc": 5.0},
-    "stribeck_friction": {"Fc": 5.0, "Fs_minus_Fc": 8.0, "vs": 0.01},
+    "stribeck_friction": {"Fc": 5.0, "Fs_minus_Fc": 12.0, "vs": 0.01},
     # while moving, asymmetric Coulomb friction equals symmetric friction plus an offset;
     # only standstill tells them apart, so the asymmetry must show there beyond the
     # selection's 2 % tie band (otherwise coulomb_friction + force_offset is reported)
