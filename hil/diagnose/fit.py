@@ -220,7 +220,8 @@ def fit_candidate(prob: Problem, ids: Sequence[str],
     for x0 in starts:
         x0 = np.clip(x0, lo + inset, hi - inset)
         r = least_squares(resid, x0, bounds=(lo, hi), x_scale="jac", method="trf",
-                          ftol=FIT_TOL, xtol=FIT_TOL, max_nfev=MAX_NFEV)
+                          ftol=FIT_TOL, xtol=FIT_TOL, max_nfev=MAX_NFEV,
+                          diff_step=getattr(prob.model, "fd_step", None))
         nfev += r.nfev
         if best is None or r.cost < best.cost:
             best = r

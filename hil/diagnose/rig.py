@@ -1,0 +1,250 @@
+"""The simulated EHA rig (:class:`hil.plant.Plant`) as a diagnosable model, in replay mode.
+
+Inputs (recording channels, names as in ``hil.plant.layout.MEAS_NAMES``): measured motor
+speed ``speed`` [rad/s], coil currents ``i_lh_pist``/``i_lh_rod`` [A], Diff valve states
+``diff_pist``/``diff_rod`` [-] and load-cell force ``f_lc`` [N]. Outputs: pressures
+``p_pist``, ``p_rod``, ``p_A``, ``p_B``, ``p_acc`` [Pa] and rod position ``x`` [m].
+
+Effects enter as changes of rig parameters (``SLOT_KEYS``: slot -> dotted key of
+``hil/data/rig.toml``; the slot value is added to the rig's value, except
+``stribeck_vs`` which replaces the Stribeck velocity when non-zero) or, for the position
+sensor, as a correction of the predicted ``x`` (offset, gain error, first-order lag).
+The motor speed loop is not modelled in replay (the speed is an input), so ``motor_lag``
+does not apply; ``rig_compliance`` has no rig parameter yet and does not apply either.
+The run starts at rest at the recording's first position, force and accumulator pressure.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from scipy.ndimage import binary_dilation
+from scipy.signal import lfilter
+
+from eha_ctrl import paramfile
+from eha_ctrl.errors import ParamError, RecordingError
+from hil.diagnose.model import Param, check_vector
+from hil.diagnose.regimes import MotionThresholds, motion_regimes
+from hil.params import RigParams, load_rig
+from hil.plant import Plant
+from hil.plant import layout as L
+from hil.recordings import Recording
+
+SLOT_KEYS: dict[str, str] = {
+    "coulomb_pos": "friction.coulomb_pos",
+    "coulomb_neg": "friction.coulomb_neg",
+    "stribeck_peak": "friction.stribeck",
+    "stribeck_vs": "friction.stribeck_velocity",
+    "viscous": "friction.viscous",
+    "mass": "cylinder.piston_mass",
+    "force_offset": "cylinder.force_offset",
+    "valve_tau": "lh_valve.time_constant",
+    "valve_dead_time": "lh_valve.dead_time",
+    "pump_leak": "pump.leakage",
+    "cyl_leak": "cylinder.leakage",
+    "air_fraction": "oil.air_fraction",
+    "check_crack": "check_valve.cracking",
+    "pipe_c1": "cylinder.hose_c1",
+    "pipe_c2": "cylinder.hose_c2",
+    "acc_precharge": "accumulator.precharge",
+    "acc_polytropic": "accumulator.polytropic",
+}
+SENSOR_SLOTS = ("sensor_offset", "sensor_gain", "sensor_tau")
+INPUTS = {"speed": "rad/s", "i_lh_pist": "A", "i_lh_rod": "A", "diff_pist": "-",
+          "diff_rod": "-", "f_lc": "N"}
+OUTPUTS = {"p_pist": "Pa", "p_rod": "Pa", "p_A": "Pa", "p_B": "Pa", "p_acc": "Pa", "x": "m"}
+_NOISELESS = {"sensors.pressure_noise": 0.0, "sensors.position_noise": 0.0,
+              "sensors.force_noise": 0.0}
+
+
+@dataclass(frozen=True)
+class RigRegimeThresholds:
+    """Thresholds of the rig's regime classifier."""
+
+    motion: MotionThresholds = field(default_factory=MotionThresholds)
+    #: window around a valve switching (current step or Diff valve edge) [s]
+    switching_window: float = 0.05
+    #: a coil-current change above this per sample counts as switching [A]
+    current_step: float = 0.05
+    #: piston pressure above this counts as high pressure level [Pa]
+    high_pressure: float = 50e5
+
+
+def rig_regimes(rec: Recording, th: RigRegimeThresholds) -> dict[str, np.ndarray]:
+    """Motion regimes plus quadrant, around valve switching and pressure level."""
+    out = motion_regimes(rec, "x", th.motion)
+    from hil.diagnose.regimes import velocity_acceleration
+
+    v, _ = velocity_acceleration(rec["x"], rec.dt, th.motion.smooth)
+    f = rec["f_lc"]
+    out["quadrant 1 (extend, pulled)"] = (v > 0) & (f > 0)
+    out["quadrant 2 (retract, pulled)"] = (v < 0) & (f > 0)
+    out["quadrant 3 (retract, pushed)"] = (v < 0) & (f < 0)
+    out["quadrant 4 (extend, pushed)"] = (v > 0) & (f < 0)
+    sw = np.zeros(rec.n, dtype=bool)
+    for name in ("i_lh_pist", "i_lh_rod"):
+        sw[1:] |= np.abs(np.diff(rec[name])) > th.current_step
+    for name in ("diff_pist", "diff_rod"):
+        sw[1:] |= np.diff(rec[name]) != 0
+    half = max(1, int(round(th.switching_window / rec.dt)))
+    out["around valve switching"] = binary_dilation(sw, iterations=half) if sw.any() else sw
+    out["pressure high"] = rec["p_pist"] >= th.high_pressure
+    out["pressure low"] = rec["p_pist"] < th.high_pressure
+    return out
+
+
+@dataclass(frozen=True)
+class RigModel:
+    """The rig in replay mode; ``sensor`` = (offset [m], gain error [-], lag [s]) of x."""
+
+    rig: RigParams
+    sensor: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    thresholds: RigRegimeThresholds = field(default_factory=RigRegimeThresholds)
+    name: str = "rig"
+    nominal_slots: frozenset[str] = frozenset()
+    #: relative finite-difference step of the fits: the adaptive stiff integrator makes
+    #: the outputs smooth in the parameters only above its tolerance [-]
+    fd_step: float = 0.02
+
+    @property
+    def inputs(self) -> dict[str, str]:
+        return dict(INPUTS)
+
+    @property
+    def outputs(self) -> dict[str, str]:
+        return dict(OUTPUTS)
+
+    @property
+    def params(self) -> tuple[Param, ...]:
+        return ()
+
+    @property
+    def slots(self) -> dict[str, float]:
+        out = {k: 0.0 for k in SLOT_KEYS}
+        out.update(zip(SENSOR_SLOTS, self.sensor, strict=True))
+        return out
+
+    def regimes(self, recording: Recording) -> dict[str, np.ndarray]:
+        return rig_regimes(recording, self.thresholds)
+
+    def _rig_with(self, vec: Mapping[str, float]) -> RigParams:
+        flat = paramfile.flatten(self.rig)
+        changes: dict[str, float] = dict(_NOISELESS)
+        for slot, key in SLOT_KEYS.items():
+            d = float(vec[slot])
+            if d != 0.0:
+                changes[key] = d if slot == "stribeck_vs" else flat[key] + d
+        return paramfile.replace(self.rig, changes, source="<rig effects>")
+
+    def simulate(self, params: Mapping[str, float], recording: Recording) -> dict[str, np.ndarray]:
+        """Replay run: predicted pressures [Pa] and position [m], one value per sample."""
+        check_vector(self, params)
+        rec = recording
+        rec.require({**INPUTS, "x": "m", "p_acc": "Pa"})
+        if not rec.is_regular():
+            raise RecordingError(f"{rec.source}: expected a regular time base, but got jitter")
+        try:
+            rig = self._rig_with(params)
+        except ParamError:
+            return {c: np.full(rec.n, np.nan) for c in OUTPUTS}
+        cmds = np.zeros((rec.n, L.NC))
+        cmds[:, L.C_SPEED] = rec["speed"]
+        cmds[:, L.C_I_LHP] = rec["i_lh_pist"]
+        cmds[:, L.C_I_LHR] = rec["i_lh_rod"]
+        cmds[:, L.C_DIFF_PIST] = rec["diff_pist"]
+        cmds[:, L.C_DIFF_ROD] = rec["diff_rod"]
+        cmds[:, L.C_FORCE] = rec["f_lc"]
+        cmds[:, L.C_ENABLE] = 1.0
+        cmds[:, L.C_VALID] = 1.0
+        cmds[:, L.C_VALID_VALVES] = 1.0
+        cmds[:, L.C_TORQUE_LIMIT] = rig.inverter.peak_torque
+        plant = Plant(rig, period=rec.dt, mode="replay", x0=float(rec["x"][0]),
+                      force0=float(rec["f_lc"][0]), p_acc0=float(rec["p_acc"][0]))
+        trace = plant.run(cmds)
+        out = {c: trace.channel(c).copy() for c in OUTPUTS}
+        off, gain, tau = (float(params[s]) for s in SENSOR_SLOTS)
+        x = out["x"]
+        if tau > 0.0:
+            a = np.exp(-rec.dt / tau)
+            x, _ = lfilter([1.0 - a], [1.0, -a], x, zi=[a * x[0]])
+        out["x"] = off + (1.0 + gain) * x
+        return out
+
+    def with_params(self, values: Mapping[str, float]) -> RigModel:
+        if values:
+            raise ParamError(f"model 'rig': expected no nominal parameters, but got "
+                             f"{sorted(values)}")
+        return self
+
+    def with_effects(self, values: Mapping[str, Mapping[str, float]]) -> RigModel:
+        """A copy with the effects written into the rig parameters (sensor kept aside)."""
+        from hil.diagnose.effects import REGISTRY
+        from hil.diagnose.model import compose
+
+        vec = compose(self, [REGISTRY.get(k) for k in values], values)
+        rig = self._rig_with(vec)
+        rig = paramfile.replace(rig, {k: paramfile.flatten(self.rig)[k] for k in _NOISELESS})
+        return RigModel(rig, tuple(float(vec[s]) for s in SENSOR_SLOTS),  # type: ignore[arg-type]
+                        self.thresholds, self.name, self.nominal_slots, self.fd_step)
+
+    def to_toml(self) -> str:
+        off, gain, tau = self.sensor
+        head = ("rig parameters with identified effects\n"
+                f"position sensor correction (not a rig.toml key): offset {off} m, "
+                f"gain error {gain}, lag {tau} s")
+        return paramfile.dumps(self.rig, head)
+
+
+def load_rig_model(path: str | os.PathLike[str] | None = None) -> RigModel:
+    """The rig model from a rig TOML (the reference rig if ``path`` is None)."""
+    rig = load_rig() if path is None else load_rig(Path(path))
+    return RigModel(rig)
+
+
+def recording_from_trace(trace: object, source: str) -> Recording:
+    """A Recording of every measured channel of a :class:`hil.plant.Trace`."""
+    t = trace.t - trace.t[0]  # type: ignore[attr-defined]
+    units = dict(zip(L.MEAS_NAMES, _units(), strict=True))
+    ch = {n: trace.channel(n) for n in L.MEAS_NAMES}  # type: ignore[attr-defined]
+    ch["t"] = t
+    units["t"] = "s"
+    return Recording.from_arrays(ch, units, source=source)
+
+
+def _units() -> list[str]:
+    u = {"p_pist": "Pa", "p_rod": "Pa", "p_A": "Pa", "p_B": "Pa", "p_acc": "Pa", "x": "m",
+         "f_lc": "N", "speed": "rad/s", "torque": "N*m", "u_dc": "V", "i_dc": "A",
+         "i_lh_pist": "A", "i_lh_rod": "A", "diff_pist": "-", "diff_rod": "-",
+         "inverter_state": "-"}
+    return [u.get(n, "-") for n in L.MEAS_NAMES]
+
+
+def synthesise_rig(changes: Mapping[str, float], *, duration: float = 4.0, seed: int = 0,
+                   rig: RigParams | None = None) -> Recording:
+    """A recording of the rig (rig mode, sensor noise on) with rig parameters ``changes``.
+
+    ``changes`` maps dotted rig keys to new values (the hidden truth). The profile: a
+    sinusoidal motor-speed request with both load-holding valves open against a rig
+    force that varies around -5 kN (the four quadrants are visited).
+    """
+    base = rig if rig is not None else load_rig()
+    truth = paramfile.replace(base, dict(changes), source="<truth>")
+    dt = 1e-3
+    n = int(round(duration / dt))
+    t = np.arange(n) * dt
+    cmds = np.zeros((n, L.NC))
+    cmds[:, L.C_SPEED] = 150.0 * np.sin(2 * np.pi * 0.5 * t)
+    cmds[:, L.C_ENABLE] = 1.0
+    cmds[:, L.C_TORQUE_LIMIT] = truth.inverter.peak_torque
+    cmds[:, L.C_VALID] = 1.0
+    cmds[:, L.C_VALID_VALVES] = 1.0
+    cmds[:, L.C_I_LHP] = 1.0
+    cmds[:, L.C_I_LHR] = 1.0
+    cmds[:, L.C_FORCE] = -5000.0 + 6000.0 * np.sin(2 * np.pi * 0.3 * t)
+    plant = Plant(truth, period=dt, x0=0.1, force0=-5000.0, seed=seed)
+    name = ", ".join(f"{k}={v}" for k, v in changes.items()) or "reference rig"
+    return recording_from_trace(plant.run(cmds), f"<synthetic rig: {name}, seed {seed}>")
