@@ -54,7 +54,7 @@ def main(argv: list[str]) -> int:
           f"RMSE {m.rmse_mm:.2f} mm, delay {m.delay_ms:.0f} ms", file=sys.stderr)
     t0 = time.perf_counter()
     cases = map_cases(speeds=REFERENCE_SPEEDS, forces=REFERENCE_FORCES,
-                      quadrants=("Q1", "Q2", "Q3", "Q4"), rig=rig)
+                      quadrants=("Q1", "Q2", "Q3", "Q4"), rig=rig, driver=mode)
     res = sweep(run_point, cases, scheduler=args.scheduler, workers=args.workers,
                 progress=sys.stderr.isatty(), desc="efficiency map")
     peak = peak_efficiency(res)

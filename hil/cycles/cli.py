@@ -4,6 +4,7 @@
 * :func:`grid_main` — eta2 and DR over the 25/50/75/100 % velocity x force grid (Table 4.2)
 * :func:`cycle_main` — run one load cycle: tracking metrics, energies, Fig. 4.4-style plot
 * :func:`losses_main` — loss breakdown per component of one run (table and bar chart)
+* :func:`energy_table_main` — energies, eta1, eta2, DR of the scaled 18 t cycles (Table 4.1)
 
 Each writes PNG + Markdown + JSON into ``--out`` (atomically: a file is either the old one
 or the complete new one). Bad input ends with one line on stderr naming the option, file or
@@ -22,7 +23,7 @@ from typing import Any
 
 from eha_ctrl.errors import EhaError
 
-__all__ = ["cycle_main", "efficiency_map_main", "grid_main", "losses_main"]
+__all__ = ["cycle_main", "efficiency_map_main", "energy_table_main", "grid_main", "losses_main"]
 
 GRID_LEVELS = (0.25, 0.5, 0.75, 1.0)
 
@@ -275,6 +276,8 @@ def _effmap(argv: list[str]) -> int:
     _parallel(ap)
     ap.add_argument("--speeds", help="comma-separated |v| [m/s] (default: 25 ... 200 mm/s)")
     ap.add_argument("--forces", help="comma-separated |F| [N] (default: 2.5 ... 40 kN)")
+    ap.add_argument("--driver", default="closed", help="'closed' (the controller in velocity "
+                    "mode) or 'open' (valves sequenced by hand per quadrant)")
     args = ap.parse_args(argv)
     _check_parallel(args)
     rig = _load_rig(args.rig)
@@ -290,8 +293,12 @@ def _effmap(argv: list[str]) -> int:
 
     speeds = _floats("--speeds", args.speeds, REFERENCE_SPEEDS, 1e-3, 1.0)
     forces = _floats("--forces", args.forces, REFERENCE_FORCES, 0.0, 1e6)
+    if args.driver not in ("open", "closed"):
+        raise UsageError(f"--driver: expected 'open' or 'closed', but got {args.driver!r}")
+    if args.driver == "closed":
+        _check_mode("closed")
     cases = map_cases(speeds=speeds, forces=forces, quadrants=("Q1", "Q2", "Q3", "Q4"),
-                      rig=rig)
+                      rig=rig, driver=args.driver)
     from hil.cycles.openloop import steady_point
 
     for c in cases:  # reject impossible points before anything runs
@@ -301,8 +308,10 @@ def _effmap(argv: list[str]) -> int:
     res = sweep(run_point, cases, scheduler=args.scheduler, workers=args.workers,
                 progress=not args.no_progress, desc="efficiency map")
     peak = peak_efficiency(res)
-    fig = plot_efficiency_map(res, title="EHA efficiency map (quasi-stationary, Eq. 4.2)")
-    md = ("# Efficiency map\n\nQuasi-stationary points, 400 ms before deceleration; "
+    fig = plot_efficiency_map(res, title=f"EHA efficiency map (quasi-stationary, Eq. 4.2, "
+                                         f"{args.driver} loop)")
+    md = (f"# Efficiency map ({args.driver} loop)\n\nQuasi-stationary points, 400 ms "
+          "before deceleration; "
           "eta = E_out/E_in over rod, DC side and accumulator (true flow).\n\n"
           "| quadrant | peak efficiency | valid points |\n|---|---|---|\n"
           + "".join(f"| {q} | {p:.1f} % | "
@@ -313,7 +322,7 @@ def _effmap(argv: list[str]) -> int:
            + "".join(f"| {r['quadrant']} | {r['v'] * 1e3:.0f} | {r['force'] / 1e3:.1f} | "
                      f"{r['eta']:.3f} | {r['eta_estimate']:.3f} | {r['valid']} |\n"
                      for r in res))
-    data = {"eff_peak_pct": {q: _finite(p) for q, p in peak.items()},
+    data = {"driver": args.driver, "eff_peak_pct": {q: _finite(p) for q, p in peak.items()},
             "points": [{k: (_finite(v) if isinstance(v, float) else v) for k, v in r.items()}
                        for r in res]}
     _write(args.out, "efficiency_map", md, data, fig)
@@ -421,3 +430,77 @@ def _grid(argv: list[str]) -> int:
 def grid_main(argv: list[str]) -> int:
     """eta2 and DR of a cycle over a velocity x force scaling grid (Table 4.2)."""
     return _guard("python -m hil grid", _grid, argv)
+
+
+# ------------------------------------------------------------------ Table 4.1
+def table_case(case: dict[str, Any]) -> dict[str, Any]:
+    """One shipped 18 t cycle, scaled and run (module level: runs in worker processes)."""
+    from hil.cycles.runner import evaluate, run_cycle
+
+    sc = resolve_cycle(case["name"], case["rig"], "fit")
+    run = run_cycle(sc, case["rig"], mode=case["mode"], p_acc0=case["p_acc0"], seed=0)
+    if run.error:
+        return {"name": case["name"], "error": run.error}
+    m = evaluate(run, case["rig"], max_lag=0.5)
+    return {"name": case["name"], "error": "", "energies_J": m.energies.as_dict(),
+            "energies_estimate_J": m.energies_estimate.as_dict(), "rmse_mm": m.rmse_mm,
+            "duration_s": sc.duration, "load_scale": sc.load_scale,
+            "velocity_scale": sc.velocity_scale, "time_scale": sc.time_scale}
+
+
+def _table(argv: list[str]) -> int:
+    ap = argparse.ArgumentParser(prog="python -m hil energy-table",
+                                 description=energy_table_main.__doc__)
+    _common(ap, "out/energy_table")
+    _parallel(ap)
+    ap.add_argument("--mode", default="closed", help="'closed' or 'open'")
+    ap.add_argument("--p-acc0", type=float, default=3.0e5, help="initial accumulator "
+                    "pressure [Pa abs]")
+    args = ap.parse_args(argv)
+    _check_parallel(args)
+    rig = _load_rig(args.rig)
+    _check_mode(args.mode)
+    from hil.cycles.loader import BUILTIN
+    from hil.sweep import sweep
+
+    names = [n for n in BUILTIN if n.startswith("18t_")]
+    cases = [{"name": n, "rig": rig, "mode": args.mode, "p_acc0": args.p_acc0} for n in names]
+    res = sweep(table_case, cases, scheduler=args.scheduler, workers=args.workers,
+                progress=not args.no_progress, desc="18 t cycles")
+    failed = [r for r in res if r["error"]]
+    if failed:
+        raise EhaError(f"cycle {failed[0]['name']}: expected the run to finish, but got "
+                       f"{failed[0]['error']}")
+    cols = {r["name"].removeprefix("18t_").replace("_", " "): r["energies_J"] for r in res}
+    md = (f"# Energies of the scaled 18 t cycles ({args.mode} loop), Table 4.1 layout\n\n"
+          "Negative values exit the EHA; accumulator flow as simulated.\n\n"
+          + energy_table(cols)
+          + "\n| | " + " | ".join(cols) + " |\n|---|" + "---|" * len(cols) + "\n"
+          + "| position RMSE [mm] | " + " | ".join(f"{r['rmse_mm']:.2f}" for r in res) + " |\n"
+          + "| scaling load/velocity/time | " + " | ".join(
+              f"{r['load_scale']:.2f}/{r['velocity_scale']:.2f}/{r['time_scale']:.2f}"
+              for r in res) + " |\n")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    fig, ax = plt.subplots(1, 2, figsize=(12, 4.5))
+    x = np.arange(len(cols))
+    for k, (key, label) in enumerate((("eta1", "eta1"), ("eta2", "eta2"))):
+        ax[0].bar(x + (k - 0.5) * 0.4, [c[key] for c in cols.values()], 0.4, label=label)
+    ax[0].set_ylabel("efficiency [-]")
+    ax[0].legend()
+    ax[1].bar(x, [c["dr"] for c in cols.values()], 0.6, color="C3")
+    ax[1].set_ylabel("dissipation ratio [-]")
+    for a in ax:
+        a.set_xticks(x, list(cols), rotation=40, ha="right", fontsize=8)
+        a.grid(axis="y", alpha=0.3)
+    fig.suptitle(f"Scaled 18 t cycles on the rig ({args.mode} loop)")
+    fig.tight_layout()
+    _write(args.out, "energy_table", md, {"mode": args.mode, "cycles": res}, fig)
+    print(f"{len(res)} cycles; wrote {args.out}/")
+    return 0
+
+
+def energy_table_main(argv: list[str]) -> int:
+    """Energies, eta1, eta2 and DR of the nine scaled 18 t cycles (Table 4.1 layout)."""
+    return _guard("python -m hil energy-table", _table, argv)

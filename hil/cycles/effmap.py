@@ -1,10 +1,14 @@
 """Quasi-stationary efficiency map per quadrant (paper 002 §4.2, Fig. 4.3).
 
 Each point: the rig applies a constant force, the rod is accelerated to a constant velocity,
-runs and stops (open-loop valve sequencing per quadrant, :mod:`hil.cycles.openloop`). The
-window before the deceleration (400 ms in the paper) is evaluated with Eq. 4.2: the net
-energy of each boundary (rod F*v, DC side U*I, accumulator p*Q) over the window; the ones
-with a positive net are inputs, the negative ones outputs, eta = E_out / E_in.
+runs and stops. ``driver="open"`` sequences the valves per quadrant by hand
+(:mod:`hil.cycles.openloop`); ``driver="closed"`` asks the controller for the same velocity
+profile (velocity mode), so its quadrant choice, active throttling near the boundaries and
+volumetric-efficiency correction take part. The quadrant of a point is where it lies in
+the v-F plane, whatever mode the controller chose. The window before the deceleration
+(400 ms in the paper) is evaluated with Eq. 4.2: the net energy of each boundary (rod F*v,
+DC side U*I, accumulator p*Q) over the window; the ones with a positive net are inputs, the
+negative ones outputs, eta = E_out / E_in.
 
 The accumulator flow is the simulated true flow (``eta``) and also the paper's estimate
 (A_pist - A_ann)*v (``eta_estimate``). A point whose mean load-cell force misses the
@@ -25,7 +29,7 @@ from hil.cycles.openloop import QUADRANTS, REFERENCE_VALVING, Valving, steady_po
 from hil.energy import quasi_stationary_efficiency, trace_energies
 from hil.params import RigParams, load_rig
 
-__all__ = ["MapSettings", "REFERENCE_MAP", "map_cases", "run_point", "peak_efficiency",
+__all__ = ["DRIVERS", "MapSettings", "REFERENCE_MAP", "map_cases", "run_point", "peak_efficiency",
            "REFERENCE_SPEEDS", "REFERENCE_FORCES"]
 
 
@@ -45,16 +49,45 @@ REFERENCE_SPEEDS = (0.025, 0.05, 0.075, 0.1, 0.125, 0.15, 0.175, 0.2)  # [m/s]
 REFERENCE_FORCES = (2.5e3, 5e3, 10e3, 20e3, 30e3, 40e3)  # [N]
 
 
+DRIVERS = ("open", "closed")
+
+
 def map_cases(*, speeds: Sequence[float], forces: Sequence[float],
-              quadrants: Sequence[str], rig: RigParams | None = None,
+              quadrants: Sequence[str], driver: str, rig: RigParams | None = None,
               settings: MapSettings = REFERENCE_MAP) -> list[dict[str, Any]]:
     """One case per (quadrant, |v| [m/s], |F| [N]); the rig is the reference rig if None."""
     r = rig if rig is not None else load_rig()
+    if driver not in DRIVERS:
+        raise ValueError(f"driver: expected one of {DRIVERS}, but got {driver!r}")
     for q in quadrants:
         if q not in QUADRANTS:
             raise ValueError(f"quadrant: expected one of {QUADRANTS}, but got {q!r}")
     return [{"quadrant": q, "speed": float(s), "force": float(f), "rig": r,
-             "settings": settings} for q in quadrants for s in speeds for f in forces]
+             "settings": settings, "driver": driver}
+            for q in quadrants for s in speeds for f in forces]
+
+
+def _closed(rig: RigParams, pt: Any, period: float) -> Any:
+    """Run the controller on the point's velocity profile; a Trace-like result."""
+    from types import SimpleNamespace
+
+    from hil import closed_loop
+    from hil.plant import L
+
+    v = pt.v_profile
+    n = v.shape[0]
+
+    def vp(t: float) -> float:
+        return float(v[min(int(round(t / period)), n - 1)])
+
+    res = closed_loop.run(vp, lambda t: pt.force, n * period, x0=pt.initial.x0,
+                          p_acc0=pt.initial.p_acc0, rig=rig, seed=0)
+    if res.error:
+        raise RuntimeError(f"closed loop at {pt.quadrant} {pt.velocity} m/s {pt.force} N: "
+                           f"expected the run to finish, but got {res.error}")
+    y = np.zeros((len(res.t), L.NY))
+    y[:, L.V] = res.v
+    return SimpleNamespace(t=res.t, y=y, v=res.v, alg=res.alg, meas=res.meas)
 
 
 def run_point(case: dict[str, Any]) -> dict[str, Any]:
@@ -66,11 +99,13 @@ def run_point(case: dict[str, Any]) -> dict[str, Any]:
     pt = steady_point(rig, case["quadrant"], case["speed"], case["force"], window=st.window,
                       margin=st.margin, valving=st.valving, p_acc0=st.p_acc0,
                       period=st.period)
-    plant = Plant(rig, period=st.period, initial=pt.initial)
-    tr = plant.run(pt.cmds)
+    if case["driver"] == "closed":
+        tr = _closed(rig, pt, st.period)
+    else:
+        tr = Plant(rig, period=st.period, initial=pt.initial).run(pt.cmds)
     i0, i1 = pt.window
     out: dict[str, Any] = {"quadrant": case["quadrant"], "speed_req": case["speed"],
-                           "force_req": pt.force}
+                           "force_req": pt.force, "driver": case["driver"]}
     for flow in ("true", "estimate"):
         ce = trace_energies(tr, rig, accumulator_flow=flow, stored_change=0.0, start=i0,
                             stop=i1)
@@ -83,6 +118,9 @@ def run_point(case: dict[str, Any]) -> dict[str, Any]:
     v = float(tr.v[i0:i1].mean())
     f = float(tr.alg[i0:i1, L.A_F_LC].mean())
     c = rig.cylinder
+    if i1 > len(tr.t):
+        raise RuntimeError(f"point {pt.quadrant} {pt.velocity} m/s: expected {i1} periods, "
+                           f"but the run has {len(tr.t)}")
     p_load = tr.alg[i0:i1, L.A_P_PIST] - c.alpha * tr.alg[i0:i1, L.A_P_ROD]
     out.update(v=v, force=f, p_cyl=float(np.mean(np.abs(p_load * c.area_piston
                                                           * tr.v[i0:i1]))))

@@ -8,8 +8,6 @@
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 __all__ = ["itae", "rmse_mm", "delay_ms"]
@@ -43,11 +41,24 @@ def itae(t: np.ndarray, x_ref: np.ndarray, x: np.ndarray) -> float:
     return float(np.sum(0.5 * (y[1:] + y[:-1]) * np.diff(t)))
 
 
-def _corr(a: np.ndarray, b: np.ndarray) -> float:
-    a = a - a.mean()
-    b = b - b.mean()
-    den = math.sqrt(float(np.dot(a, a)) * float(np.dot(b, b)))
-    return float(np.dot(a, b)) / den if den > 0 else 0.0
+def _lagged_corr(a: np.ndarray, b: np.ndarray, kmax: int) -> np.ndarray:
+    """corr(a[:n-k], b[k:]) for k = 0..kmax, from FFT cross-sums and cumulative sums."""
+    from scipy.signal import correlate
+
+    n = a.shape[0]
+    full = correlate(b, a, mode="full", method="fft")  # index n-1+k: sum a[i]*b[i+k]
+    k = np.arange(kmax + 1)
+    m = (n - k).astype(float)
+    s_ab = full[n - 1 + k]
+    ca = np.concatenate(([0.0], np.cumsum(a)))
+    caa = np.concatenate(([0.0], np.cumsum(a * a)))
+    cb = np.concatenate(([0.0], np.cumsum(b[::-1])))  # cb[j] = sum of the last j of b
+    cbb = np.concatenate(([0.0], np.cumsum((b * b)[::-1])))
+    s_a, s_aa = ca[n - k], caa[n - k]
+    s_b, s_bb = cb[n - k], cbb[n - k]
+    cov = s_ab - s_a * s_b / m
+    var = np.maximum(s_aa - s_a * s_a / m, 0.0) * np.maximum(s_bb - s_b * s_b / m, 0.0)
+    return np.where(var > 0, cov / np.sqrt(np.where(var > 0, var, 1.0)), 0.0)
 
 
 def delay_ms(t: np.ndarray, request: np.ndarray, actual: np.ndarray, *,
@@ -69,8 +80,7 @@ def delay_ms(t: np.ndarray, request: np.ndarray, actual: np.ndarray, *,
     if kmax < 1 or kmax >= tu.size - 1:
         raise ValueError(f"max_lag [s]: expected between {dt} and the run length, but got "
                          f"{max_lag}")
-    n = tu.size
-    c = np.array([_corr(a[: n - k], b[k:]) for k in range(kmax + 1)])
+    c = _lagged_corr(a - a.mean(), b - b.mean(), kmax)
     k = int(np.argmax(c))
     frac = 0.0
     if 0 < k < kmax:

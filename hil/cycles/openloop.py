@@ -66,6 +66,7 @@ class SteadyPoint:
     velocity: float  # [m/s] requested
     force: float  # [N] rig force set-point
     cmds: np.ndarray  # (n, NC)
+    v_profile: np.ndarray  # (n,) rod velocity the profile asks for [m/s]
     initial: InitialConditions
     window: tuple[int, int]  # rows [start, stop) of the evaluation window
 
@@ -122,7 +123,7 @@ def steady_point(rig: RigParams, quadrant: str, speed: float, force: float, *,
     x0 = margin if sign > 0 else c.stroke - margin
     i1 = int(round(t_dec / period))
     i0 = i1 - int(round(window / period))
-    return SteadyPoint(quadrant, v, f, cmds,
+    return SteadyPoint(quadrant, v, f, cmds, v * prof,
                        InitialConditions(x0=x0, force0=f, p_acc0=p_acc0), (i0, i1))
 
 

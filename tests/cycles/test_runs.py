@@ -74,7 +74,7 @@ def test_closed_loop_tracks_the_first_13_s_of_the_arm_cycle() -> None:
 
 
 def test_efficiency_points_are_physical() -> None:
-    cases = map_cases(speeds=(0.1,), forces=(2.5e3, 30e3), quadrants=("Q1", "Q3"))
+    cases = map_cases(speeds=(0.1,), forces=(2.5e3, 30e3), quadrants=("Q1", "Q3"), driver="open")
     res = [run_point(c) for c in cases]
     for r in res:
         assert r["valid"] and 0.0 < r["eta"] < 1.0
@@ -91,7 +91,7 @@ def test_efficiency_points_are_physical() -> None:
 
 def test_a_point_the_rig_cannot_load_is_invalid() -> None:
     """Retracting at 0.2 m/s the rig's servovalve cannot keep up the pushing force."""
-    r = run_point(map_cases(speeds=(0.2,), forces=(20e3,), quadrants=("Q4",))[0])
+    r = run_point(map_cases(speeds=(0.2,), forces=(20e3,), quadrants=("Q4",), driver="open")[0])
     assert not r["valid"] and abs(r["force"]) < (1 - REFERENCE_MAP.force_tolerance) * 20e3
 
 

@@ -44,7 +44,7 @@ def test_dask_cluster_gives_the_process_pool_results() -> None:
     distributed = pytest.importorskip("dask.distributed")
     from hil.cycles.effmap import map_cases
 
-    cases = map_cases(speeds=(0.05, 0.1), forces=(10e3,), quadrants=("Q1", "Q4"))
+    cases = map_cases(speeds=(0.05, 0.1), forces=(10e3,), quadrants=("Q1", "Q4"), driver="open")
     local = sweep(efficiency_case, cases, workers=2, progress=False)
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                                   dashboard_address=None) as cluster:
