@@ -7,7 +7,7 @@ import importlib
 
 import pytest
 
-MODULES = ["can_db", "eha_ctrl.io.codec", "eha_ctrl.io.e2e", "eha_ctrl.io.store",
+MODULES = ["can_db", "eha_ctrl.io", "eha_ctrl.io.codec", "eha_ctrl.io.e2e", "eha_ctrl.io.store",
            "eha_ctrl.io.busload"]
 
 

@@ -111,3 +111,17 @@ def test_open_bus_errors_are_clear():
 def test_open_bus_names_a_missing_socketcan_interface():
     with pytest.raises(BusError, match="no-such-can9|socketcan"):
         open_bus("socketcan", "no-such-can9")
+
+
+def test_drain_reads_what_is_waiting_and_stamps_with_the_given_clock(pair, codec):
+    a, b = pair
+    tx = Transmitter(a, codec)
+    for name in ("SENS_Pressures", "SENS_Motion", "INV_Status"):
+        tx.send(name, message_values(codec, name))
+    stamps = iter([10.0, 10.1, 10.2])
+    rx = Receiver(codec)
+    assert rx.drain(b, lambda: next(stamps), max_frames=2) == 2
+    assert rx.store.age("Motion_Force", 10.5) == pytest.approx(0.4)
+    assert rx.store.age("InvSt_Speed", 10.5) is None  # third frame still waiting
+    assert rx.drain(b, lambda: next(stamps)) == 1
+    assert rx.dropped() == {"crc": 0, "repeat": 0, "jump": 0, "length": 0}

@@ -10,6 +10,28 @@ contains no control logic. Modules:
 * :mod:`.tx`      encode + protect + send, periodic where the backend offers it;
 * :mod:`.bus`     :func:`open_bus` around ``can.Bus`` with clear errors;
 * :mod:`.busload` worst-case bus load from the DBC and its cycle times.
+
+One period of a loop, read → (step) → write, on python-can's in-process bus:
+
+>>> import itertools
+>>> ctrl, node = open_bus("virtual", "doc"), open_bus("virtual", "doc")
+>>> Transmitter(node).send("SENS_Pressures", {"Press_Pist": 120e5, "Press_Rod": 30e5,
+...     "Press_A": 121e5, "Press_B": 5e5, "Press_Acc": 4e5})  # doctest: +ELLIPSIS
+can.Message(...)
+>>> clock = itertools.count(1.0, 0.001).__next__  # stands in for time.monotonic
+>>> rx = Receiver()
+>>> rx.drain(ctrl, clock)
+1
+>>> rx.store.get("Press_Pist", now=1.0005, max_age=0.002)  # [Pa], fresh
+12000000.0
+>>> rx.store.get("Press_Pist", now=1.0100, max_age=0.002) is None  # stale: absent
+True
+>>> tx = Transmitter(ctrl)
+>>> _ = tx.send("CTRL_ValveCmd", {"ValveCmd_DiffPist": 1, "ValveCmd_DiffRod": 0,
+...     "ValveCmd_LhPist": 0.8, "ValveCmd_LhRod": 0.0})  # [A]
+>>> node.recv(1.0).arbitration_id == 0x110
+True
+>>> ctrl.shutdown(); node.shutdown()
 """
 
 from eha_ctrl.io.bus import BusError, open_bus

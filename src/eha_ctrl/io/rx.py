@@ -7,6 +7,7 @@ The caller reads frames from the bus and passes each with its receive time ``t_r
 from __future__ import annotations
 
 from collections import Counter
+from collections.abc import Callable
 
 import can
 
@@ -67,3 +68,23 @@ class Receiver:
         self.store.put(values, t_rx)
         self.accepted[name] += 1
         return name
+
+    def drain(self, bus: can.BusABC, clock: Callable[[], float], max_frames: int = 256) -> int:
+        """Read every frame already waiting on ``bus`` (no blocking); returns how many.
+
+        Each frame is stamped with ``clock()`` [s] when ``recv`` returns it; pass the loop's
+        monotonic clock (or a lockstep clock). At most ``max_frames`` per call, so a babbling
+        node cannot starve the control step.
+        """
+        n = 0
+        while n < max_frames:
+            msg = bus.recv(timeout=0.0)
+            if msg is None:
+                break
+            self.on_frame(msg, clock())
+            n += 1
+        return n
+
+    def dropped(self) -> dict[str, int]:
+        """Frames dropped per E2E reason since start: ``crc``, ``repeat``, ``jump``, ``length``."""
+        return {k: self.drops[k] for k in ("crc", "repeat", "jump", "length")}
