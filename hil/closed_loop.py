@@ -57,10 +57,11 @@ class Result:
 
 def sensors_of(m: np.ndarray) -> Sensors:
     """Controller inputs from a sensor array (all streams fresh)."""
+    v = m.tolist()
     return Sensors(
-        float(m[L.M_P_PIST]), float(m[L.M_P_ROD]), float(m[L.M_P_A]), float(m[L.M_P_B]),
-        float(m[L.M_P_ACC]), float(m[L.M_X]), float(m[L.M_SPEED]), float(m[L.M_TORQUE]),
-        int(m[L.M_INV_STATE]), bool(m[L.M_DIFF_PIST] > 0.5), bool(m[L.M_DIFF_ROD] > 0.5),
+        v[L.M_P_PIST], v[L.M_P_ROD], v[L.M_P_A], v[L.M_P_B], v[L.M_P_ACC], v[L.M_X],
+        v[L.M_SPEED], v[L.M_TORQUE], int(v[L.M_INV_STATE]), v[L.M_DIFF_PIST] > 0.5,
+        v[L.M_DIFF_ROD] > 0.5,
     )
 
 

@@ -46,7 +46,7 @@ class ControllerState:
     thr_valve: int = 0  # 0 none, 1 LH_pist, 2 LH_rod: which valve the throttle state is for
     spd: speed_sync.SpeedState = speed_sync.SpeedState()
     t: float = 0.0  # controller time [s]
-    pending: Fault = Fault.NONE  # fault raised by a block last period
+    pending: int = 0  # Fault bits raised by a block last period
 
 
 @dataclass(frozen=True, slots=True)
@@ -75,8 +75,8 @@ def _valve_current(
         tp = params.throttle
         return throttle.field_current(a, q, dp if dp > tp.dp_floor else tp.dp_floor), \
             throttle.ThrottleState(), False
-    if mode == Valve.PRESET:
-        dp = throttle.dp_setpoint(params, qd, p_load, s.p_acc, p_port)
+    if mode == Valve.PRESET:  # the target pump quadrant's port will be at the accumulator
+        dp = throttle.dp_setpoint(params, qd, p_load, s.p_acc, s.p_acc)
         return throttle.field_current(a, q, dp), throttle.ThrottleState(), False
     p_in = s.p_rod if pist else s.p_pist
     st, out, _ = throttle.step(

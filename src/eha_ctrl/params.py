@@ -16,6 +16,7 @@ from __future__ import annotations
 import math
 import os
 from dataclasses import dataclass
+from functools import cached_property
 from importlib import resources
 from pathlib import Path
 
@@ -55,32 +56,32 @@ class Actuator:
     diff_switch_time: float = param("s", 1e-3, 1.0)
     check_cracking: float = param("Pa", 0.0, 1e6, doc="check valves")
 
-    @property
+    @cached_property
     def area_piston(self) -> float:
         """[m^2]"""
         return math.pi / 4.0 * self.bore**2
 
-    @property
+    @cached_property
     def area_annulus(self) -> float:
         """[m^2]"""
         return math.pi / 4.0 * (self.bore**2 - self.rod**2)
 
-    @property
+    @cached_property
     def alpha(self) -> float:
         """Area ratio A_ann/A_pist [-]."""
         return self.area_annulus / self.area_piston
 
-    @property
+    @cached_property
     def disp_rad(self) -> float:
         """Displacement per radian [m^3/rad]."""
         return self.displacement / (2.0 * math.pi)
 
-    @property
+    @cached_property
     def max_speed_rad(self) -> float:
         """[rad/s]"""
         return self.max_speed * math.pi / 30.0
 
-    @property
+    @cached_property
     def lh_k(self) -> float:
         """LH flow coefficient at full opening [m^3/(s*sqrt(Pa))]."""
         return self.lh_rated_flow / math.sqrt(self.lh_rated_dp)
@@ -134,6 +135,7 @@ class SyncParams:
     loaded_dp: float = param("Pa", 0.0, 1e8, doc="chamber above its pump port by this: loaded")
     prepress_tolerance: float = param("Pa", 1e3, 1e7, doc="port within this of the chamber: ready")
     prepress_gain: float = param("rad/(s*Pa)", 0.0, 1.0, doc="speed per pressure error")
+    prepress_ki: float = param("rad/(s^2*Pa)", 0.0, 1.0, doc="integral of the same")
     prepress_timeout: float = param("s", 0.01, 5.0, doc="not ready by then: HOLD")
     peak_time: float = param("s", 0.0, 1.0, doc="peak current after an LH open command")
     open_time: float = param("s", 0.0, 1.0, doc="wait after the peak before the mode is live")

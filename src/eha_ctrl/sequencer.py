@@ -127,7 +127,7 @@ class SyncOutputs:
     prepress_port_a: bool
     p_target: float  # [Pa] PREPRESS target
     meter_quadrant: Quadrant  # which pump quadrant's throttle set-point METER/PRESET use
-    fault: Fault
+    fault: int  # Fault bits raised here (SYNC_TIMEOUT)
 
 
 # ---------------------------------------------------------------- chamber bookkeeping
@@ -327,8 +327,11 @@ def _motor(st: SyncState, i: SyncInputs, p: ControllerParams,
         return Motor.ZERO, Q.NONE, 0.0, True, 0.0
     if st.kind == Kind.SMOOTH:
         return Motor.FOLLOW, st.target, i.v_req, True, 0.0
-    # force switches: the pump speed changes where the surplus flow has a way out
-    switch_early = st.live in (Q.Q1, Q.Q2)
+    # force switches: the pump speed changes where the differential flow has a way out.
+    # Q1->Q2 (speed falls): the piston side's shortage comes in through the accumulator's
+    # check valve, so the speed may fall at once. Q2->Q1, Q3->Q4, Q4->Q3: the surplus needs
+    # the new Diff valve, so the speed changes ``speed_lead`` before it is made.
+    switch_early = st.live == Q.Q1 and st.target == Q.Q2
     lead_ok = ph == Phase.BREAK and st.t_phase >= (
         p.actuator.diff_switch_time + p.sync.diff_margin - p.sync.speed_lead)
     if ph == Phase.PRESET or (ph == Phase.BREAK and not switch_early and not lead_ok):
@@ -340,10 +343,12 @@ def step(
     state: SyncState, inp: SyncInputs, params: ControllerParams, dt: float
 ) -> tuple[SyncState, SyncOutputs, tuple[Event, ...]]:
     """One period of the synchroniser."""
-    st = _replace(state, t_phase=state.t_phase + dt, t_switch=state.t_switch + dt,
-                  t_lhp=state.t_lhp + dt, t_lhr=state.t_lhr + dt)
+    s0 = state
+    st = SyncState(s0.phase, s0.live, s0.target, s0.kind, s0.t_phase + dt, s0.lhp, s0.lhr,
+                   s0.diff_pist, s0.diff_rod, s0.t_lhp + dt, s0.t_lhr + dt, s0.t_switch + dt,
+                   s0.held)
     events: tuple[Event, ...] = NO_EVENTS
-    fault = Fault.NONE
+    fault = 0
     ph0, live0 = st.phase, st.live
     if inp.hold:
         if st.phase != Phase.HOLD or not st.held:
@@ -371,7 +376,7 @@ def step(
                 break
         else:
             if st.phase in TRANSIENT and st.t_phase > params.sync.prepress_timeout:
-                fault = Fault.SYNC_TIMEOUT
+                fault = int(Fault.SYNC_TIMEOUT)
                 events = (Event(inp.t, "sync_timeout",
                                 f"{st.phase.name} of {st.live.name} -> {st.target.name} "
                                 f"not done after {params.sync.prepress_timeout} s"),)
@@ -398,7 +403,8 @@ def step(
         dp, dr = False, False  # break before make
     mode, mq, v_m, port_a, p_t = _motor(st, inp, params)
     meter_q = st.target if st.phase in TRANSIENT else st.live
-    st = _replace(st, lhp=lhp, lhr=lhr, diff_pist=dp, diff_rod=dr, t_lhp=t_lhp, t_lhr=t_lhr)
+    st = SyncState(st.phase, st.live, st.target, st.kind, st.t_phase, lhp, lhr, dp, dr,
+                   t_lhp, t_lhr, st.t_switch, st.held)
     pt = params.sync.peak_time
     out = SyncOutputs(
         st.live, st.phase, lhp, lhr, lhp == O and t_lhp < pt, lhr == O and t_lhr < pt,

@@ -37,6 +37,7 @@ PREPRESS_MAX_SPEED = 150.0  # [rad/s] pre-pressurisation moves tiny volumes
 class SpeedState:
     p_lp: float = 0.0  # low-passed p_load [Pa] (the high-pass is p_load - p_lp)
     primed: bool = False
+    pp_integ: float = 0.0  # pre-pressurisation integrator [rad/s]
 
 
 @dataclass(frozen=True, slots=True)
@@ -76,15 +77,19 @@ def step(
     else:
         p_lp = inp.p_load
     leak = a.pump_leakage * dp
+    pp_integ = 0.0
     if inp.mode == Motor.FOLLOW:
         q = high_area(params, inp.quadrant) * inp.v
         q -= sp.pressure_feedback * (inp.p_load - p_lp)
         w = (q + leak) / d
-    elif inp.mode == Motor.PREPRESS:
-        if inp.port_a:
-            w = leak / d + params.sync.prepress_gain * (inp.p_target - inp.p_a)
+    elif inp.mode == Motor.PREPRESS:  # PI on the port pressure, leakage made up
+        sy = params.sync
+        e = inp.p_target - inp.p_a if inp.port_a else -(inp.p_target - inp.p_b)
+        w = leak / d + sy.prepress_gain * e + state.pp_integ
+        if -PREPRESS_MAX_SPEED < w < PREPRESS_MAX_SPEED:
+            pp_integ = state.pp_integ + sy.prepress_ki * e * dt
         else:
-            w = leak / d - params.sync.prepress_gain * (inp.p_target - inp.p_b)
+            pp_integ = state.pp_integ
         w = min(PREPRESS_MAX_SPEED, max(-PREPRESS_MAX_SPEED, w))
     else:
         w = leak / d
@@ -103,6 +108,9 @@ def step(
         w = w_max
     elif w < -w_max:
         w = -w_max
-    t_cap = min(a.peak_torque, pump_torque(a, sp.p_max) + sp.torque_reserve)
+    t_cap = a.peak_torque
+    t_pmax = a.disp_rad * sp.p_max + a.pump_friction_torque + a.pump_pressure_torque * sp.p_max
+    if t_pmax + sp.torque_reserve < t_cap:
+        t_cap = t_pmax + sp.torque_reserve
     t_lim = min(t_cap, max(sp.torque_min, t_dp + sp.torque_reserve))
-    return SpeedState(p_lp, True), SpeedOutputs(w, t_lim, limits), ()
+    return SpeedState(p_lp, True, pp_integ), SpeedOutputs(w, t_lim, limits), ()

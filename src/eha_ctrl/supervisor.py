@@ -7,12 +7,12 @@ only on an explicit reset request while no cause is active. The stroke-end limit
 fault: the velocity request is ramped to zero over ``x_slow`` before either end.
 
 >>> from eha_ctrl.params import load_params
->>> from eha_ctrl.types import Sensors, Request
+>>> from eha_ctrl.types import Fault, Sensors, Request
 >>> P = load_params()
 >>> s = SupervisorState()
 >>> sens = Sensors(20e5, 10e5, 20e5, 3e5, 3e5, 0.1, age_pressure=0.5)
 >>> s, out, ev = step(s, SupervisorInputs(sens, Request(0.1), 0.0), P, 1e-3)
->>> out.hold, out.faults.name
+>>> out.hold, Fault(out.faults).name
 (True, 'STALE_PRESSURE')
 """
 
@@ -24,11 +24,20 @@ from dataclasses import dataclass
 from eha_ctrl.params import ControllerParams
 from eha_ctrl.types import NO_EVENTS, Event, Fault, Request, Sensors
 
+# plain-int bits for the hot path (IntFlag arithmetic is slow); same values as Fault
+_STALE_P, _STALE_X, _STALE_D = int(Fault.STALE_PRESSURE), int(Fault.STALE_POSITION), int(
+    Fault.STALE_DRIVE)
+_STALE_V, _STALE_R, _IMPL = int(Fault.STALE_VALVES), int(Fault.STALE_REQUEST), int(
+    Fault.IMPLAUSIBLE)
+_OVERP, _ACC_LO, _ACC_HI = int(Fault.OVERPRESSURE), int(Fault.ACC_LOW), int(Fault.ACC_HIGH)
+_DRIVE, _TEMP = int(Fault.DRIVE_FAULT), int(Fault.OVERTEMPERATURE)
+_isfinite = math.isfinite
+
 
 @dataclass(frozen=True, slots=True)
 class SupervisorState:
     hold: bool = False
-    latched: Fault = Fault.NONE  # causes seen since the last reset
+    latched: int = 0  # causes seen since the last reset (Fault bits)
     t_over: float = 0.0  # time above p_max [s]
     t_acc_low: float = 0.0
     t_acc_high: float = 0.0
@@ -39,18 +48,14 @@ class SupervisorInputs:
     sensors: Sensors
     request: Request
     t: float  # [s]
-    extra: Fault = Fault.NONE  # faults raised by other blocks this period
+    extra: int = 0  # faults raised by other blocks this period (Fault bits)
 
 
 @dataclass(frozen=True, slots=True)
 class SupervisorOutputs:
     hold: bool
-    faults: Fault  # active now
+    faults: int  # active now (Fault bits)
     v_limited: float  # request after the stroke-end limit [m/s]
-
-
-def _finite(*xs: float) -> bool:
-    return all(math.isfinite(x) for x in xs)
 
 
 def stroke_limit(v: float, x: float, params: ControllerParams) -> float:
@@ -75,49 +80,51 @@ def step(
     """One period of the supervisor."""
     sp = params.supervisor
     s, r = inp.sensors, inp.request
-    f = inp.extra
+    f = int(inp.extra)
     if s.age_pressure > sp.age_pressure:
-        f |= Fault.STALE_PRESSURE
+        f |= _STALE_P
     if s.age_position > sp.age_position:
-        f |= Fault.STALE_POSITION
+        f |= _STALE_X
     if s.age_drive > sp.age_drive:
-        f |= Fault.STALE_DRIVE
+        f |= _STALE_D
     if s.age_valves > sp.age_valves:
-        f |= Fault.STALE_VALVES
+        f |= _STALE_V
     if r.age > sp.age_request:
-        f |= Fault.STALE_REQUEST
+        f |= _STALE_R
     t_over, t_lo, t_hi = state.t_over, state.t_acc_low, state.t_acc_high
-    if not (f & Fault.STALE_PRESSURE):
-        if not _finite(s.p_pist, s.p_rod, s.p_a, s.p_b, s.p_acc):
-            f |= Fault.IMPLAUSIBLE
+    if not f & _STALE_P:
+        pp, pr, pa, pb, pacc = s.p_pist, s.p_rod, s.p_a, s.p_b, s.p_acc
+        if not (_isfinite(pp) and _isfinite(pr) and _isfinite(pa) and _isfinite(pb)
+                and _isfinite(pacc)):
+            f |= _IMPL
         else:
-            pmax = max(s.p_pist, s.p_rod, s.p_a, s.p_b)
+            pmax = max(pp, pr, pa, pb)
             t_over = t_over + dt if pmax > sp.p_max else 0.0
-            t_lo = t_lo + dt if s.p_acc < sp.p_acc_min else 0.0
-            t_hi = t_hi + dt if s.p_acc > sp.p_acc_max else 0.0
+            t_lo = t_lo + dt if pacc < sp.p_acc_min else 0.0
+            t_hi = t_hi + dt if pacc > sp.p_acc_max else 0.0
             if t_over > sp.p_max_time:
-                f |= Fault.OVERPRESSURE
+                f |= _OVERP
             if t_lo > sp.p_acc_time:
-                f |= Fault.ACC_LOW
+                f |= _ACC_LO
             if t_hi > sp.p_acc_time:
-                f |= Fault.ACC_HIGH
-    if not (f & Fault.STALE_POSITION) and not _finite(s.x):
-        f |= Fault.IMPLAUSIBLE
-    if not (f & Fault.STALE_REQUEST) and not _finite(r.v):
-        f |= Fault.IMPLAUSIBLE
-    if not (f & Fault.STALE_DRIVE) and s.inverter_state == 2:
-        f |= Fault.DRIVE_FAULT
-    if math.isfinite(s.oil_temp) and s.oil_temp > sp.t_oil_max:
-        f |= Fault.OVERTEMPERATURE
+                f |= _ACC_HI
+    if not f & _STALE_X and not _isfinite(s.x):
+        f |= _IMPL
+    if not f & _STALE_R and not _isfinite(r.v):
+        f |= _IMPL
+    if not f & _STALE_D and s.inverter_state == 2:
+        f |= _DRIVE
+    if s.oil_temp > sp.t_oil_max:  # NaN (not fitted) compares False
+        f |= _TEMP
     events = NO_EVENTS
     hold, latched = state.hold, state.latched
     if f and not hold:
         hold, latched = True, f
-        events = (Event(inp.t, "hold", f"HOLD: {f!r}"),)
+        events = (Event(inp.t, "hold", f"HOLD: {Fault(f)!r}"),)
     elif hold:
         latched |= f
         if r.reset and not f:
-            hold, latched = False, Fault.NONE
+            hold, latched = False, 0
             events = (Event(inp.t, "reset", "HOLD left on reset"),)
     v = 0.0 if hold else stroke_limit(r.v, s.x, params)
     return (

@@ -13,8 +13,8 @@ Loops (all with the control period as a dead time, Pade-approximated):
 - active throttling PI on the drop command: field -> spool lag -> outflow-chamber
   pressure -> inflow chamber (static gain 1 in the scaled units of ``throttle``) through
   the hydraulic mode (damping ratio ``zeta_h``);
-- pre-pressurisation: motor speed -> pump port pressure (B*D/V_port integrator) through
-  the speed loop.
+- pre-pressurisation PI: motor speed -> pump port pressure (B*D/V_port integrator)
+  through the speed loop.
 
 >>> r = design(load_params())
 >>> r["hydraulic_hz"] > 40
@@ -85,7 +85,7 @@ def prepress_loop(params: ControllerParams) -> control.TransferFunction:
     a, t = params.actuator, params.period
     k = a.bulk_modulus * a.disp_rad / PORT_VOLUME  # [Pa/rad]
     plant = control.tf([k], [a.speed_time_constant, 1.0, 0.0]) * _delay(1.5 * t)
-    return params.sync.prepress_gain * plant
+    return _pi(params.sync.prepress_gain, params.sync.prepress_ki) * plant
 
 
 def suggest_pi(plant: control.TransferFunction, w_c: float, pm_min: float = 60.0,

@@ -131,7 +131,7 @@ class Status:
     live: Quadrant = Quadrant.NONE
     requested: Quadrant = Quadrant.NONE
     phase: Phase = Phase.IDLE
-    faults: Fault = Fault.NONE
+    faults: int = 0  # bit set of Fault (active now and latched since the last reset)
     hold: bool = False
     v_req: float = 0.0  # velocity the loops work on [m/s]
     p_load: float = 0.0  # filtered load pressure [Pa]

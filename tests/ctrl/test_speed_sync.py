@@ -62,12 +62,18 @@ def test_power_limit() -> None:
 
 
 def test_torque_limit_follows_the_measured_pressure() -> None:
+    sp = P.speed
+    cap = min(A.peak_torque, pump_torque(A, sp.p_max) + sp.torque_reserve)
+
+    def expected(dp: float) -> float:
+        return min(cap, max(sp.torque_min, pump_torque(A, dp) + sp.torque_reserve))
+
     low = _w(1, 0.05, 10 * BAR, 3 * BAR).torque_limit
-    high = _w(1, 0.05, 150 * BAR, 3 * BAR).torque_limit
-    assert low == pytest.approx(max(P.speed.torque_min,
-                                    pump_torque(A, 7 * BAR) + P.speed.torque_reserve))
-    assert high == pytest.approx(pump_torque(A, 147 * BAR) + P.speed.torque_reserve)
-    assert _w(1, 0.05, 400 * BAR, 3 * BAR).torque_limit <= A.peak_torque
+    mid = _w(1, 0.05, 60 * BAR, 3 * BAR).torque_limit
+    assert low == pytest.approx(expected(7 * BAR))
+    assert mid == pytest.approx(expected(57 * BAR))
+    assert low < mid <= cap  # rises with the measured pressure, never above the cap
+    assert _w(1, 0.05, 400 * BAR, 3 * BAR).torque_limit == pytest.approx(cap)
 
 
 @pytest.mark.parametrize("port_a", [True, False])

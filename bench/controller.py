@@ -1,0 +1,69 @@
+"""CPU time of the composed controller step (p50/p99), on recorded closed-loop inputs.
+
+    .venv/bin/python bench/controller.py [--repeat 3]
+
+The inputs are the sensor records of two closed-loop runs of the synthetic suite (a
+velocity reversal with a rest and a force reversal through Q2 -> Q1), so every block and
+the switch chains are exercised. The last line is JSON.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from eha_ctrl.controller import Controller  # noqa: E402
+from eha_ctrl.types import Request  # noqa: E402
+from hil.closed_loop import run, sensors_of  # noqa: E402
+from hil.suite.cases import load_suite  # noqa: E402
+
+CASES = ("vr_F-30kN_v+100", "fr_Q2-Q1_v+100_dF5")
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--repeat", type=int, default=3)
+    args = ap.parse_args(argv)
+    suite = load_suite()
+    records = []
+    for name in CASES:
+        c = suite.case(name)
+        res = run(c.velocity, c.force, c.duration, x0=c.spec.x0)
+        records.append([(sensors_of(m), Request(float(v))) for m, v in zip(res.meas, res.v_case)])
+    ctl = Controller()
+    samples: list[int] = []
+    clock = time.thread_time_ns
+    for _ in range(args.repeat):
+        for rec in records:
+            st = ctl.initial_state()
+            for sens, req in rec:
+                t0 = clock()
+                st, _, _, _ = ctl.step(st, sens, req)
+                samples.append(clock() - t0)
+    samples.sort()
+    n = len(samples)
+    out = {
+        "steps": n,
+        "p50_us": round(samples[n // 2] / 1e3, 2),
+        "p99_us": round(samples[int(n * 0.99)] / 1e3, 2),
+        "max_us": round(samples[-1] / 1e3, 2),
+        "mean_us": round(statistics.fmean(samples) / 1e3, 2),
+        "goal_p99_us": 50.0,
+        "load_average_1min": round(os.getloadavg()[0], 2) if hasattr(os, "getloadavg") else None,
+    }
+    print(f"composed controller step over {n} periods (thread CPU time): p50 {out['p50_us']} "
+          f"us, p99 {out['p99_us']} us, max {out['max_us']} us, "
+          f"load average {out['load_average_1min']}")
+    print(json.dumps(out))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
