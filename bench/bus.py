@@ -138,7 +138,9 @@ def udp_inner(n: int) -> dict[str, float]:
     """Inside the private namespace: responder in a child process, sensor here."""
     child = subprocess.Popen([sys.executable, __file__, "--udp-responder", str(n)],
                              stdout=subprocess.PIPE, text=True)
-    time.sleep(2.0)  # let the child join the group
+    assert child.stdout is not None
+    if child.stdout.readline().strip() != "ready":  # the child has joined the group
+        raise RuntimeError("responder process did not start")
     codec = Codec()
     bus = udp_bus()
     try:
@@ -173,8 +175,10 @@ def main() -> int:
     if args.udp_responder:
         react: list[float] = []
         bus = udp_bus()
+        codec = Codec()
+        print("ready", flush=True)
         try:
-            responder(bus, Codec(), args.udp_responder, react)
+            responder(bus, codec, args.udp_responder, react)
         finally:
             bus.shutdown()
         print(json.dumps(react))
@@ -202,6 +206,8 @@ def main() -> int:
         "round_trip_p50_us": round(virt["rtt_p50"], 1),
         "round_trip_p99_us": round(virt["rtt_p99"], 1),
         "samples": virt["n"],
+        "load_avg_1min": round(os.getloadavg()[0], 2),  # p99 figures depend on it
+        "cpus": os.cpu_count(),
     }
     if args.udp:
         udp = udp_latency(args.n)
