@@ -1,0 +1,35 @@
+"""replay CLI: rejects --bus, writes report, summary.json and plots atomically."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from hil.suite.cli import replay_main
+
+
+def test_bus_is_rejected_clearly(tmp_path: Path, capsys) -> None:
+    assert replay_main(["--suite", "synthetic", "--out", str(tmp_path), "--bus", "vcan0"]) == 2
+    err = capsys.readouterr().err
+    assert "--bus vcan0" in err and "not available" in err
+    assert not any(tmp_path.iterdir())
+
+
+def test_unknown_cases_filter_is_a_usage_error(tmp_path: Path) -> None:
+    assert replay_main(["--out", str(tmp_path), "--cases", "no_such_case"]) == 2
+
+
+def test_replay_writes_report_summary_and_plots(tmp_path: Path) -> None:
+    out = tmp_path / "r"
+    rc = replay_main(["--suite", "synthetic", "--out", str(out), "--cases", "vr_F0kN_v+1",
+                      "--workers", "2", "--no-progress"])
+    summary = json.loads((out / "summary.json").read_text())
+    assert [m["case"] for m in summary] == ["vr_F0kN_v+100", "vr_F0kN_v+150"]
+    for m in summary:
+        for key in ("case", "expected_sequence", "sequence", "extra_switches",
+                    "peak_velocity_deviation_mm_s", "settling_time_s", "min_abs_pressure_bar"):
+            assert key in m
+    assert rc == (0 if all(m["passed"] for m in summary) else 1)
+    assert (out / "report.md").read_text().startswith("# Suite 'synthetic'")
+    assert (out / "vr_v+100.png").stat().st_size > 1000
+    assert not list(out.glob("*.tmp*"))

@@ -1,0 +1,63 @@
+"""Metrics on hand-made traces: sequence, extra switches, deviation, settling, rest."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hil.closed_loop import STATUS_NAMES, Result
+from hil.plant import layout as L
+from hil.suite.cases import load_suite
+from hil.suite.metrics import evaluate, sequence_of
+
+
+def test_sequence_collapses_repeats_and_standstill() -> None:
+    live = np.array([0, 0, 1, 1, 1, 0, 1, 4, 4, 0])
+    assert sequence_of(live) == ["Q1", "Q4"]
+
+
+def _result(case, v_fn, live_fn) -> Result:
+    dt = 1e-3
+    n = int(round(case.duration / dt))
+    t = dt * np.arange(1, n + 1)
+    v_case = np.array([case.velocity(k * dt) for k in range(n)])
+    v = np.array([v_fn(tk, vc) for tk, vc in zip(t, v_case)])
+    alg = np.full((n, L.NALG), 3e5)
+    status = np.zeros((n, len(STATUS_NAMES)))
+    status[:, STATUS_NAMES.index("live")] = [live_fn(tk) for tk in t]
+    status[:, STATUS_NAMES.index("v_req")] = v_case
+    energy = {k: 0.0 for k in L.POWER_NAMES}
+    return Result(t, v_case, np.zeros(n), v, np.zeros(n), alg, np.zeros((n, L.NM)),
+                  np.zeros((n, L.NC)), status, energy)
+
+
+def test_perfect_tracking_passes_with_a_rest() -> None:
+    c = load_suite().case("vr_F-30kN_v+100")
+    t0, t1 = c.window
+    mid = 0.5 * (t0 + t1)
+
+    def v(t: float, vc: float) -> float:
+        return 0.0 if abs(t - mid) < 0.04 else vc
+
+    res = _result(c, v, lambda t: 1 if t < mid else 4)
+    m = evaluate(c, res)
+    assert m["passed"], m["fail_reasons"]
+    assert m["sequence"] == ["Q1", "Q4"] and m["extra_switches"] == 0
+    assert m["rest_s"] >= 0.07
+    assert m["settling_time_s"] == 0.0
+
+
+def test_extra_switch_and_late_deviation_fail() -> None:
+    c = load_suite().case("vr_F-30kN_v+100")
+    t0, t1 = c.window
+    mid = 0.5 * (t0 + t1)
+
+    def live(t: float) -> int:
+        return 1 if t < mid else (4 if t < mid + 0.2 else (1 if t < mid + 0.25 else 4))
+
+    res = _result(c, lambda t, vc: vc + (0.01 if t > t1 + 0.4 else 0.0), live)
+    m = evaluate(c, res)
+    assert m["sequence"] == ["Q1", "Q4", "Q1", "Q4"] and m["extra_switches"] == 2
+    assert not m["passed"]
+    assert set(m["fail_reasons"]) >= {"sequence", "settled", "rest_visible"}
+    assert m["late_velocity_deviation_mm_s"] == pytest.approx(10.0)
