@@ -4,7 +4,8 @@
 
 Runs the 55 s cycle in the closed loop (controller with its outer position loop) and the
 quasi-stationary efficiency map per quadrant, and prints one JSON object on its last line:
-``rmse_mm`` (goal <= 10), ``itae`` [m*s^2], ``delay_ms`` (goal <= 60), ``eff_peak_pct``
+``rmse_mm`` (goal <= 10), ``itae`` [m*s^2], ``delay_ms`` (velocity request of the EHA to rod
+velocity by cross-correlation; goal <= 60), ``eff_peak_pct``
 {Q1..Q4} (goal >= 70 in Q1, Q3, Q4) and the cycle's eta1, eta2 and DR. If the closed loop
 cannot be imported, the cycle runs open-loop instead and stderr says so.
 """
@@ -66,8 +67,8 @@ def main(argv: list[str]) -> int:
         "rmse_mm": round(m.rmse_mm, 3),
         "itae": round(m.itae, 4),
         "delay_ms": round(m.delay_ms, 1),
-        "delay_request_ms": round(m.delay_request_ms, 1),
         "delay_speed_ms": round(m.delay_speed_ms, 1),
+        "delay_reference_ms": round(m.delay_reference_ms, 1),
         "eff_peak_pct": {q: (None if math.isnan(p) else p) for q, p in peak.items()},
         "cycle_eta1_pct": round(100 * e["eta1"], 1),
         "cycle_eta2_pct": round(100 * e["eta2"], 1),

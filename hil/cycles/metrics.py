@@ -63,7 +63,10 @@ def _lagged_corr(a: np.ndarray, b: np.ndarray, kmax: int) -> np.ndarray:
 
 def delay_ms(t: np.ndarray, request: np.ndarray, actual: np.ndarray, *,
              max_lag: float) -> float:
-    """Delay of ``actual`` behind ``request`` [ms] by cross-correlation, 0 ... max_lag [s].
+    """Delay of ``actual`` behind ``request`` [ms] by cross-correlation, |lag| <= max_lag [s].
+
+    Negative means ``actual`` leads (possible when a feedback loop shapes the request from
+    a reference that the actual value is compared with).
 
     Both are resampled onto a uniform grid; for every lag k the correlation coefficient of
     the overlapping parts request[:n-k] and actual[k:] is computed, and the lag of the
@@ -80,11 +83,13 @@ def delay_ms(t: np.ndarray, request: np.ndarray, actual: np.ndarray, *,
     if kmax < 1 or kmax >= tu.size - 1:
         raise ValueError(f"max_lag [s]: expected between {dt} and the run length, but got "
                          f"{max_lag}")
-    c = _lagged_corr(a - a.mean(), b - b.mean(), kmax)
-    k = int(np.argmax(c))
+    fwd = _lagged_corr(a - a.mean(), b - b.mean(), kmax)  # lags 0..kmax
+    back = _lagged_corr(b - b.mean(), a - a.mean(), kmax)  # lags 0..-kmax
+    c = np.concatenate((back[:0:-1], fwd))  # lags -kmax..kmax
+    i = int(np.argmax(c))
     frac = 0.0
-    if 0 < k < kmax:
-        den = c[k - 1] - 2 * c[k] + c[k + 1]
+    if 0 < i < c.size - 1:
+        den = c[i - 1] - 2 * c[i] + c[i + 1]
         if den != 0:
-            frac = 0.5 * (c[k - 1] - c[k + 1]) / den
-    return float((k + frac) * dt * 1e3)
+            frac = 0.5 * (c[i - 1] - c[i + 1]) / den
+    return float((i - kmax + frac) * dt * 1e3)

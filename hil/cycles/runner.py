@@ -124,9 +124,9 @@ class CycleMetrics:
 
     rmse_mm: float  # position RMSE [mm]
     itae: float  # [m*s^2]
-    delay_ms: float  # velocity reference -> rod velocity [ms]
-    delay_request_ms: float  # the EHA's velocity request (after the position loop) -> rod [ms]
-    delay_speed_ms: float  # velocity reference -> pump-speed velocity [ms]
+    delay_ms: float  # the EHA's velocity request (after the position loop) -> rod velocity [ms]
+    delay_speed_ms: float  # velocity request -> velocity from the pump speed, f(rpm) [ms]
+    delay_reference_ms: float  # the cycle's velocity reference -> rod velocity [ms], signed
     energies: CycleEnergies  # true accumulator flow
     energies_estimate: CycleEnergies  # accumulator flow estimated from v (paper)
     peak_power: float  # max |F*v| at the rod [W]
@@ -135,8 +135,8 @@ class CycleMetrics:
         return {
             "rmse_mm": round(self.rmse_mm, 3), "itae": round(self.itae, 4),
             "delay_ms": round(self.delay_ms, 1),
-            "delay_request_ms": round(self.delay_request_ms, 1),
             "delay_speed_ms": round(self.delay_speed_ms, 1),
+            "delay_reference_ms": round(self.delay_reference_ms, 1),
             "peak_power_W": round(self.peak_power, 1),
             "energies_J": {k: round(v, 2) for k, v in self.energies.as_dict().items()},
             "energies_estimate_J": {k: round(v, 2)
@@ -159,9 +159,9 @@ def evaluate(run: CycleRun, rig: RigParams, *, max_lag: float) -> CycleMetrics:
     return CycleMetrics(
         rmse_mm=rmse_mm(run.x_ref, run.x),
         itae=itae(run.t, run.x_ref, run.x),
-        delay_ms=delay_ms(run.t, run.v_ref, run.v, max_lag=max_lag),
-        delay_request_ms=delay_ms(run.t, run.v_req, run.v, max_lag=max_lag),
-        delay_speed_ms=delay_ms(run.t, run.v_ref, pump_velocity(run, rig), max_lag=max_lag),
+        delay_ms=delay_ms(run.t, run.v_req, run.v, max_lag=max_lag),
+        delay_speed_ms=delay_ms(run.t, run.v_req, pump_velocity(run, rig), max_lag=max_lag),
+        delay_reference_ms=delay_ms(run.t, run.v_ref, run.v, max_lag=max_lag),
         energies=en["true"], energies_estimate=en["estimate"],
         peak_power=float(np.max(np.abs(run.alg[:, L.A_F_LC] * run.v))),
     )

@@ -39,6 +39,7 @@ def test_metrics_against_closed_forms() -> None:
     late = np.interp(t - 0.0371, t, s)
     assert delay_ms(t, s, late, max_lag=0.3) == pytest.approx(37.1, abs=0.3)
     assert delay_ms(t, s, s, max_lag=0.3) == pytest.approx(0.0, abs=0.05)
+    assert delay_ms(t, late, s, max_lag=0.3) == pytest.approx(-37.1, abs=0.3)
     with pytest.raises(ValueError, match="constant"):
         delay_ms(t, ref, x, max_lag=0.3)
 
