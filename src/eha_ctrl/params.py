@@ -111,6 +111,10 @@ class QuadrantParams:
     filter_time: float = param("s", 0.0, 1.0, doc="first-order filter on p_load")
     direction_deadband: float = param("m/s", 0.0, 0.1, doc="|v_req| below: no direction")
     standstill_time: float = param("s", 0.0, 10.0, doc="in the dead band this long: NONE")
+    switch_min_velocity: float = param(
+        "m/s", 0.0, 1.0, doc="below this |v_req| no load-driven switch (stopping)")
+    switch_force_margin: float = param(
+        "Pa", 0.0, 1e7, doc="... unless p_load is this far beyond the edge")
 
     def validate(self) -> None:
         if not self.ext_enter_q2 < self.ext_return_q1:
@@ -136,6 +140,7 @@ class SyncParams:
     prepress_tolerance: float = param("Pa", 1e3, 1e7, doc="port within this of the chamber: ready")
     prepress_gain: float = param("rad/(s*Pa)", 0.0, 1.0, doc="speed per pressure error")
     prepress_ki: float = param("rad/(s^2*Pa)", 0.0, 1.0, doc="integral of the same")
+    prepress_min_speed: float = param("rad/s", 0.0, 500.0, doc="at least this outside tolerance")
     prepress_timeout: float = param("s", 0.01, 5.0, doc="not ready by then: HOLD")
     peak_time: float = param("s", 0.0, 1.0, doc="peak current after an LH open command")
     open_time: float = param("s", 0.0, 1.0, doc="wait after the peak before the mode is live")
@@ -182,6 +187,7 @@ class SpeedParams:
     torque_min: float = param("N*m", 0.0, 1000.0, doc="lowest torque limit")
     p_max: float = param("Pa", 1e5, 1e8, doc="pump dp the torque limit allows")
     power_margin: float = param("-", 0.1, 1.0, doc="fraction of the power limit planned")
+    accel_limit: float = param("m/s^2", 0.01, 100.0, doc="velocity command rate (catch-up)")
 
 
 @dataclass(frozen=True)

@@ -17,6 +17,10 @@ Q3        Q4                 p_load > ret_enter_q4
 Q4        Q3                 p_load < ret_return_q3
 ========  =================  ==============================================
 
+Below ``switch_min_velocity`` (stopping, starting) a load-driven switch waits until p_load
+is ``switch_force_margin`` beyond its edge: the pump-mode quadrant's throttle holds the load
+that far, and a valve change at almost zero speed gains nothing.
+
 The block only *requests* a quadrant; the synchroniser decides when it is live.
 Every change of the request is reported as an event with its cause.
 
@@ -79,6 +83,18 @@ TRANSITIONS: tuple[tuple[frozenset[Quadrant], Guard, Callable[..., Quadrant], st
 )
 
 
+def _far_beyond(cur: Quadrant, p: float, qp: QuadrantParams) -> bool:
+    """p_load beyond the edge that leaves ``cur`` by at least switch_force_margin."""
+    m = qp.switch_force_margin
+    if cur == Q.Q1:
+        return p < qp.ext_enter_q2 - m
+    if cur == Q.Q2:
+        return p > qp.ext_return_q1 + m
+    if cur == Q.Q3:
+        return p > qp.ret_enter_q4 + m
+    return p < qp.ret_return_q3 - m
+
+
 def p_load_of(p_pist: float, p_rod: float, alpha: float) -> float:
     """Load pressure p_pist - alpha*p_rod [Pa] (force on the piston area)."""
     return p_pist - alpha * p_rod
@@ -108,17 +124,19 @@ def step(
     cur = state.requested
     new = cur
     cause = ""
+    slow = abs(v) < qp.switch_min_velocity
     if d == 0:
         new, cause = Q.NONE, "standstill"
     else:
         for src, guard, to, why in TRANSITIONS:
             if cur in src and guard(d, pl, qp):
-                cand = to(d, pl, qp)
                 # a direction guard only fires on a real direction change
-                if why == "v_req" and ((d > 0 and cur in (Q.Q1, Q.Q2)) or
-                                       (d < 0 and cur in (Q.Q3, Q.Q4))):
-                    continue
-                new, cause = cand, why
+                if why == "v_req":
+                    if (d > 0 and cur in (Q.Q1, Q.Q2)) or (d < 0 and cur in (Q.Q3, Q.Q4)):
+                        continue
+                elif slow and not _far_beyond(cur, pl, qp):
+                    continue  # stopping or starting: a load-driven switch is not worth it
+                new, cause = to(d, pl, qp), why
                 break
     events = NO_EVENTS
     if new != cur:

@@ -15,7 +15,8 @@ reserve, never more than the torque at ``p_max``).
 
 >>> from eha_ctrl.params import load_params
 >>> P = load_params()
->>> s, out, _ = step(SpeedState(), SpeedInputs(Motor.FOLLOW, 1, 0.1, 50e5, 3e5, 0.0, 0.0), P, 1e-3)
+>>> s0 = SpeedState(v_cmd=0.1)                # already following 0.1 m/s
+>>> s, out, _ = step(s0, SpeedInputs(Motor.FOLLOW, 1, 0.1, 50e5, 3e5, 0.0, 0.0), P, 1e-3)
 >>> round(out.speed)                       # 0.1 m/s extending in Q1
 370
 """
@@ -38,6 +39,7 @@ class SpeedState:
     p_lp: float = 0.0  # low-passed p_load [Pa] (the high-pass is p_load - p_lp)
     primed: bool = False
     pp_integ: float = 0.0  # pre-pressurisation integrator [rad/s]
+    v_cmd: float = 0.0  # rate-limited velocity of the last FOLLOW period [m/s]
 
 
 @dataclass(frozen=True, slots=True)
@@ -78,18 +80,29 @@ def step(
         p_lp = inp.p_load
     leak = a.pump_leakage * dp
     pp_integ = 0.0
+    v_cmd = 0.0
     if inp.mode == Motor.FOLLOW:
-        q = high_area(params, inp.quadrant) * inp.v
+        # after a rest the request is caught up with a bounded acceleration
+        dv = sp.accel_limit * dt
+        v_cmd = min(state.v_cmd + dv, max(state.v_cmd - dv, inp.v))
+        q = high_area(params, inp.quadrant) * v_cmd
         q -= sp.pressure_feedback * (inp.p_load - p_lp)
         w = (q + leak) / d
     elif inp.mode == Motor.PREPRESS:  # PI on the port pressure, leakage made up
         sy = params.sync
         e = inp.p_target - inp.p_a if inp.port_a else -(inp.p_target - inp.p_b)
-        w = leak / d + sy.prepress_gain * e + state.pp_integ
-        if -PREPRESS_MAX_SPEED < w < PREPRESS_MAX_SPEED:
+        w_pi = sy.prepress_gain * e + state.pp_integ
+        if -PREPRESS_MAX_SPEED < w_pi < PREPRESS_MAX_SPEED:
             pp_integ = state.pp_integ + sy.prepress_ki * e * dt
         else:
             pp_integ = state.pp_integ
+        # far from the target the drive gets at least prepress_min_speed: at a few rad/s
+        # its speed loop barely turns the pump against friction
+        if e > sy.prepress_tolerance and w_pi < sy.prepress_min_speed:
+            w_pi = sy.prepress_min_speed
+        elif e < -sy.prepress_tolerance and w_pi > -sy.prepress_min_speed:
+            w_pi = -sy.prepress_min_speed
+        w = leak / d + w_pi
         w = min(PREPRESS_MAX_SPEED, max(-PREPRESS_MAX_SPEED, w))
     else:
         w = leak / d
@@ -113,4 +126,4 @@ def step(
     if t_pmax + sp.torque_reserve < t_cap:
         t_cap = t_pmax + sp.torque_reserve
     t_lim = min(t_cap, max(sp.torque_min, t_dp + sp.torque_reserve))
-    return SpeedState(p_lp, True, pp_integ), SpeedOutputs(w, t_lim, limits), ()
+    return SpeedState(p_lp, True, pp_integ, v_cmd), SpeedOutputs(w, t_lim, limits), ()

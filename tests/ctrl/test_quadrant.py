@@ -100,3 +100,12 @@ def test_filter_rejects_a_one_period_spike() -> None:
     p_rod = 3 * BAR
     s, q, _ = qm.step(s, QuadrantInputs(0.1, -20 * BAR + ALPHA * p_rod, p_rod, 0.0), P, DT)
     assert q == Q.Q1
+
+
+def test_no_load_driven_switch_while_stopping_unless_far_beyond() -> None:
+    s = QuadrantState(Q.Q1, 1, -8 * BAR, 0.0, True)
+    slow = P.quadrant.switch_min_velocity * 0.5
+    s, q, _ = _settle(s, slow, -10.5 * BAR, 100)
+    assert q == Q.Q1  # just beyond -10 bar at creeping speed: held in Q1
+    s, q, _ = _settle(s, slow, (-10.0 - 0.1) * BAR - P.quadrant.switch_force_margin, 100)
+    assert q == Q.Q2  # far beyond: switches anyway

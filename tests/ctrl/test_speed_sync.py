@@ -16,7 +16,21 @@ DT = 1e-3
 
 
 def _w(q: int, v: float, pa: float, pb: float, mode: Motor = Motor.FOLLOW, **kw) -> ss.SpeedOutputs:
-    return ss.step(SpeedState(), SpeedInputs(mode, q, v, pa, pb, 0.0, 0.0, **kw), P, DT)[1]
+    """One period, already following v (no catch-up ramp)."""
+    st = SpeedState(v_cmd=v)
+    return ss.step(st, SpeedInputs(mode, q, v, pa, pb, 0.0, 0.0, **kw), P, DT)[1]
+
+
+def test_catch_up_is_rate_limited() -> None:
+    st = SpeedState()
+    outs = []
+    for _ in range(200):
+        st, out, _ = ss.step(st, SpeedInputs(Motor.FOLLOW, 1, 0.1, 3 * BAR, 3 * BAR, 0.0, 0.0),
+                             P, DT)
+        outs.append(st.v_cmd)
+    assert outs[0] == pytest.approx(P.speed.accel_limit * DT)
+    assert outs[9] == pytest.approx(10 * P.speed.accel_limit * DT)
+    assert outs[-1] == pytest.approx(0.1)
 
 
 @pytest.mark.parametrize(
