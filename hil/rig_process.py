@@ -126,6 +126,7 @@ def main(argv: list[str]) -> int:
                         stream=sys.stderr)
     rig = load_rig(args.rig)
     plant = Plant(rig, initial=InitialConditions(x0=args.x0, force0=args.force0))
+    Plant(rig, initial=plant.initial).step(RigNodes(None).command())  # load compiled code now
     bus = open_bus(args.interface, args.channel, fd=True)
     proc = RigProcess(bus, plant)
 

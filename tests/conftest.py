@@ -4,6 +4,12 @@ from __future__ import annotations
 
 import os
 
+# Compile numba code for a generic x86-64 target in tests, so that the on-disk cache the
+# host run writes is valid in the vcan VM too (an emulated CPU with other features would
+# otherwise recompile everything under emulation). Benchmarks keep the native target.
+os.environ.setdefault("NUMBA_CPU_NAME", "generic")
+os.environ.setdefault("NUMBA_CPU_FEATURES", "+64bit")
+
 from hypothesis import HealthCheck, settings
 
 settings.register_profile(

@@ -29,9 +29,12 @@ from hil.rig_process import RigProcess
 IDS = {0x100, 0x110, 0x200, 0x210, 0x220, 0x230, 0x300}
 
 
-def profile(n: int = 900) -> HostProfile:
+N = 400  # periods: small, the vcan variant runs in an emulated guest
+
+
+def profile(n: int = N) -> HostProfile:
     t = np.arange(n) * 1e-3
-    v = np.where((t > 0.1) & (t < 0.6), 0.08, 0.0)
+    v = np.where((t > 0.05) & (t < 0.3), 0.08, 0.0)
     return HostProfile(v=v, x=np.full(n, np.nan), force=np.full(n, -20e3))
 
 
@@ -49,9 +52,9 @@ def test_direct_run_moves_the_actuator(direct_frames: list[tuple[int, bytes]]) -
 
     codec = Codec()
     xs = [codec.decode(i, d)[1]["Motion_RodPosition"] for i, d in direct_frames if i == 0x230]
-    assert len(xs) == 900
-    # 80 mm/s for 0.5 s, less the controller's start-up (pre-pressurise, valve, motor lag)
-    assert 0.5 * 0.04 < xs[-1] - xs[0] < 1.05 * 0.04
+    assert len(xs) == N
+    # 80 mm/s for 0.25 s, less the controller's start-up (pre-pressurise, valve, motor lag)
+    assert 0.3 * 0.02 < xs[-1] - xs[0] < 1.05 * 0.02
 
 
 def test_virtual_bus_threads_bit_identical_to_direct(direct_frames: list[tuple[int, bytes]],
@@ -67,7 +70,7 @@ def test_virtual_bus_threads_bit_identical_to_direct(direct_frames: list[tuple[i
     for th in threads:
         th.start()
     try:
-        assert runner.run(profile()) == 900
+        assert runner.run(profile()) == N
     finally:
         rig.stop_event.set()
         loop.stop_event.set()
@@ -93,19 +96,19 @@ def test_separate_processes_over_vcan_bit_identical(direct_frames: list[tuple[in
     env = dict(os.environ)
     rig = subprocess.Popen([sys.executable, "-m", "hil", "rig", "--interface", "socketcan",
                             "--channel", "vcan0", "--lockstep", "--x0", "0.1", "--force0",
-                            "-20000", "--max-periods", "900"], stdout=subprocess.PIPE,
+                            "-20000", "--max-periods", str(N)], stdout=subprocess.PIPE,
                            text=True, env=env)
     ctl = subprocess.Popen([sys.executable, "-m", "eha_ctrl.cli", "run", "--interface",
-                            "socketcan", "--channel", "vcan0", "--lockstep", "--max-steps", "900"],
+                            "socketcan", "--channel", "vcan0", "--lockstep", "--max-steps", str(N)],
                            stdout=subprocess.PIPE, text=True, env=env)
     try:
         assert rig.stdout is not None and ctl.stdout is not None
-        assert rig.stdout.readline().strip() == "rig ready"
+        assert rig.stdout.readline().strip() == "rig ready"  # after its imports and compile
         assert ctl.stdout.readline().strip() == "controller ready"
         bus = can.Bus(interface="socketcan", channel="vcan0", fd=True)
         rec = Recorder(tmp_path / "run.blf")
         try:
-            BusRunner(bus, listeners=[rec], answer_timeout=20.0).run(profile())
+            BusRunner(bus, listeners=[rec], answer_timeout=120.0).run(profile())
         finally:
             rec.stop()
             bus.shutdown()
