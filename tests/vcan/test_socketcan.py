@@ -139,7 +139,10 @@ def test_candump_shows_the_frames(can_utils, pair, codec):
         assert bytes.fromhex(got["data"]) == bytes(m.data)
 
 
-@pytest.mark.skipif(not have_iface(REPLAY_CHANNEL), reason=f"no {REPLAY_CHANNEL} for replay")
+@pytest.mark.skipif(
+    not (have_iface(CHANNEL) and have_iface(REPLAY_CHANNEL)),
+    reason=f"needs {CHANNEL} and {REPLAY_CHANNEL} (replay target); run scripts/test-vcan",
+)
 def test_canplayer_replays_a_recorded_log(can_utils, pair, codec, tmp_path):
     a, _ = pair
     log = tmp_path / "rec.log"
