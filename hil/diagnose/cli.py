@@ -10,6 +10,7 @@ import argparse
 import sys
 import tomllib
 from pathlib import Path
+from typing import NoReturn
 
 from eha_ctrl.errors import EhaError
 from hil.diagnose import emps
@@ -22,7 +23,7 @@ class _Usage(Exception):
 
 
 class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:  # one line, no usage dump
+    def error(self, message: str) -> NoReturn:  # one line, no usage dump
         raise _Usage(message)
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -57,7 +58,7 @@ class Diagnosis:
     updated: Model
 
     @property
-    def effects(self) -> list[dict[str, object]]:
+    def effects(self) -> list[dict[str, Any]]:
         """The chosen effects: id, params {name: {value, unit, stderr}}, held-out gain [%]."""
         ch = self.selection.chosen
         out = []

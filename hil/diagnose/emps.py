@@ -25,12 +25,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
 from eha_ctrl import paramfile
 from eha_ctrl.errors import ParamError, RecordingError
 from eha_ctrl.paramfile import param, section
 from hil.diagnose import emps_kernel as K
 from hil.diagnose.effects import REGISTRY
-from hil.diagnose.model import Param, check_vector, compose
+from hil.diagnose.model import Param, add_contributions, check_vector
 from hil.diagnose.regimes import MotionThresholds, motion_regimes
 from hil.recordings import Recording
 
@@ -107,7 +108,7 @@ class EmpsModel:
     @property
     def slots(self) -> dict[str, float]:
         effs = [REGISTRY.get(k) for k in self.effects]
-        return compose(_Bare(), effs, self.effects, dict(SLOTS))
+        return add_contributions(SLOTS, effs, self.effects)
 
     def regimes(self, recording: Recording) -> dict[str, np.ndarray]:
         """Motion regimes from the measured position."""
@@ -162,14 +163,6 @@ def check_constants(p: EmpsParams, rec: Recording) -> None:
                     f"{rec.source}: constant '{key}': expected {mine} as in the model, "
                     f"but got {got}"
                 )
-
-
-class _Bare:
-    """Slot bookkeeping for composing the effects stored in a model file."""
-
-    name = "emps"
-    slots = SLOTS
-    params: tuple[Param, ...] = ()
 
 
 def run(p: EmpsParams, vec: Mapping[str, float], rec: Recording,

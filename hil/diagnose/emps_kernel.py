@@ -19,7 +19,8 @@ def simulate_emps(
     """Closed-loop run from the reference ``qg`` [m] and external force ``fext`` [N].
 
     Each period dt [s]: the controller reads the measured position y_k [m] (sensor model
-    plus ``noise`` [m], rounded to the resolution p[P_QUANT] [m] if > 0), estimates the velocity (y_k - y_{k-2})/(2 dt), outputs
+    plus ``noise`` [m], rounded to the resolution p[P_QUANT] [m] if > 0), estimates
+    the velocity (y_k - y_{k-2})/(2 dt), outputs
     nu_k = kp*kv*(qg_k - y_k) - kv*v_est clipped to +-umax [V]; the force gtau*nu_k [N]
     is held over the period, integrated with ``nsub`` linearly implicit Euler substeps
     of M*a = F + fext - F0 - Fv*v - friction(v). Returns (y, nu, v_true).

@@ -14,7 +14,8 @@ Selection rule (named constants below):
    effect using disjoint slots (warm-started from the single fits); a pair is kept if
    it beats each of its members' single fits by the same margins (so an effect that
    only shows once another is modelled, like a force offset behind Coulomb friction,
-   is still found); the ``TOP_BASES`` best kept pairs are extended the same way, up to ``max_effects``;
+   is still found); the ``TOP_BASES`` best kept pairs are extended the same way, up to
+   ``max_effects``;
 3. of the kept sets, those within ``TIE_BAND_PCT`` % of the best held-out rms are equally
    supported; the one with the fewest parameters, then the lowest ``rank`` sum (textbook
    terms before refinements), then the lowest held-out rms is reported; the others are
@@ -262,12 +263,15 @@ def _worker(job: tuple[tuple[str, ...], Mapping[str, Mapping[str, float]] | None
     return fit_candidate(_PROBLEM, *job)
 
 
-def fit_many(prob: Problem, jobs: list[tuple[tuple[str, ...], Mapping[str, Mapping[str, float]] | None]],
+Job = tuple[tuple[str, ...], Mapping[str, Mapping[str, float]] | None]
+
+
+def fit_many(prob: Problem, jobs: list[Job],
              workers: int, desc: str) -> list[CandidateFit]:
     """Fit jobs in a process pool (``workers`` > 1) or in this process; progress on stderr."""
     global _PROBLEM
-    bar = tqdm(total=len(jobs), desc=desc, file=sys.stderr, leave=False,
-               disable=not sys.stderr.isatty() and os.environ.get("EHA_PROGRESS") != "1")
+    bar = tqdm(total=len(jobs), desc=f"fitting {desc}", file=sys.stderr, leave=False,
+               mininterval=1.0)
     out: dict[int, CandidateFit] = {}
     try:
         if workers <= 1 or len(jobs) <= 1:

@@ -44,7 +44,8 @@ class RegimeRow:
         return self.energy_pct / self.samples_pct if self.samples_pct > 0 else 0.0
 
 
-def residuals(sim: Mapping[str, np.ndarray], rec: Recording, channels: list[str]) -> dict[str, np.ndarray]:
+def residuals(sim: Mapping[str, np.ndarray], rec: Recording,
+              channels: list[str]) -> dict[str, np.ndarray]:
     """sim - measured, per channel [channel unit]."""
     return {c: np.asarray(sim[c]) - rec[c] for c in channels}
 
@@ -76,7 +77,7 @@ def windows(res: Mapping[str, np.ndarray], rec: Recording, top: int = 10) -> lis
         e = r.astype(float) ** 2
         total = float(e.sum()) or 1.0
         sums = np.add.reduceat(e, edges)
-        for i, s in zip(edges, sums, strict=True):
+        for i, s in zip(edges.tolist(), sums, strict=True):
             j = min(i + w, n) - 1
             out.append(Window(float(t[i]), float(t[j]), c, float(100.0 * s / total)))
     out.sort(key=lambda x: -x.share_pct)

@@ -86,15 +86,30 @@ class Effect:
 class Model(Protocol):
     """What the diagnosis needs from a plant model."""
 
-    name: str
-    #: recording channel -> unit the model reads
-    inputs: Mapping[str, str]
-    #: recording channel -> unit the model predicts
-    outputs: Mapping[str, str]
-    #: nominal physical parameters
-    params: tuple[Param, ...]
-    #: slot -> neutral value (effect absent)
-    slots: Mapping[str, float]
+    @property
+    def name(self) -> str:
+        """Short model name."""
+        ...
+
+    @property
+    def inputs(self) -> Mapping[str, str]:
+        """Recording channel -> unit the model reads."""
+        ...
+
+    @property
+    def outputs(self) -> Mapping[str, str]:
+        """Recording channel -> unit the model predicts."""
+        ...
+
+    @property
+    def params(self) -> tuple[Param, ...]:
+        """Nominal physical parameters."""
+        ...
+
+    @property
+    def slots(self) -> Mapping[str, float]:
+        """Slot -> value with no further effect added (neutral, or effects in the model)."""
+        ...
 
     def simulate(self, params: Mapping[str, float], recording: Recording) -> dict[str, np.ndarray]:
         """Predicted output channels, one value per sample of ``recording``."""
@@ -164,6 +179,14 @@ def compose(
                 f"model '{model.name}': expected an effect using slots in "
                 f"{sorted(model.slots)}, but '{eff.id}' uses {sorted(eff.slots)}"
             )
+    return add_contributions(vec, effects, values)
+
+
+def add_contributions(vec: Mapping[str, float], effects: Sequence[Effect],
+                      values: Mapping[str, Mapping[str, float]]) -> dict[str, float]:
+    """``vec`` with each effect's slot contributions added (slots must be in ``vec``)."""
+    vec = dict(vec)
+    for eff in effects:
         vals = values[eff.id]
         unknown = set(vals) - {p.name for p in eff.params}
         if unknown:

@@ -95,7 +95,7 @@ def _plot_overlay(d: Diagnosis, path: Path) -> None:
     for i, c in enumerate(chans):
         for j in range(2):
             ax = axes[i, j]
-            m = slice(None)
+            m: slice | np.ndarray = slice(None)
             if j == 1 and w is not None:
                 m = (rec.t >= w.start_s) & (rec.t <= w.end_s)
             ax.plot(rec.t[m], rec[c][m], "k", lw=0.8, label="measured")
@@ -135,7 +135,8 @@ def markdown(d: Diagnosis, s: dict[str, Any]) -> str:
     """The Markdown report."""
     sel = d.selection
     out = [f"# Diagnosis of `{d.recording.source}` with model `{d.model.name}`", ""]
-    out += ["## 1. Where do they differ", "", "| channel | NRMSE before [%] | held-out before [%] |",
+    out += ["## 1. Where do they differ", "",
+            "| channel | NRMSE before [%] | held-out before [%] |",
             "|---|---|---|"]
     out += [f"| {c} | {_fmt(v)} | {_fmt(d.before.heldout_errors[c])} |"
             for c, v in d.before.errors.items()]
@@ -162,8 +163,8 @@ def markdown(d: Diagnosis, s: dict[str, Any]) -> str:
     else:
         for e in d.effects:
             out.append(f"* **{e['id']}** ({e['title']}), held-out gain "
-                       f"{float(e['heldout_gain_pct']):.1f} %:")  # type: ignore[arg-type]
-            for name, p in e["params"].items():  # type: ignore[attr-defined]
+                       f"{float(e['heldout_gain_pct']):.1f} %:")
+            for name, p in e["params"].items():
                 out.append(f"  * {name} = {_fmt(p['value'])} ± {_fmt(p['stderr'])} {p['unit']}")
         if sel.alternatives:
             out += ["", "Equally supported on held-out data (within "

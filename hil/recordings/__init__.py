@@ -14,9 +14,9 @@ field (MAT, MF4) or the frame (CAN log). Loaders never write anything.
 from hil.recordings.can import from_can_log
 from hil.recordings.core import Recording
 from hil.recordings.csvfile import from_csv, to_csv_text
+from hil.recordings.load import load
 from hil.recordings.matfile import from_emps_mat
 from hil.recordings.mf4 import from_mf4
-from hil.recordings.load import load
 
 __all__ = [
     "Recording",

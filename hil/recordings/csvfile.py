@@ -129,7 +129,8 @@ def from_csv(path: str | os.PathLike[str]) -> Recording:
         with p.open("r", encoding="utf-8", newline="") as fh:
             return parse_csv(fh, str(p))
     except OSError as exc:
-        raise RecordingError(f"{p}: expected a readable CSV file, but got: {exc.strerror}") from None
+        raise RecordingError(
+            f"{p}: expected a readable CSV file, but got: {exc.strerror}") from None
     except UnicodeDecodeError as exc:
         raise RecordingError(f"{p}: expected UTF-8 text, but got byte {exc.start}") from None
 

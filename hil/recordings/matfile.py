@@ -43,7 +43,7 @@ def from_emps_mat(path: str | os.PathLike[str]) -> Recording:
             have = sorted(k for k in data if not k.startswith("__"))
             raise RecordingError(f"{p}: expected field '{key}', but got fields {have}")
     channels: dict[str, np.ndarray] = {}
-    for key, unit in EMPS_CHANNELS.items():
+    for key in EMPS_CHANNELS:
         if key not in data:
             continue
         a = np.asarray(data[key])

@@ -23,7 +23,8 @@ OFFSET_PUBLISHED = -3.16  # [N]
 def diagnosis() -> Diagnosis:
     if not EMPS.is_file():
         pytest.skip(f"EMPS data not found at {EMPS} (it is not part of the repository)")
-    return diagnose(load_model(), from_emps_mat(EMPS), calibrate=True)
+    # with the nominal parameters free, coulomb + offset is a pair: two effects suffice
+    return diagnose(load_model(), from_emps_mat(EMPS), calibrate=True, max_effects=2)
 
 
 def _row(d: Diagnosis, regime: str, channel: str, after: bool = False):
