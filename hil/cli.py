@@ -90,7 +90,7 @@ COMMANDS: dict[str, tuple[Callable[[list[str]], int], str]] = {
     "replay": (_delegate("hil.suite.cli", "replay_main"), "replay a test case or suite"),
     "simulate": (_simulate, "open-loop plant run on the bench scenario"),
     "diagnose": (_delegate("hil.diagnose.cli", "diagnose_main"), "diagnose a recording"),
-    "make-recording": (_delegate("hil.diagnose.recording_cli", "make_recording_main"),
+    "make-recording": (_delegate("hil.make_recording", "make_recording_main"),
                        "simulate a recording with effects switched on"),
     "check": (_check, "validate a rig parameter file"),
     "rig": (_delegate("hil.rig_process", "main"), "run the simulated rig on a bus"),
