@@ -23,5 +23,9 @@ class RecordingError(EhaError, ValueError):
     """A recording could not be read (the file and the line or frame are named)."""
 
 
+class BusError(EhaError, OSError):
+    """A CAN bus could not be opened (interface and channel are named)."""
+
+
 class ProtocolError(EhaError, ValueError):
     """A CAN frame or DBC definition is invalid (the frame ID is named)."""

@@ -7,12 +7,7 @@ from typing import Any
 
 import can
 
-from eha_ctrl.errors import EhaError
-
-
-class BusError(EhaError, OSError):
-    """A CAN bus could not be opened (interface and channel are named)."""
-
+from eha_ctrl.errors import BusError
 
 _HINTS = {
     "socketcan": (
