@@ -45,8 +45,13 @@ def main(argv: list[str]) -> int:
         print(f"closed loop missing ({why}): the cycle runs open-loop, without position "
               "feedback; rmse_mm, itae and delay_ms then describe the valve sequencing only",
               file=sys.stderr)
+    ctl = None
+    if mode == "closed":
+        from eha_ctrl.params import load_params
+
+        ctl = load_params()
     t0 = time.perf_counter()
-    run = run_cycle(sc, rig, mode=mode, p_acc0=3.0e5, seed=0)
+    run = run_cycle(sc, rig, mode=mode, p_acc0=3.0e5, seed=0, controller_params=ctl)
     wall_cycle = time.perf_counter() - t0
     if run.error:
         print(f"cycle stopped early: {run.error}", file=sys.stderr)
@@ -55,7 +60,8 @@ def main(argv: list[str]) -> int:
           f"RMSE {m.rmse_mm:.2f} mm, delay {m.delay_ms:.0f} ms", file=sys.stderr)
     t0 = time.perf_counter()
     cases = map_cases(speeds=REFERENCE_SPEEDS, forces=REFERENCE_FORCES,
-                      quadrants=("Q1", "Q2", "Q3", "Q4"), rig=rig, driver=mode)
+                      quadrants=("Q1", "Q2", "Q3", "Q4"), rig=rig, driver=mode,
+                      controller_params=ctl)
     res = sweep(run_point, cases, scheduler=args.scheduler, workers=args.workers,
                 progress=sys.stderr.isatty(), desc="efficiency map")
     peak = peak_efficiency(res)

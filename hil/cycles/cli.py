@@ -119,7 +119,8 @@ def _cycle_args(ap: argparse.ArgumentParser) -> None:
                     "pressure [Pa abs]")
 
 
-def _check_mode(mode: str) -> None:
+def _check_mode(mode: str) -> Any:
+    """Validate --mode; for 'closed' load the controller's parameters once (else None)."""
     from hil.cycles.runner import MODES, closed_loop_available
 
     if mode not in MODES:
@@ -128,6 +129,10 @@ def _check_mode(mode: str) -> None:
         why = closed_loop_available()
         if why:
             raise UsageError(f"--mode closed: expected the closed loop available, but got {why}")
+        from eha_ctrl.params import load_params
+
+        return load_params()
+    return None
 
 
 def energy_table(rows: dict[str, Any]) -> str:
@@ -156,13 +161,14 @@ def _cycle(argv: list[str]) -> int:
     ap.add_argument("--seed", type=int, default=0, help="sensor-noise seed")
     args = ap.parse_args(argv)
     rig = _load_rig(args.rig)
-    _check_mode(args.mode)
+    ctl = _check_mode(args.mode)
     sc = resolve_cycle(args.cycle, rig, args.scaling)
     from hil.cycles.plots import plot_cycle
     from hil.cycles.runner import evaluate, run_cycle
     from hil.energy import loss_breakdown
 
-    run = run_cycle(sc, rig, mode=args.mode, p_acc0=args.p_acc0, seed=args.seed)
+    run = run_cycle(sc, rig, mode=args.mode, p_acc0=args.p_acc0, seed=args.seed,
+                    controller_params=ctl)
     if run.error:
         raise EhaError(f"cycle {sc.name}: expected the run to finish, but the plant failed: "
                        f"{run.error}")
@@ -226,11 +232,12 @@ def _losses(argv: list[str]) -> int:
         name = "open-loop bench scenario (20 s)"
         note = ""
     else:
-        _check_mode(args.mode)
+        ctl = _check_mode(args.mode)
         sc = resolve_cycle(args.cycle, rig, args.scaling)
         from hil.cycles.runner import run_cycle
 
-        run = run_cycle(sc, rig, mode=args.mode, p_acc0=args.p_acc0, seed=0)
+        run = run_cycle(sc, rig, mode=args.mode, p_acc0=args.p_acc0, seed=0,
+                        controller_params=ctl)
         if run.error:
             raise EhaError(f"cycle {sc.name}: expected the run to finish, but got {run.error}")
         known = math.isfinite(run.stored_change)
@@ -297,10 +304,9 @@ def _effmap(argv: list[str]) -> int:
     forces = _floats("--forces", args.forces, REFERENCE_FORCES, 0.0, 1e6)
     if args.driver not in ("open", "closed"):
         raise UsageError(f"--driver: expected 'open' or 'closed', but got {args.driver!r}")
-    if args.driver == "closed":
-        _check_mode("closed")
+    ctl = _check_mode(args.driver)
     cases = map_cases(speeds=speeds, forces=forces, quadrants=("Q1", "Q2", "Q3", "Q4"),
-                      rig=rig, driver=args.driver)
+                      rig=rig, driver=args.driver, controller_params=ctl)
     from hil.cycles.openloop import steady_point
 
     for c in cases:  # reject impossible points before anything runs
@@ -359,7 +365,8 @@ def grid_case(case: dict[str, Any]) -> dict[str, Any]:
     from hil.cycles.scaling import linear_scaled
 
     sc = linear_scaled(case["cycle"], case["v"], case["f"])
-    run = run_cycle(sc, case["rig"], mode=case["mode"], p_acc0=case["p_acc0"], seed=0)
+    run = run_cycle(sc, case["rig"], mode=case["mode"], p_acc0=case["p_acc0"], seed=0,
+                    controller_params=case["controller"])
     if run.error:
         return {"v": case["v"], "f": case["f"], "error": run.error}
     m = evaluate(run, case["rig"], max_lag=0.5)
@@ -377,13 +384,13 @@ def _grid(argv: list[str]) -> int:
     args = ap.parse_args(argv)
     _check_parallel(args)
     rig = _load_rig(args.rig)
-    _check_mode(args.mode)
+    ctl = _check_mode(args.mode)
     levels = _floats("--levels", args.levels, GRID_LEVELS, 0.01, 1.0)
     sc = resolve_cycle(args.cycle, rig, args.scaling)
     from hil.sweep import grid, sweep
 
-    cases = [{**g, "cycle": sc, "rig": rig, "mode": args.mode, "p_acc0": args.p_acc0}
-             for g in grid(v=levels, f=levels)]
+    cases = [{**g, "cycle": sc, "rig": rig, "mode": args.mode, "p_acc0": args.p_acc0,
+              "controller": ctl} for g in grid(v=levels, f=levels)]
     res = sweep(grid_case, cases, scheduler=args.scheduler, workers=args.workers,
                 progress=not args.no_progress, desc="grid")
     failed = [r for r in res if r["error"]]
@@ -440,7 +447,8 @@ def table_case(case: dict[str, Any]) -> dict[str, Any]:
     from hil.cycles.runner import evaluate, run_cycle
 
     sc = resolve_cycle(case["name"], case["rig"], "fit")
-    run = run_cycle(sc, case["rig"], mode=case["mode"], p_acc0=case["p_acc0"], seed=0)
+    run = run_cycle(sc, case["rig"], mode=case["mode"], p_acc0=case["p_acc0"], seed=0,
+                    controller_params=case["controller"])
     if run.error:
         return {"name": case["name"], "error": run.error}
     m = evaluate(run, case["rig"], max_lag=0.5)
@@ -461,12 +469,13 @@ def _table(argv: list[str]) -> int:
     args = ap.parse_args(argv)
     _check_parallel(args)
     rig = _load_rig(args.rig)
-    _check_mode(args.mode)
+    ctl = _check_mode(args.mode)
     from hil.cycles.loader import BUILTIN
     from hil.sweep import sweep
 
     names = [n for n in BUILTIN if n.startswith("18t_")]
-    cases = [{"name": n, "rig": rig, "mode": args.mode, "p_acc0": args.p_acc0} for n in names]
+    cases = [{"name": n, "rig": rig, "mode": args.mode, "p_acc0": args.p_acc0,
+              "controller": ctl} for n in names]
     res = sweep(table_case, cases, scheduler=args.scheduler, workers=args.workers,
                 progress=not args.no_progress, desc="18 t cycles")
     failed = [r for r in res if r["error"]]

@@ -54,20 +54,30 @@ DRIVERS = ("open", "closed")
 
 def map_cases(*, speeds: Sequence[float], forces: Sequence[float],
               quadrants: Sequence[str], driver: str, rig: RigParams | None = None,
-              settings: MapSettings = REFERENCE_MAP) -> list[dict[str, Any]]:
-    """One case per (quadrant, |v| [m/s], |F| [N]); the rig is the reference rig if None."""
+              settings: MapSettings = REFERENCE_MAP,
+              controller_params: Any = None) -> list[dict[str, Any]]:
+    """One case per (quadrant, |v| [m/s], |F| [N]); the rig is the reference rig if None.
+
+    ``controller_params`` (``eha_ctrl.params.ControllerParams``, closed driver only) is
+    loaded here once when None, so that every case of a sweep runs the same controller.
+    """
     r = rig if rig is not None else load_rig()
     if driver not in DRIVERS:
         raise ValueError(f"driver: expected one of {DRIVERS}, but got {driver!r}")
     for q in quadrants:
         if q not in QUADRANTS:
             raise ValueError(f"quadrant: expected one of {QUADRANTS}, but got {q!r}")
+    ctl = controller_params
+    if driver == "closed" and ctl is None:
+        from eha_ctrl.params import load_params
+
+        ctl = load_params()
     return [{"quadrant": q, "speed": float(s), "force": float(f), "rig": r,
-             "settings": settings, "driver": driver}
+             "settings": settings, "driver": driver, "controller": ctl}
             for q in quadrants for s in speeds for f in forces]
 
 
-def _closed(rig: RigParams, pt: Any, period: float) -> Any:
+def _closed(rig: RigParams, pt: Any, period: float, ctl: Any) -> Any:
     """Run the controller on the point's velocity profile; a Trace-like result."""
     from types import SimpleNamespace
 
@@ -81,7 +91,7 @@ def _closed(rig: RigParams, pt: Any, period: float) -> Any:
         return float(v[min(int(round(t / period)), n - 1)])
 
     res = closed_loop.run(vp, lambda t: pt.force, n * period, x0=pt.initial.x0,
-                          p_acc0=pt.initial.p_acc0, rig=rig, seed=0)
+                          p_acc0=pt.initial.p_acc0, params=ctl, rig=rig, seed=0)
     if res.error:
         raise RuntimeError(f"closed loop at {pt.quadrant} {pt.velocity} m/s {pt.force} N: "
                            f"expected the run to finish, but got {res.error}")
@@ -100,7 +110,7 @@ def run_point(case: dict[str, Any]) -> dict[str, Any]:
                       margin=st.margin, valving=st.valving, p_acc0=st.p_acc0,
                       period=st.period)
     if case["driver"] == "closed":
-        tr = _closed(rig, pt, st.period)
+        tr = _closed(rig, pt, st.period, case["controller"])
     else:
         tr = Plant(rig, period=st.period, initial=pt.initial).run(pt.cmds)
     i0, i1 = pt.window
