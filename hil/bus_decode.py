@@ -43,6 +43,7 @@ CHANNELS: dict[str, tuple[str, str]] = {
     "cmd_diff_rod": ("ValveCmd_DiffRod", "-"),
     "ctrl_quadrant": ("CtrlSt_Quadrant", "-"),
     "ctrl_hold": ("CtrlSt_Hold", "-"),
+    "ctrl_phase": ("CtrlSt_SyncPhase", "-"),
     "v_req": ("MotReq_Velocity", "m/s"),
     "f_set": ("RigForce_Force", "N"),
 }

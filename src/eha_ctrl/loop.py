@@ -280,6 +280,7 @@ class ControlLoop:
         self.stats = LoopStats()
         self._keep = keep_step_times
         self.last_status: Status | None = None
+        self.status_every_step = False  # lockstep: a status frame every period
         self._sync_count = 0
         self._sync_seen = False
         self._pending: set[str] = set()
@@ -288,7 +289,7 @@ class ControlLoop:
         t0 = time.perf_counter()
         cmd, status = self.step(self.io.sensors(now), self.io.request(now), t_sim)
         self.io.send_command(cmd)
-        if self.stats.steps % 10 == 0:
+        if self.status_every_step or self.stats.steps % 10 == 0:
             self.io.send_status(status)
         self.last_status = status
         self.stats.steps += 1
@@ -336,6 +337,7 @@ class ControlLoop:
             self._pending.discard(name)
         if self._sync_seen and not self._pending:
             self._sync_seen = False
+            self.status_every_step = True
             self._do_step(now, now)
             return True
         return False
