@@ -81,6 +81,7 @@ def main(argv: list[str]) -> int:
         "cycle_dr": round(e["dr"], 3),
         "peak_power_kW": round(m.peak_power / 1e3, 2),
         "events": len(run.events),
+        "holds": sum(1 for e in run.events if getattr(e, "kind", "") == "hold"),
         "wall_cycle_s": round(wall_cycle, 1),
     }
     print(json.dumps(out))

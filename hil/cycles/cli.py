@@ -180,7 +180,8 @@ def _cycle(argv: list[str]) -> int:
             "load_scale": sc.load_scale, "velocity_scale": sc.velocity_scale,
             "time_scale": sc.time_scale, **m.as_dict(),
             "losses_J": {k: round(v, 2) for k, v in lb.groups.items()},
-            "events": len(run.events)}
+            "events": len(run.events),
+            "holds": sum(1 for e in run.events if getattr(e, "kind", "") == "hold")}
     md = (f"# Load cycle {sc.name} ({args.mode} loop)\n\n"
           f"duration {sc.duration:.2f} s; scaling: load x{sc.load_scale:.3f}, "
           f"velocity x{sc.velocity_scale:.3f}, moving time x{sc.time_scale:.3f}\n\n"
@@ -452,7 +453,9 @@ def table_case(case: dict[str, Any]) -> dict[str, Any]:
     if run.error:
         return {"name": case["name"], "error": run.error}
     m = evaluate(run, case["rig"], max_lag=0.5)
-    return {"name": case["name"], "error": "", "energies_J": m.energies.as_dict(),
+    holds = sum(1 for e in run.events if getattr(e, "kind", "") == "hold")
+    return {"name": case["name"], "error": "", "holds": holds,
+            "energies_J": m.energies.as_dict(),
             "energies_estimate_J": m.energies_estimate.as_dict(), "rmse_mm": m.rmse_mm,
             "duration_s": sc.duration, "load_scale": sc.load_scale,
             "velocity_scale": sc.velocity_scale, "time_scale": sc.time_scale}
@@ -488,6 +491,7 @@ def _table(argv: list[str]) -> int:
           + energy_table(cols)
           + "\n| | " + " | ".join(cols) + " |\n|---|" + "---|" * len(cols) + "\n"
           + "| position RMSE [mm] | " + " | ".join(f"{r['rmse_mm']:.2f}" for r in res) + " |\n"
+          + "| controller HOLD events | " + " | ".join(str(r["holds"]) for r in res) + " |\n"
           + "| scaling load/velocity/time | " + " | ".join(
               f"{r['load_scale']:.2f}/{r['velocity_scale']:.2f}/{r['time_scale']:.2f}"
               for r in res) + " |\n")
