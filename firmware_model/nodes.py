@@ -51,6 +51,8 @@ class RigNodes:
         self._ids = {self.codec.message(n).frame_id: n
                      for n in (INVERTER_CMD, VALVE_CMD, RIG_FORCE, SYNC)}
         self._rig_state_every = rig_state_every
+        #: device faults to inject into the plant (bits hil.plant.layout.FAULT_*)
+        self.device_faults = 0
 
     # ------------------------------------------------------------------ receive
     def on_frame(self, msg: can.Message) -> str | None:
@@ -87,6 +89,7 @@ class RigNodes:
         """The plant command of the period that ends now; freshness flags are then cleared."""
         c = self.cmd.copy()
         c[L.C_FORCE] = self.force
+        c[L.C_FAULT] = float(self.device_faults)
         self.cmd[L.C_VALID] = 0.0
         self.cmd[L.C_VALID_VALVES] = 0.0
         return c
@@ -96,6 +99,7 @@ class RigNodes:
         """Status and sensor frames of one period from the plant's measurement array."""
         m = meas
         inv_state = _INV_STATE.get(float(m[L.M_INV_STATE]), 3)
+        vf = int(m[L.M_VALVE_FAULT])
         out = [
             self._frame("INV_Status", {
                 "InvSt_State": inv_state,
@@ -112,6 +116,10 @@ class RigNodes:
                 "ValveSt_LhPistCurrent": float(m[L.M_I_LHP]),
                 "ValveSt_LhRodCurrent": float(m[L.M_I_LHR]),
                 "ValveSt_FltCmdE2E": int(self.e2e_fault[VALVE_CMD]),
+                "ValveSt_FltLhPistOpen": int(vf & L.FAULT_LHP_OPEN != 0),
+                "ValveSt_FltLhRodOpen": int(vf & L.FAULT_LHR_OPEN != 0),
+                "ValveSt_FltDiffPistOpen": int(vf & L.FAULT_DP_OPEN != 0),
+                "ValveSt_FltDiffRodOpen": int(vf & L.FAULT_DR_OPEN != 0),
             }),
             self._frame("SENS_Pressures", {
                 "Press_Pist": float(m[L.M_P_PIST]),

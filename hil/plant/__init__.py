@@ -37,6 +37,7 @@ class Command:
     force: float = 0.0  # rig force set-point [N], + = pulling the rod out
     valid: bool = True  # a fresh command reached the inverter this period
     valid_valves: bool | None = None  # ... the valve driver (None: same as ``valid``)
+    fault: int = 0  # injected device faults (bits layout.FAULT_*)
 
     def to_array(self) -> np.ndarray:
         a = np.zeros(L.NC)
@@ -50,6 +51,7 @@ class Command:
         a[L.C_FORCE] = self.force
         a[L.C_VALID] = float(self.valid)
         a[L.C_VALID_VALVES] = float(self.valid if self.valid_valves is None else self.valid_valves)
+        a[L.C_FAULT] = float(self.fault)
         return a
 
 

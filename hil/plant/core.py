@@ -150,8 +150,10 @@ GAMMA = 1.0 - math.sqrt(2.0) / 2.0  # Alexander's SDIRK2
 
 # substep input vector: valve openings at the start (0) and end (1) of the substep, ...
 (U_LHP0, U_LHP1, U_LHR0, U_LHR1, U_DP0, U_DP1, U_DR0, U_DR1, U_TM, U_USV, U_EN,
- U_W0, U_W1, U_F0, U_F1) = range(15)
-NU = 15
+ U_W0, U_W1, U_F0, U_F1, U_LPLEAK) = range(16)
+NU = 16
+#: conductance of the injected low-pressure-circuit leak (FAULT_LP_LEAK) [m^3/(s*Pa)]
+LP_LEAK = 1e-9
 # replay mode: the prescribed motor speed is tracked with this time constant [s]
 TAU_REPLAY = 2e-4
 
@@ -236,7 +238,8 @@ def rhs(
     dy[L.OIL_A] = q_pump - q_li - q_lea - q_lhp - q_cvp - q_dp + q_ca
     dy[L.OIL_B] = -q_pump + q_li - q_leb - q_lhr - q_cvr - q_dr + q_cb
     q_acc = q_lea + q_leb + q_dp + q_dr - q_ca - q_cb + q_rvp + q_rvr
-    dy[L.OIL_LP] = q_acc
+    q_out = ub[U_LPLEAK] * (pl - p[K_PREF])  # injected external leak (fault)
+    dy[L.OIL_LP] = q_acc - q_out
 
     # --- rig servovalve (critically lapped 4/3, centre leakage) and load cylinders
     xs = y[L.XSV]
@@ -309,7 +312,7 @@ def rhs(
     pw[L.P_DIFF_ROD] = q_dr * (pb - pl)
     pw[L.P_CV_ACC_A] = q_ca * (pl - pa)
     pw[L.P_CV_ACC_B] = q_cb * (pl - pb)
-    pw[L.P_RELIEF] = q_rvp * (pp - pl) + q_rvr * (pr - pl)
+    pw[L.P_RELIEF] = q_rvp * (pp - pl) + q_rvr * (pr - pl) + q_out * (pl - p[K_PREF])
     pw[L.P_CYL_LEAKAGE] = q_cl * (pp - pr)
     pw[L.P_CYL_FRICTION] = f_fric * v
     pw[L.P_STOP] = p_stop
@@ -678,6 +681,11 @@ def measure(y: np.ndarray, aux: np.ndarray, alg: np.ndarray, p: np.ndarray, rng:
     meas[L.M_DIFF_PIST] = aux[HELD0 + L.C_DIFF_PIST]
     meas[L.M_DIFF_ROD] = aux[HELD0 + L.C_DIFF_ROD]
     meas[L.M_INV_STATE] = en if aux[L.CMD_AGE] <= p[K_TIMEOUT] else 2.0
+    fault = int(aux[HELD0 + L.C_FAULT])
+    if fault & L.FAULT_INVERTER:
+        meas[L.M_INV_STATE] = 3.0
+    meas[L.M_VALVE_FAULT] = float(fault & (L.FAULT_LHP_OPEN | L.FAULT_LHR_OPEN | L.FAULT_DP_OPEN
+                                           | L.FAULT_DR_OPEN))
 
 
 # device set-points latched at the start of a period (see begin_period)
@@ -744,6 +752,20 @@ def begin_period(aux: np.ndarray, cmd: np.ndarray, y: np.ndarray, p: np.ndarray,
         aux[HELD0 + L.C_DIFF_ROD] = 0.0
     if p[K_VDEAD] > 0.0:
         _delay_valves(aux, dev, int(p[K_VDEAD] / period + 0.5))
+    fault = int(cmd[L.C_FAULT])
+    aux[HELD0 + L.C_FAULT] = cmd[L.C_FAULT]
+    if fault & L.FAULT_INVERTER:
+        dev[D_ENABLE] = 0.0
+    if fault & L.FAULT_LHP_OPEN:
+        dev[D_ILHP] = 0.0
+    if fault & L.FAULT_LHR_OPEN:
+        dev[D_ILHR] = 0.0
+    if fault & L.FAULT_DP_OPEN:
+        dev[D_DP] = 0.0
+        aux[HELD0 + L.C_DIFF_PIST] = 0.0
+    if fault & L.FAULT_DR_OPEN:
+        dev[D_DR] = 0.0
+        aux[HELD0 + L.C_DIFF_ROD] = 0.0
     dev[D_FSET] = cmd[L.C_FORCE]  # the rig's own set-point, not a drive command
     if p[K_MODE] > 0.5:
         # replay: inputs are measurements, always applied; keep last period's for interpolation
@@ -787,6 +809,7 @@ def _replay_devices(aux: np.ndarray, dev: np.ndarray, p: np.ndarray, hs: float,
     ub[U_TM] = 0.0
     ub[U_USV] = 0.0
     ub[U_EN] = 1.0
+    ub[U_LPLEAK] = 0.0
     aux[L.EN] = 1.0
     aux[L.REPLAY_SLOT] = b
 
@@ -830,6 +853,7 @@ def devices(aux: np.ndarray, y: np.ndarray, dev: np.ndarray, p: np.ndarray, hs: 
     ub[U_DR1] = aux[L.S_DR]
     ub[U_TM] = tm_new
     ub[U_EN] = aux[L.EN]
+    ub[U_LPLEAK] = LP_LEAK if int(aux[HELD0 + L.C_FAULT]) & L.FAULT_LP_LEAK else 0.0
     ub[U_USV] = _rig_force_control(aux, dev[D_FSET], alg, y, p, hs)
     aux[L.U_SV] = ub[U_USV]
 

@@ -57,7 +57,16 @@ C_DIFF_ROD = 6  # Diff_rod (0/1)
 C_FORCE = 7  # rig force set-point [N], + = pulling the rod out
 C_VALID = 8  # 1 = a fresh inverter command arrived this period, 0 = none
 C_VALID_VALVES = 9  # 1 = a fresh valve-driver command arrived this period
-NC = 10
+C_FAULT = 10  # injected device faults, a bit set of the FAULT_* below (0 = none)
+NC = 11
+
+# --- injectable device faults (bits of C_FAULT) ---------------------------------------------
+FAULT_INVERTER = 1  # the inverter trips: torque off (the motor coasts), state 3
+FAULT_LHP_OPEN = 2  # LH_pist coil open circuit: no current, the valve closes
+FAULT_LHR_OPEN = 4  # LH_rod coil open circuit
+FAULT_DP_OPEN = 8  # Diff_pist coil open circuit
+FAULT_DR_OPEN = 16  # Diff_rod coil open circuit
+FAULT_LP_LEAK = 32  # external leak of the low-pressure circuit (the accumulator drains)
 
 # --- algebraic outputs (true values, no sensor model) ---------------------------------------
 A_P_PIST = 0
@@ -161,8 +170,9 @@ M_I_LHP = 11  # actual LH coil currents [A]
 M_I_LHR = 12
 M_DIFF_PIST = 13  # Diff valve feedback (0/1, energised)
 M_DIFF_ROD = 14
-M_INV_STATE = 15  # 0 disabled, 1 enabled, 2 timeout stop
-NM = 16
+M_INV_STATE = 15  # 0 disabled, 1 enabled, 2 timeout stop, 3 fault
+M_VALVE_FAULT = 16  # valve-driver fault bits: the FAULT_*_OPEN bits it detects
+NM = 17
 
 MEAS_NAMES = (
     "p_pist",
@@ -181,4 +191,5 @@ MEAS_NAMES = (
     "diff_pist",
     "diff_rod",
     "inverter_state",
+    "valve_fault",
 )

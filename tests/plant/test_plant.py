@@ -156,7 +156,7 @@ def test_bad_initial_conditions_and_arguments() -> None:
         Plant(mode="fast")
     with pytest.raises(TypeError, match="unexpected keyword"):
         Plant(x_0=0.1)
-    with pytest.raises(ValueError, match=r"expected shape \(n, 10\)"):
+    with pytest.raises(ValueError, match=r"expected shape \(n, 11\)"):
         Plant().run(np.zeros((3, 4)))
 
 
@@ -233,3 +233,20 @@ def test_force_offset_shifts_the_static_balance() -> None:
     c = rig.cylinder
     f_cyl = plant.pressure("p_pist") * c.area_piston - plant.pressure("p_rod") * c.area_annulus
     assert f_cyl == pytest.approx(20e3 + 2000.0, rel=2e-3)
+
+
+def test_injected_device_faults() -> None:
+    cmds, ic = bench_profile(RIG, 1.0)
+    plant = Plant(RIG, initial=ic)
+    plant.run(cmds[:800])
+    c = cmds[800].copy()
+    c[L.C_FAULT] = L.FAULT_INVERTER | L.FAULT_LHP_OPEN
+    tr = plant.run(np.tile(c, (150, 1)))
+    assert tr.meas[-1, L.M_INV_STATE] == 3.0
+    assert tr.meas[-1, L.M_VALVE_FAULT] == L.FAULT_LHP_OPEN
+    assert tr.aux[-1, L.S_LHP] == 0.0  # the open-circuit valve closed
+    assert tr.aux[-1, L.T_MOTOR] == pytest.approx(0.0, abs=1e-6)  # tripped drive: no torque
+    leak = Plant(RIG, x0=0.1, force0=0.0)
+    f = Command(enable=True, fault=L.FAULT_LP_LEAK).to_array()
+    tr = leak.run(np.tile(f, (4000, 1)))
+    assert tr.alg[-1, L.A_P_LP] < RIG.accumulator.min_pressure  # drained below 1.2 bar
