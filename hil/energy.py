@@ -18,6 +18,14 @@ exit the system. With ``sum`` meaning the net of a boundary:
 * ``eta2 = 1 - E_loss / (E_elec,in + E_acc,in + E_cyl,in)``
 * ``DR = E_loss / (|E_cyl,out| + E_cyl,in)`` (dissipation ratio; smaller is better)
 
+Paper 002, Table 4.1, checked against these definitions (tests/energy): eta1 and DR follow
+from the printed energies within rounding in all nine columns, and E_loss equals the net of
+the printed boundary energies within 0.15 kJ. eta2 does not: computed from the printed
+columns it comes out 0.3-1.0 points below the printed value in every column. The table
+lists the accumulator only as a net sum, while eta2 needs its gross input E_acc,in; an
+input of 0.01-2.9 kJ (depending on the column) reproduces the printed eta2 exactly. So the
+eta2 row is consistent with the definition, but not with the columns as printed.
+
 >>> e = CycleEnergies(cyl_in=113.8e3, cyl_out=-144.3e3, elec_in=237.2e3,
 ...                   elec_out=-53.9e3, acc_in=0.0, acc_out=-0.88e3, loss=151.8e3)
 >>> round(eta1(e) * 100, 1), round(dissipation_ratio(e), 2)

@@ -425,7 +425,9 @@ def _grid(argv: list[str]) -> int:
         a.set_ylabel("velocity scale")
         for i in range(len(levels)):
             for j in range(len(levels)):
-                a.text(j, i, f"{z[i, j]:.2f}", ha="center", va="center", color="w", fontsize=8)
+                r_, g_, b_, _ = im.cmap(im.norm(z[i, j]))
+                ink = "k" if 0.299 * r_ + 0.587 * g_ + 0.114 * b_ > 0.5 else "w"
+                a.text(j, i, f"{z[i, j]:.2f}", ha="center", va="center", color=ink, fontsize=8)
         fig.colorbar(im, ax=a, label=label)
     fig.suptitle(f"{sc.name}: linear scalings of velocity and load ({args.mode} loop)")
     fig.tight_layout()
