@@ -47,6 +47,8 @@ class ControllerState:
     spd: speed_sync.SpeedState = speed_sync.SpeedState()
     t: float = 0.0  # controller time [s]
     pending: int = 0  # Fault bits raised by a block last period
+    i_lp_pist: float = 0.0  # low-passed LH current commands of the spool-lag lead [A]
+    i_lp_rod: float = 0.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -117,6 +119,18 @@ def step(
     thr = state.thr if which == state.thr_valve else throttle.ThrottleState()
     i_p, thr, eng_p = _valve_current(so.lhp, so.peak_pist, True, v, s, p_load, thr, params, dt)
     i_r, thr, eng_r = _valve_current(so.lhr, so.peak_rod, False, v, s, p_load, thr, params, dt)
+    # lead on the open-loop valve moves of a switch (FIELD, PRESET): (1 + tau_v s)/(1 + tau_f s)
+    sy = params.sync
+    a_f = dt / (sy.valve_lead_filter + dt)
+    lp_p = state.i_lp_pist + a_f * (i_p - state.i_lp_pist)
+    lp_r = state.i_lp_rod + a_f * (i_r - state.i_lp_rod)
+    if sy.valve_lead > 0.0:
+        g = sy.valve_lead / sy.valve_lead_filter
+        i_hi = params.actuator.lh_current_peak
+        if so.lhp in (Valve.FIELD, Valve.PRESET):
+            i_p = min(i_hi, max(0.0, g * i_p + (1.0 - g) * lp_p))
+        if so.lhr in (Valve.FIELD, Valve.PRESET):
+            i_r = min(i_hi, max(0.0, g * i_r + (1.0 - g) * lp_r))
     spd_st, sp, _ = speed_sync.step(
         state.spd,
         speed_sync.SpeedInputs(so.motor, int(so.motor_quadrant), so.v_motor, s.p_a, s.p_b,
@@ -125,7 +139,8 @@ def step(
     cmd = Command(sp.speed, True, sp.torque_limit, i_p, i_r, so.diff_pist, so.diff_rod)
     status = Status(so.live, requested, so.phase, sup.faults | sup_st.latched, sup.hold, v,
                     p_load, eng_p or eng_r, sp.limits)
-    new = ControllerState(sup_st, pos_st, quad_st, sync_st, thr, which, spd_st, t, so.fault)
+    new = ControllerState(sup_st, pos_st, quad_st, sync_st, thr, which, spd_st, t, so.fault,
+                          lp_p, lp_r)
     events = ev_sup + ev_q + ev_s
     return new, cmd, status, events
 

@@ -150,17 +150,22 @@ class SyncParams:
     close_time: float = param("s", 0.0, 2.0, doc="LH valves closing before IDLE")
     anticipate_velocity: float = param("m/s", 0.0, 1.0, doc="pre-open unloaded inflow valve below")
     speed_lead: float = param("s", 0.0, 0.2, doc="speed change this early before a Diff make")
+    valve_lead: float = param("s", 0.0, 0.2, doc="spool-lag lead on FIELD/PRESET moves (0: off)")
+    valve_lead_filter: float = param("s", 1e-4, 0.2, doc="its filter time constant")
+    speed_early: tuple[str, ...] = param(
+        "-", doc="force switches whose pump speed changes at once (not before the make)")
 
     def rests(self, a: Quadrant, b: Quadrant) -> bool:
         """Whether the switch a -> b rests at v = 0 (standstill starts always rest)."""
         return a == Quadrant.NONE or f"Q{int(a)}>Q{int(b)}" in self.rest_transitions
 
     def validate(self) -> None:
-        for t in self.rest_transitions:
-            if t not in TRANSITIONS:
-                raise ParamError(
-                    f"key 'sync.rest_transitions' [-]: expected entries like 'Q1>Q4', but got {t!r}"
-                )
+        for key in ("rest_transitions", "speed_early"):
+            for t in getattr(self, key):
+                if t not in TRANSITIONS:
+                    raise ParamError(
+                        f"key 'sync.{key}' [-]: expected entries like 'Q1>Q4', but got {t!r}"
+                    )
 
 
 @dataclass(frozen=True)
@@ -175,6 +180,8 @@ class ThrottleParams:
     i_min: float = param("A", 0.0, 5.0, doc="lowest metering current")
     dp_floor: float = param("Pa", 1e2, 1e7, doc="field: smallest dp used")
     load_filter_time: float = param("s", 1e-3, 10.0, doc="p_load filter of the set-point")
+    release_time: float = param("s", 0.0, 10.0, doc="no need this long: fully open")
+    flow_ref: float = param("m^3/s", 1e-7, 1.0, doc="full PI gain from this flow, half below half")
 
 
 @dataclass(frozen=True)

@@ -328,15 +328,27 @@ def _motor(st: SyncState, i: SyncInputs, p: ControllerParams,
     if st.kind == Kind.SMOOTH:
         return Motor.FOLLOW, st.target, i.v_req, True, 0.0
     # force switches: the pump speed changes where the differential flow has a way out.
-    # Q1->Q2 (speed falls): the piston side's shortage comes in through the accumulator's
-    # check valve, so the speed may fall at once. Q2->Q1, Q3->Q4, Q4->Q3: the surplus needs
-    # the new Diff valve, so the speed changes ``speed_lead`` before it is made.
-    switch_early = st.live == Q.Q1 and st.target == Q.Q2
+    # In the ``speed_early`` switches (default Q1->Q2: the speed falls, the piston side's
+    # shortage comes in through the accumulator's check valve) at once; otherwise the
+    # surplus needs the new Diff valve and the speed changes ``speed_lead`` before it opens.
+    switch_early = (st.live, st.target) in _early(p)
     lead_ok = ph == Phase.BREAK and st.t_phase >= (
         p.actuator.diff_switch_time + p.sync.diff_margin - p.sync.speed_lead)
     if ph == Phase.PRESET or (ph == Phase.BREAK and not switch_early and not lead_ok):
         return Motor.FOLLOW, st.live, i.v_req, True, 0.0
     return Motor.FOLLOW, st.target, i.v_req, True, 0.0
+
+
+_EARLY_CACHE: dict[tuple[str, ...], frozenset[tuple[Quadrant, Quadrant]]] = {}
+
+
+def _early(p: ControllerParams) -> frozenset[tuple[Quadrant, Quadrant]]:
+    key = p.sync.speed_early
+    got = _EARLY_CACHE.get(key)
+    if got is None:
+        got = frozenset((Q(int(t[1])), Q(int(t[4]))) for t in key)
+        _EARLY_CACHE[key] = got
+    return got
 
 
 def step(

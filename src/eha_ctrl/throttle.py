@@ -68,6 +68,7 @@ class ThrottleState:
     engaged: bool = False
     p_load: float = 0.0  # slowly filtered load pressure of the set-point [Pa]
     primed: bool = False
+    t_low: float = 0.0  # time the drop command has stayed at dp_min while engaged [s]
 
 
 @dataclass(frozen=True, slots=True)
@@ -114,19 +115,29 @@ def step(
     # the outflow chamber moves the inflow one by alpha (Q1) or 1/alpha (Q3) in steady state
     e = inp.p_acc + tp.inflow_margin - inp.p_inflow  # > 0: inflow chamber too low -> close
     e = e / a.alpha if inp.quadrant == Quadrant.Q1 else e * a.alpha
+    # gain schedule: at small flows the valve works near its cracking point, where the
+    # rig's force loop and the spool lag make the full gain ring; scale down to one half
+    g = inp.q_out / tp.flow_ref
+    g = 0.5 if g < 0.5 else (1.0 if g > 1.0 else g)
+    kp, ki = tp.kp * g, tp.ki * g
     integ = state.integ
-    raw = dp_set + tp.kp * e + integ
+    raw = dp_set + kp * e + integ
     lo = max(tp.dp_min, dp_open)
     if not ((raw >= tp.dp_max and e > 0.0) or (raw <= lo and e < 0.0)):
-        integ += tp.ki * e * dt
-        raw = dp_set + tp.kp * e + integ
+        integ += ki * e * dt
+        raw = dp_set + kp * e + integ
     # the integrator never holds the command below "fully open" (no wind-up there)
     if raw < lo and integ < 0.0:
         integ = min(0.0, integ + (lo - raw))
     dp_cmd = min(tp.dp_max, max(tp.dp_min, raw))
-    if raw <= tp.dp_min:  # no throttling needed: fully open
-        u = a.lh_current_full
-    else:
+    # engaged as soon as a drop above dp_min is needed; released (fully open) only after the
+    # need has stayed below dp_min for release_time, so the valve does not chatter open/shut
+    t_low = state.t_low + dt if raw <= tp.dp_min else 0.0
+    engaged = raw > tp.dp_min or (state.engaged and t_low < tp.release_time)
+    if engaged:
         u = max(tp.i_min, field_current(a, inp.q_out, dp_cmd))
-    engaged = u < a.lh_current_full - 1e-3
-    return (ThrottleState(integ, engaged, pl, True), ThrottleOutputs(u, dp_cmd, engaged), ())
+        engaged = u < a.lh_current_full - 1e-3
+    else:
+        u, integ, t_low = a.lh_current_full, 0.0, 0.0
+    return (ThrottleState(integ, engaged, pl, True, t_low), ThrottleOutputs(u, dp_cmd, engaged),
+            ())
