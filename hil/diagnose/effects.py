@@ -42,6 +42,7 @@ def _simple(
     starts: tuple[float, ...] = (),
     rank: int = 0,
     doc: str = "",
+    scale: float = 0.0,
 ) -> Effect:
     """An effect of one parameter that adds itself to one slot."""
 
@@ -50,7 +51,7 @@ def _simple(
 
     return REGISTRY.register(Effect(
         id=eid, title=title,
-        params=(Param(pname, start, unit, lo, hi, doc),),
+        params=(Param(pname, start, unit, lo, hi, doc, scale),),
         slots=frozenset({slot}), contribute=contribute, enters=enters,
         signature=Signature(regime, regressor), main=pname,
         starts=tuple({pname: s} for s in starts), rank=rank,
@@ -109,12 +110,13 @@ REGISTRY.register(Effect(
 ))
 
 _simple("viscous_friction", "viscous friction error", "viscous", "dFv", "N*s/m", -1e4, 1e5,
-        "force -= dFv*v", "high speed band", "v", doc="viscous coefficient change")
+        "force -= dFv*v", "high speed band", "v", doc="viscous coefficient change",
+        scale=100.0)
 _simple("extra_mass", "extra moving mass", "mass", "dM", "kg", -50.0, 5000.0,
         "(M + dM)*a", "accelerating / decelerating", "a", doc="mass change")
 _simple("force_offset", "force offset", "force_offset", "F0", "N", -5000.0, 5000.0,
         "force -= F0 (also at standstill)", "all, including standstill", "1",
-        doc="constant force opposing +x")
+        doc="constant force opposing +x", scale=10.0)
 _simple("sensor_offset", "position sensor offset", "sensor_offset", "x0", "m", -0.05, 0.05,
         "x_meas = x + x0", "start-up / absolute-position dependent", "1")
 _simple("sensor_gain", "position sensor gain error", "sensor_gain", "g", "-", -0.3, 0.3,
@@ -145,8 +147,9 @@ _simple("check_valve_cracking", "check-valve cracking pressure", "check_crack", 
 REGISTRY.register(Effect(
     id="pipe_loss", title="pipe losses",
     params=(
-        Param("c1", 0.0, "Pa/(m^3/s)^1.75", 0.0, 1e16, "turbulent (Blasius) coefficient"),
-        Param("c2", 0.0, "Pa/(m^3/s)^2", 0.0, 1e18, "quadratic (fittings) coefficient"),
+        Param("c1", 0.0, "Pa/(m^3/s)^1.75", 0.0, 1e16, "turbulent (Blasius) coefficient",
+              1e12),
+        Param("c2", 0.0, "Pa/(m^3/s)^2", 0.0, 1e18, "quadratic (fittings) coefficient", 1e13),
     ),
     slots=frozenset({"pipe_c1", "pipe_c2"}),
     contribute=lambda v: {"pipe_c1": v["c1"], "pipe_c2": v["c2"]},

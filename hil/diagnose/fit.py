@@ -49,8 +49,8 @@ MIN_BIC_DROP = 10.0
 TIE_BAND_PCT = 2.0
 TOP_BASES = 3
 HOLDOUT_FRACTION = 0.3
-#: starts are moved this fraction of the bound span inside the bounds [-]
-START_INSET = 1e-3
+#: starts are moved this fraction of the parameter's typical magnitude inside the bounds [-]
+START_INSET = 1e-2
 #: key of the model's own parameters in CandidateFit.values when they are fitted too
 NOMINAL = "nominal"
 #: relative tolerance on cost and step of each least-squares fit [-]
@@ -214,29 +214,34 @@ def fit_candidate(prob: Problem, ids: Sequence[str],
         bic, aic = _info(float(np.sum(tr**2)), tr.size, 0)
         return CandidateFit((), {}, {}, float(np.sqrt(np.mean(tr**2))),
                             float(np.sqrt(np.mean(ho**2))), bic, aic, 0, 1, True)
+    # the fit runs in u = x / scale (typical magnitude of each parameter), so that one
+    # finite-difference step and one trust region suit parameters of any unit
+    sc = np.array([q.typical if i != NOMINAL else (abs(x) or q.typical)
+                   for (i, _), q, x in zip(layout, specs, x_base, strict=True)])
     # start strictly inside the bounds: a start on a bound may stall the trust region
-    inset = START_INSET * (hi - lo)
+    inset = np.minimum(START_INSET * sc, 0.25 * (hi - lo))
     best = None
     nfev = 0
     for x0 in starts:
         x0 = np.clip(x0, lo + inset, hi - inset)
-        r = least_squares(resid, x0, bounds=(lo, hi), x_scale="jac", method="trf",
-                          ftol=FIT_TOL, xtol=FIT_TOL, max_nfev=MAX_NFEV,
-                          diff_step=getattr(prob.model, "fd_step", None))
+        r = least_squares(lambda u: resid(u * sc), x0 / sc, bounds=(lo / sc, hi / sc),
+                          x_scale="jac", method="trf", ftol=FIT_TOL, xtol=FIT_TOL,
+                          max_nfev=MAX_NFEV, diff_step=getattr(prob.model, "fd_step", None))
         nfev += r.nfev
         if best is None or r.cost < best.cost:
             best = r
     assert best is not None
+    x_best = best.x * sc
     m = best.fun.size
     k = len(layout)
     rss = float(2.0 * best.cost)
     J = best.jac
     s2 = rss / max(m - k, 1)
     cov = np.linalg.pinv(J.T @ J) * s2
-    se = np.sqrt(np.clip(np.diag(cov), 0.0, None))
-    ho = prob.weighted(simulate(best.x), prob.heldout)
+    se = np.sqrt(np.clip(np.diag(cov), 0.0, None)) * sc
+    ho = prob.weighted(simulate(x_best), prob.heldout)
     bic, aic = _info(rss, m, k)
-    return CandidateFit(tuple(ids), _values(layout, best.x), _values(layout, se),
+    return CandidateFit(tuple(ids), _values(layout, x_best), _values(layout, se),
                         float(np.sqrt(rss / m)), float(np.sqrt(np.mean(ho**2))), bic, aic, k,
                         nfev, bool(best.success), str(best.message))
 

@@ -32,6 +32,13 @@ class Param:
     lo: float
     hi: float
     doc: str = ""
+    #: typical magnitude, in the parameter's unit (0: 1 % of the bound span)
+    scale: float = 0.0
+
+    @property
+    def typical(self) -> float:
+        """The magnitude the fit scales this parameter by."""
+        return self.scale if self.scale > 0 else 0.01 * (self.hi - self.lo)
 
     def __post_init__(self) -> None:
         if not self.lo <= self.value <= self.hi:
