@@ -19,7 +19,7 @@ import math
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 from eha_ctrl.errors import EhaError
 
@@ -30,6 +30,13 @@ GRID_LEVELS = (0.25, 0.5, 0.75, 1.0)
 
 class UsageError(EhaError, ValueError):
     """A command-line value is invalid."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse that reports a bad option as one UsageError line instead of usage + exit."""
+
+    def error(self, message: str) -> NoReturn:
+        raise UsageError(message)
 
 
 def _guard(prog: str, body: Callable[[list[str]], int], argv: Sequence[str]) -> int:
@@ -153,7 +160,7 @@ def energy_table(rows: dict[str, Any]) -> str:
 
 
 def _cycle(argv: list[str]) -> int:
-    ap = argparse.ArgumentParser(prog="python -m hil cycle", description=cycle_main.__doc__)
+    ap = _Parser(prog="python -m hil cycle", description=cycle_main.__doc__)
     _common(ap, "out/cycle")
     _cycle_args(ap)
     ap.add_argument("--plot-until", type=float, default=13.0,
@@ -210,7 +217,7 @@ def cycle_main(argv: list[str]) -> int:
 
 # ------------------------------------------------------------------ losses
 def _losses(argv: list[str]) -> int:
-    ap = argparse.ArgumentParser(prog="python -m hil losses", description=losses_main.__doc__)
+    ap = _Parser(prog="python -m hil losses", description=losses_main.__doc__)
     _common(ap, "out/losses")
     _cycle_args(ap)
     ap.add_argument("--bench", action="store_true",
@@ -280,7 +287,7 @@ def losses_main(argv: list[str]) -> int:
 
 # ------------------------------------------------------------------ efficiency map
 def _effmap(argv: list[str]) -> int:
-    ap = argparse.ArgumentParser(prog="python -m hil efficiency-map",
+    ap = _Parser(prog="python -m hil efficiency-map",
                                  description=efficiency_map_main.__doc__)
     _common(ap, "out/efficiency_map")
     _parallel(ap)
@@ -377,7 +384,7 @@ def grid_case(case: dict[str, Any]) -> dict[str, Any]:
 
 
 def _grid(argv: list[str]) -> int:
-    ap = argparse.ArgumentParser(prog="python -m hil grid", description=grid_main.__doc__)
+    ap = _Parser(prog="python -m hil grid", description=grid_main.__doc__)
     _common(ap, "out/grid")
     _cycle_args(ap)
     _parallel(ap)
@@ -464,7 +471,7 @@ def table_case(case: dict[str, Any]) -> dict[str, Any]:
 
 
 def _table(argv: list[str]) -> int:
-    ap = argparse.ArgumentParser(prog="python -m hil energy-table",
+    ap = _Parser(prog="python -m hil energy-table",
                                  description=energy_table_main.__doc__)
     _common(ap, "out/energy_table")
     _parallel(ap)

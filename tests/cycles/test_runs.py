@@ -108,6 +108,9 @@ def test_cli_bad_input_is_one_line_and_status_2(tmp_path: Path,
         (efficiency_map_main, ["--speeds", "fast"], "--speeds: expected comma-separated"),
         (efficiency_map_main, ["--speeds", "0.9"], "expected a stroke long enough"),
         (losses_main, ["--rig", str(tmp_path / "none.toml")], "none.toml"),
+        (grid_main, ["--workers", "two"], "--workers: invalid int value"),
+        (grid_main, ["--workers", "2", "--scheduler", "tcp://x:1"], "--workers: expected"),
+        (cycle_main, ["--colour", "red"], "unrecognized arguments: --colour"),
     ]
     for fn, argv, text in cases:
         out = tmp_path / "out"
