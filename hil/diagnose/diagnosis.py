@@ -10,7 +10,15 @@ import numpy as np
 
 from hil.diagnose import locate as loc
 from hil.diagnose.effects import REGISTRY
-from hil.diagnose.fit import HOLDOUT_FRACTION, NOMINAL, Problem, Selection, make_problem, select
+from hil.diagnose.fit import (
+    HOLDOUT_FRACTION,
+    NOMINAL,
+    Problem,
+    Selection,
+    make_problem,
+    marginal_gain,
+    select,
+)
 from hil.diagnose.model import Model, compose, full_vector
 from hil.recordings import Recording
 
@@ -59,7 +67,11 @@ class Diagnosis:
 
     @property
     def effects(self) -> list[dict[str, Any]]:
-        """The chosen effects: id, params {name: {value, unit, stderr}}, held-out gain [%]."""
+        """The chosen effects: id, params {name: {value, unit, stderr}}, held-out gain [%].
+
+        ``heldout_gain_pct`` is the effect's own share: the chosen set against the same set
+        without it; ``set_heldout_gain_pct`` is the whole set against the nominal model.
+        """
         ch = self.selection.chosen
         out = []
         for eid in ch.ids:
@@ -68,7 +80,8 @@ class Diagnosis:
                 "id": eid, "title": eff.title,
                 "params": {p.name: {"value": ch.values[eid][p.name], "unit": p.unit,
                                     "stderr": ch.stderr[eid][p.name]} for p in eff.params},
-                "heldout_gain_pct": ch.heldout_gain_pct,
+                "heldout_gain_pct": marginal_gain(self.selection, eid),
+                "set_heldout_gain_pct": ch.heldout_gain_pct,
             })
         return out
 

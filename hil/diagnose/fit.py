@@ -33,7 +33,7 @@ import os
 import sys
 from collections.abc import Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from scipy.optimize import least_squares
@@ -374,5 +374,15 @@ def select(prob: Problem, *, candidates: Sequence[str] | None = None, max_effect
 
 
 def _with_gain(f: CandidateFit, nominal: CandidateFit) -> CandidateFit:
-    from dataclasses import replace
     return replace(f, heldout_gain_pct=_gain(f, nominal))
+
+
+def marginal_gain(sel: Selection, effect_id: str) -> float:
+    """Held-out gain [%] of the chosen set over the same set without ``effect_id``.
+
+    Falls back to the gain over the nominal model when that subset was not fitted.
+    """
+    rest = tuple(i for i in sel.chosen.ids if i != effect_id)
+    fits = {f.ids: f for f in (sel.nominal, *sel.singles, *sel.combos)}
+    ref = fits.get(rest, sel.nominal)
+    return _gain(sel.chosen, ref)
