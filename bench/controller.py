@@ -36,7 +36,8 @@ def main(argv: list[str] | None = None) -> int:
     for name in CASES:
         c = suite.case(name)
         res = run(c.velocity, c.force, c.duration, x0=c.spec.x0)
-        records.append([(sensors_of(m), Request(float(v))) for m, v in zip(res.meas, res.v_case)])
+        pairs = zip(res.meas, res.v_case, strict=True)
+        records.append([(sensors_of(m), Request(float(v))) for m, v in pairs])
     ctl = Controller()
     samples: list[int] = []
     clock = time.thread_time_ns

@@ -195,6 +195,8 @@ class SpeedParams:
     p_max: float = param("Pa", 1e5, 1e8, doc="pump dp the torque limit allows")
     power_margin: float = param("-", 0.1, 1.0, doc="fraction of the power limit planned")
     accel_limit: float = param("m/s^2", 0.01, 100.0, doc="velocity command rate (catch-up)")
+    lead_time: float = param("s", 0.0, 0.5, doc="drive-lag lead on the speed command (0: off)")
+    lead_filter: float = param("s", 1e-4, 0.5, doc="its filter time constant")
 
 
 @dataclass(frozen=True)

@@ -251,9 +251,9 @@ def _begin(st: SyncState, target: Quadrant, i: SyncInputs, p: ControllerParams) 
 
 
 def _replace(st: SyncState, **kw: object) -> SyncState:
-    d = {f: getattr(st, f) for f in SyncState.__slots__}  # type: ignore[attr-defined]
+    d = {f: getattr(st, f) for f in SyncState.__slots__}
     d.update(kw)
-    return SyncState(**d)  # type: ignore[arg-type]
+    return SyncState(**d)
 
 
 # ---------------------------------------------------------------- valve commands

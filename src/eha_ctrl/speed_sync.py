@@ -40,6 +40,7 @@ class SpeedState:
     primed: bool = False
     pp_integ: float = 0.0  # pre-pressurisation integrator [rad/s]
     v_cmd: float = 0.0  # rate-limited velocity of the last FOLLOW period [m/s]
+    w_lp: float = 0.0  # low-passed speed command of the drive-lag lead [rad/s]
 
 
 @dataclass(frozen=True, slots=True)
@@ -107,6 +108,11 @@ def step(
     else:
         w = leak / d
         w = min(PREPRESS_MAX_SPEED, max(-PREPRESS_MAX_SPEED, w))
+    # lead (1 + tau_d s)/(1 + tau_f s) on the speed command: the drive's lag is compensated,
+    # so a mode switch's speed step (area ratio 1/alpha) arrives in a few ms, not ~40 ms
+    w_lp = state.w_lp + dt / (sp.lead_filter + dt) * (w - state.w_lp)
+    if sp.lead_time > 0.0 and inp.mode == Motor.FOLLOW:
+        w = w_lp + sp.lead_time / sp.lead_filter * (w - w_lp)
     limits = 0
     t_dp = pump_torque(a, dp)
     w_max = a.max_speed_rad
@@ -126,4 +132,4 @@ def step(
     if t_pmax + sp.torque_reserve < t_cap:
         t_cap = t_pmax + sp.torque_reserve
     t_lim = min(t_cap, max(sp.torque_min, t_dp + sp.torque_reserve))
-    return SpeedState(p_lp, True, pp_integ, v_cmd), SpeedOutputs(w, t_lim, limits), ()
+    return SpeedState(p_lp, True, pp_integ, v_cmd, w_lp), SpeedOutputs(w, t_lim, limits), ()

@@ -111,6 +111,8 @@ def design(params: ControllerParams, zeta_h: float = 0.3) -> dict[str, Any]:
     spool = control.tf([1.0], [a.lh_time_constant, 1.0])
     thr_plant = spool * _delay(1.5 * params.period)
     kp_t, ki_t = suggest_pi(thr_plant, 1.0 / (1.5 * a.lh_time_constant))
+    # prepress: crossover 1/(2 tau_drive) on the port's B*D/V integrator
+    pp_gain = PORT_VOLUME / (2.0 * a.speed_time_constant * a.bulk_modulus * a.disp_rad)
     return {
         "hydraulic_rad_s": round(wh, 1),
         "hydraulic_hz": round(wh / (2.0 * math.pi), 1),
@@ -118,7 +120,7 @@ def design(params: ControllerParams, zeta_h: float = 0.3) -> dict[str, Any]:
         "suggested": {
             "position.kp": round(kp_x, 2), "position.ki": round(ki_x, 2),
             "throttle.kp": round(kp_t, 2), "throttle.ki": round(ki_t, 1),
-            "sync.prepress_gain": float(f"{PORT_VOLUME / (2.0 * a.speed_time_constant * a.bulk_modulus * a.disp_rad):.3g}"),
+            "sync.prepress_gain": float(f"{pp_gain:.3g}"),
         },
     }
 
@@ -139,7 +141,8 @@ def main(argv: list[str] | None = None) -> int:
         ok &= good
         print(f"{name:10s} {m['phase_margin_deg']:9.1f} {m['gain_margin_db']:8.1f} "
               f"{m['crossover_rad_s']:12.1f}  {'ok' if good else 'BELOW 45 deg / 6 dB'}")
-    print("suggested gains (crossover: position 1/(10 tau_drive), throttle 1/(1.5 tau_spool), prepress 1/(2 tau_drive)):")
+    print("suggested gains (crossover: position 1/(10 tau_drive), throttle 1/(1.5 tau_spool), "
+          "prepress 1/(2 tau_drive)):")
     for k, v in r["suggested"].items():
         print(f"  {k} = {v}")
     return 0 if ok else 1

@@ -39,7 +39,7 @@ def run(state: SyncState, requested: Q, v: float, sens: Sensors, n: int,
 
 def phases(trace) -> list[Phase]:
     seq: list[Phase] = []
-    for st, out, _ in trace:
+    for _, out, _ in trace:
         if not seq or seq[-1] != out.phase:
             seq.append(out.phase)
     return seq

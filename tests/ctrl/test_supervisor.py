@@ -15,7 +15,10 @@ SP = P.supervisor
 DT = 1e-3
 
 
-def _run(state, sens, req=Request(0.1), n=1):
+REQ = Request(0.1)
+
+
+def _run(state, sens, req=REQ, n=1):
     out = ev = None
     for k in range(n):
         state, out, ev = sv.step(state, SupervisorInputs(sens, req, k * DT), P, DT)

@@ -21,7 +21,7 @@ def _result(case, v_fn, live_fn) -> Result:
     n = int(round(case.duration / dt))
     t = dt * np.arange(1, n + 1)
     v_case = np.array([case.velocity(k * dt) for k in range(n)])
-    v = np.array([v_fn(tk, vc) for tk, vc in zip(t, v_case)])
+    v = np.array([v_fn(tk, vc) for tk, vc in zip(t, v_case, strict=True)])
     alg = np.full((n, L.NALG), 3e5)
     status = np.zeros((n, len(STATUS_NAMES)))
     status[:, STATUS_NAMES.index("live")] = [live_fn(tk) for tk in t]
