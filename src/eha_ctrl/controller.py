@@ -27,7 +27,7 @@ from eha_ctrl.params import ControllerParams, load_params
 from eha_ctrl.types import (
     Command,
     Event,
-    Fault,
+    Phase,
     Quadrant,
     Request,
     Sensors,
@@ -73,8 +73,8 @@ def _valve_current(
     else:
         q, p_ch, p_port, qd = a.area_annulus * av, s.p_rod, s.p_b, Quadrant.Q1
     if mode == Valve.FIELD:
-        dp = p_ch - p_port
         tp = params.throttle
+        dp = p_ch - p_port
         return throttle.field_current(a, q, dp if dp > tp.dp_floor else tp.dp_floor), \
             throttle.ThrottleState(), False
     if mode == Valve.PRESET:  # the target pump quadrant's port will be at the accumulator
@@ -136,7 +136,8 @@ def step(
         speed_sync.SpeedInputs(so.motor, int(so.motor_quadrant), so.v_motor, s.p_a, s.p_b,
                                p_load, so.p_target, so.prepress_port_a),
         params, dt)
-    cmd = Command(sp.speed, True, sp.torque_limit, i_p, i_r, so.diff_pist, so.diff_rod)
+    speed = 0.0 if so.phase == Phase.HOLD else sp.speed  # HOLD: motor to zero speed
+    cmd = Command(speed, True, sp.torque_limit, i_p, i_r, so.diff_pist, so.diff_rod)
     status = Status(so.live, requested, so.phase, sup.faults | sup_st.latched, sup.hold, v,
                     p_load, eng_p or eng_r, sp.limits)
     new = ControllerState(sup_st, pos_st, quad_st, sync_st, thr, which, spd_st, t, so.fault,

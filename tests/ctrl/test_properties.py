@@ -87,5 +87,5 @@ def test_controller_never_leaves_hold_without_a_reset(seq) -> None:
             if status.hold:
                 assert cmd.i_lh_pist == 0.0 and cmd.i_lh_rod == 0.0
                 assert not (cmd.diff_pist or cmd.diff_rod)
-                assert abs(cmd.speed) < 50.0  # leakage make-up only
+                assert cmd.speed == 0.0
             was_hold = status.hold
