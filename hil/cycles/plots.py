@@ -82,6 +82,7 @@ def plot_efficiency_map(results: Sequence[Mapping[str, Any]], *, title: str) -> 
     fig, ax = plt.subplots(figsize=(10, 7.5))
     levels = np.linspace(0.0, 1.0, 21)
     cs = None
+    peaks: dict[str, float] = {}
     for q in ("Q1", "Q2", "Q3", "Q4"):
         pts = [r for r in results if r["quadrant"] == q and r["valid"]]
         bad = [r for r in results if r["quadrant"] == q and not r["valid"]]
@@ -100,8 +101,8 @@ def plot_efficiency_map(results: Sequence[Mapping[str, Any]], *, title: str) -> 
             pass
         ax.plot(v, f, ".", color="k", ms=3)
         best = pts[int(np.argmax(eta))]
-        ax.annotate(f"{q} max {100 * max(eta):.0f} %", (best["v"] * 1e3, best["force"] / 1e3),
-                    fontsize=8, color="w", xytext=(3, 3), textcoords="offset points")
+        ax.plot(best["v"] * 1e3, best["force"] / 1e3, "*", color="r", ms=10)
+        peaks[q] = 100 * float(max(eta))
     vmax = max(abs(r["v"]) for r in results) * 1e3 * 1.05
     fmax = max(abs(r["force"]) for r in results) / 1e3 * 1.05
     vv = np.linspace(-vmax, vmax, 801)
@@ -111,13 +112,17 @@ def plot_efficiency_map(results: Sequence[Mapping[str, Any]], *, title: str) -> 
         for sgn in (1, -1):
             m = ff <= fmax
             ax.plot(vv[m], sgn * ff[m], "w--", lw=0.8)
-        ax.text(vmax * 0.98, min(p / (vmax * 0.98), fmax) * 0.98, f"{p / 1e3:g} kW",
-                color="w", fontsize=8, ha="right", va="top")
+        xl = 0.8 * vmax
+        if p / xl < fmax:
+            ax.text(xl, -p / xl, f"{p / 1e3:g} kW", color="w", fontsize=8, ha="center",
+                    va="center", bbox={"facecolor": "0.3", "alpha": 0.6, "edgecolor": "none"})
     ax.axhline(0, color="k", lw=0.6)
     ax.axvline(0, color="k", lw=0.6)
-    for q, (x, y) in {"Q1": (0.5, -0.95), "Q2": (0.5, 0.9), "Q3": (-0.5, 0.9),
-                      "Q4": (-0.5, -0.95)}.items():
-        ax.text(x * vmax, y * fmax, q, ha="center", fontsize=12, weight="bold")
+    for q, (x, y) in {"Q1": (0.5, -0.97), "Q2": (0.5, 0.92), "Q3": (-0.5, 0.92),
+                      "Q4": (-0.5, -0.97)}.items():
+        label = q + (f"  (max {peaks[q]:.0f} %, red star)" if q in peaks else "")
+        ax.text(x * vmax, y * fmax, label, ha="center", fontsize=10, weight="bold",
+                bbox={"facecolor": "w", "alpha": 0.8, "edgecolor": "none"})
     ax.set_xlim(-vmax, vmax)
     ax.set_ylim(-fmax, fmax)
     ax.set_xlabel("rod velocity [mm/s] (+ extending)")
