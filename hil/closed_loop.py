@@ -20,9 +20,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from eha_ctrl.controller import Controller
-from eha_ctrl.params import ControllerParams
+from eha_ctrl.paramfile import replace
+from eha_ctrl.params import ControllerParams, load_params
 from eha_ctrl.types import Event, Request, Sensors
-from hil.params import RigParams
+from hil.params import RigParams, load_rig
 from hil.plant import Command as PlantCommand
 from hil.plant import Plant
 from hil.plant import layout as L
@@ -53,6 +54,40 @@ class Result:
 
     def status_of(self, name: str) -> np.ndarray:
         return self.status[:, STATUS_NAMES.index(name)]
+
+
+def actuator_from_rig(rig: RigParams | None = None,
+                      base: ControllerParams | None = None) -> ControllerParams:
+    """Controller parameters whose ``actuator`` section is taken from a rig file.
+
+    The controller keeps its own plain-number model of the actuator; this derives it from
+    the simulated rig's parameters (data-sheet figures), e.g. before rerunning
+    ``python -m eha_ctrl.tuning`` for another rig: write it with ``paramfile.dumps``.
+    """
+    r = rig if rig is not None else load_rig()
+    b = base if base is not None else load_params()
+    c = r.cylinder
+    return replace(b, {
+        "actuator.bore": c.bore, "actuator.rod": c.rod, "actuator.stroke": c.stroke,
+        "actuator.dead_volume": c.dead_volume,
+        "actuator.moving_mass": c.piston_mass + r.rig.moving_mass,
+        "actuator.bulk_modulus": r.oil.bulk_modulus,
+        "actuator.coulomb": 0.5 * (r.friction.coulomb_pos + r.friction.coulomb_neg),
+        "actuator.viscous": r.friction.viscous,
+        "actuator.displacement": r.pump.displacement, "actuator.pump_leakage": r.pump.leakage,
+        "actuator.max_speed": r.inverter.max_speed, "actuator.peak_torque": r.inverter.peak_torque,
+        "actuator.power_limit": r.inverter.power_limit,
+        "actuator.pump_friction_torque": r.pump.friction_torque,
+        "actuator.pump_pressure_torque": r.pump.pressure_torque,
+        "actuator.lh_rated_flow": r.lh_valve.rated_flow,
+        "actuator.lh_rated_dp": r.lh_valve.rated_dp,
+        "actuator.lh_current_crack": r.lh_valve.current_crack,
+        "actuator.lh_current_full": r.lh_valve.current_full,
+        "actuator.lh_current_peak": r.lh_valve.current_max,
+        "actuator.lh_time_constant": r.lh_valve.time_constant,
+        "actuator.diff_switch_time": r.diff_valve.switch_time,
+        "actuator.check_cracking": r.check_valve.cracking,
+    }, source="rig.toml -> controller actuator")
 
 
 def sensors_of(m: np.ndarray) -> Sensors:
