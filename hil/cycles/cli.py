@@ -79,7 +79,21 @@ def _write(out: Path, stem: str, md: str, data: dict[str, Any], fig: Any) -> Non
     out.mkdir(parents=True, exist_ok=True)
     save_figure(fig, out / f"{stem}.png")
     write_atomic(out / f"{stem}.md", md)
-    write_atomic(out / f"{stem}.json", json.dumps(data, indent=2, allow_nan=True) + "\n")
+    write_atomic(out / f"{stem}.json", json.dumps(_plain(data), indent=2, allow_nan=False)
+                 + "\n")
+
+
+def _plain(obj: Any) -> Any:
+    """JSON-safe copy: non-finite floats become null, tuples lists, numpy scalars Python."""
+    if isinstance(obj, dict):
+        return {str(k): _plain(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_plain(v) for v in obj]
+    if hasattr(obj, "item") and not isinstance(obj, (str, bytes)):
+        obj = obj.item()
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
 
 
 def _finite(x: float) -> float | None:
