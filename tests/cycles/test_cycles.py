@@ -141,3 +141,31 @@ def test_linear_scaling_multiplies_velocity_and_force() -> None:
 def test_to_rig_refuses_a_cycle_that_does_not_fit() -> None:
     with pytest.raises(ValueError, match="expected positions within"):
         to_rig(_ramp_cycle(1.0, -1e3, 40.0), RIG, REFERENCE_SCALING)
+
+
+@pytest.mark.parametrize(
+    ("v", "p_load_bar", "expected"),
+    [
+        (0.1, (5.0, -12.0, -8.0, -5.0), ("Q1", "Q2", "Q2", "Q1")),  # band -10 / -6 bar
+        (0.1, (-8.0, -8.0, -11.0, -7.0), ("Q1", "Q1", "Q2", "Q2")),
+        (-0.1, (-5.0, 12.0, 8.0, 5.0), ("Q3", "Q4", "Q4", "Q3")),  # mirrored
+        (-0.1, (15.0, 7.0, 5.0, 11.0), ("Q4", "Q4", "Q3", "Q4")),
+    ],
+)
+def test_feedforward_valving_follows_the_active_hysteresis(
+        v: float, p_load_bar: tuple[float, ...], expected: tuple[str, ...]) -> None:
+    from hil.cycles.openloop import REFERENCE_VALVING, feedforward_commands
+    from hil.plant import L
+
+    pl = np.repeat(np.array(p_load_bar) * 1e5, 100)
+    force = -pl * RIG.cylinder.area_piston
+    cmds = feedforward_commands(RIG, np.full(pl.shape, v), force, valving=REFERENCE_VALVING,
+                                moving_velocity=2e-3, hysteresis=(-10e5, -6e5))
+    got = []
+    for k in range(len(p_load_bar)):
+        c = cmds[100 * k + 50]
+        rod_low = c[L.C_DIFF_ROD] > 0  # piston side high: Q1 or Q4
+        got.append(("Q1" if rod_low else "Q2") if v > 0 else ("Q4" if rod_low else "Q3"))
+        area = RIG.cylinder.area_piston if rod_low else RIG.cylinder.area_annulus
+        assert abs(c[L.C_SPEED]) > area * abs(v) / RIG.pump.displacement * 2 * np.pi * 0.9
+    assert tuple(got) == expected
