@@ -334,7 +334,8 @@ def _motor(st: SyncState, i: SyncInputs, p: ControllerParams,
     switch_early = (st.live, st.target) in _early(p)
     lead_ok = ph == Phase.BREAK and st.t_phase >= (
         p.actuator.diff_switch_time + p.sync.diff_margin - p.sync.speed_lead)
-    if ph == Phase.PRESET or (ph == Phase.BREAK and not switch_early and not lead_ok):
+    if (ph == Phase.PRESET and not switch_early) or (
+            ph == Phase.BREAK and not switch_early and not lead_ok):
         return Motor.FOLLOW, st.live, i.v_req, True, 0.0
     return Motor.FOLLOW, st.target, i.v_req, True, 0.0
 
