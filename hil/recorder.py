@@ -179,6 +179,8 @@ class Recorder(can.Listener):
         self.count = 0
         self._mf4_interval = mf4_snapshot_interval
         self._last_snapshot = time.monotonic()
+        if self._mf4:
+            recover_mf4(self.path)  # a valid (empty) MF4 exists from the start
         self._thread = threading.Thread(target=self._flusher, args=(flush_interval,),
                                         name="recorder-flush", daemon=True)
         self._thread.start()

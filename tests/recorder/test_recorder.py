@@ -56,7 +56,7 @@ def test_sigkill_leaves_a_readable_file_with_all_but_the_last_100_ms(tmp_path: P
     if ext == ".mf4":
         # the MF4 itself holds the last snapshot (<= 1 s old); the journal holds the rest
         snap = frames(read_log(path))
-        assert snap and [k for k, _ in snap] == list(range(len(snap)))
+        assert [k for k, _ in snap] == list(range(len(snap)))
         assert recover_mf4(path) >= len(snap)
     got = frames(read_log(path))
     assert got, "no frame recorded"
