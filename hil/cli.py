@@ -94,6 +94,15 @@ COMMANDS: dict[str, tuple[Callable[[list[str]], int], str]] = {
                        "simulate a recording with effects switched on"),
     "check": (_check, "validate a rig parameter file"),
     "rig": (_delegate("hil.rig_process", "main"), "run the simulated rig on a bus"),
+    "cycle": (_delegate("hil.cycles.cli", "cycle_main"),
+              "run a load cycle with the outer position loop: tracking, energy, plots"),
+    "losses": (_delegate("hil.cycles.cli", "losses_main"), "loss breakdown per component"),
+    "efficiency-map": (_delegate("hil.cycles.cli", "efficiency_map_main"),
+                       "quasi-stationary efficiency map per quadrant (Fig. 4.3)"),
+    "grid": (_delegate("hil.cycles.cli", "grid_main"),
+             "velocity x force scaling grid of a load cycle (Table 4.2)"),
+    "energy-table": (_delegate("hil.cycles.cli", "energy_table_main"),
+                     "energies and efficiencies per actuator and cycle (Table 4.1)"),
 }
 
 
