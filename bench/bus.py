@@ -12,9 +12,17 @@
   ``udp_multicast`` between two processes inside a private network namespace
   (``unshare -n``, loopback only; needs root; skipped otherwise).
 
+* with ``--loop S``: the real thing for S seconds in real time: the controller daemon
+  (``eha-ctrl run``, the composed controller at 1 kHz against absolute deadlines) and the
+  rig process (plant + firmware models, real time) as two processes on ``udp_multicast``
+  in a private network namespace, this process as the host sending motion requests.
+  ``loop`` in the JSON holds the daemon's own figures: ``reaction_latency_p50/p99_us``
+  (freshest pressure frame received -> command frames sent, measured in the daemon),
+  ``overrun_rate_pct`` of the 1 kHz loop and the step time.
+
 Last line: a JSON object.
 
-    .venv/bin/python bench/bus.py [--n 2000] [--udp]
+    .venv/bin/python bench/bus.py [--n 2000] [--udp] [--loop 10]
 """
 
 from __future__ import annotations
@@ -165,13 +173,60 @@ def udp_latency(n: int) -> dict[str, float] | str:
     return json.loads(res.stdout.strip().splitlines()[-1])
 
 
+def loop_inner(seconds: float) -> dict[str, object]:
+    """In the private namespace: rig + daemon in real time on udp_multicast, we are the host."""
+    import math
+    import tempfile
+
+    from can.interfaces.udp_multicast import UdpMulticastBus
+
+    group = UdpMulticastBus.DEFAULT_GROUP_IPv4
+    stats = os.path.join(tempfile.mkdtemp(), "loop.json")
+    common = ["--interface", "udp_multicast", "--channel", group]
+    rig = subprocess.Popen([sys.executable, "-m", "hil", "rig", *common, "--x0", "0.15",
+                            "--duration", str(seconds + 3.0)], stdout=subprocess.PIPE, text=True)
+    assert rig.stdout is not None
+    rig.stdout.readline()
+    ctl = subprocess.Popen([sys.executable, "-m", "eha_ctrl.cli", "run", *common,
+                            "--duration", str(seconds), "--stats", stats],
+                           stdout=subprocess.PIPE, text=True)
+    assert ctl.stdout is not None
+    ctl.stdout.readline()
+    bus = udp_bus()
+    tx = Transmitter(bus)
+    t0 = time.monotonic()
+    due = t0
+    try:
+        while ctl.poll() is None and time.monotonic() - t0 < seconds + 10:
+            t = time.monotonic() - t0
+            v = 0.05 * math.sin(2 * math.pi * 0.25 * t)  # a slow extend/retract
+            tx.send("HOST_MotionReq", {"MotReq_Mode": 0, "MotReq_Enable": 1, "MotReq_ResetHold": 0,
+                                       "MotReq_Velocity": v, "MotReq_Position": 0.0})
+            tx.send("HOST_RigForceReq", {"RigForce_Enable": 1, "RigForce_Force": -10e3})
+            due += 0.01
+            time.sleep(max(0.0, due - time.monotonic()))
+    finally:
+        bus.shutdown()
+        ctl.wait(timeout=30)
+        rig.wait(timeout=30)
+    with open(stats) as fh:
+        out: dict[str, object] = json.load(fh)
+    return out
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=2000, help="latency samples per bus")
     ap.add_argument("--udp", action="store_true", help="also measure udp_multicast (netns)")
     ap.add_argument("--udp-inner", type=int, help=argparse.SUPPRESS)
     ap.add_argument("--udp-responder", type=int, help=argparse.SUPPRESS)
+    ap.add_argument("--loop", type=float, default=0.0,
+                    help="also run daemon + rig in real time for this many seconds (netns)")
+    ap.add_argument("--loop-inner", type=float, help=argparse.SUPPRESS)
     args = ap.parse_args()
+    if args.loop_inner:
+        print(json.dumps(loop_inner(args.loop_inner)))
+        return 0
     if args.udp_responder:
         react: list[float] = []
         bus = udp_bus()
@@ -226,6 +281,38 @@ def main() -> int:
         else:
             print(f"udp_multicast: {udp}")
             result["udp_multicast"] = udp
+    if args.loop > 0:
+        if os.geteuid() != 0 or shutil.which("unshare") is None:
+            result["loop"] = "skipped: needs root and unshare for a private network namespace"
+        else:
+            cmd = f"{NETNS_SETUP} && exec {sys.executable} {__file__} --loop-inner {args.loop}"
+            res = subprocess.run(["unshare", "-n", "sh", "-c", cmd], capture_output=True,
+                                 text=True, timeout=600)
+            if res.returncode != 0:
+                result["loop"] = f"failed: {res.stderr.strip()[-400:]}"
+            else:
+                lp = json.loads(res.stdout.strip().splitlines()[-1])
+                loop = {
+                    "where": "udp_multicast, controller daemon and rig as real-time processes, "
+                             "private network namespace",
+                    "reaction_latency_p50_us": round(lp.get("reaction_p50_us", float("nan")), 1),
+                    "reaction_latency_p99_us": round(lp.get("reaction_p99_us", float("nan")), 1),
+                    "overrun_rate_pct": round(lp["overrun_rate_pct"], 3),
+                    "step_p50_us": round(lp.get("step_p50_us", float("nan")), 1),
+                    "step_p99_us": round(lp.get("step_p99_us", float("nan")), 1),
+                    "steps": lp["steps"],
+                    "drops": lp.get("drops", {}),
+                }
+                print(f"real loop over udp_multicast: reaction p50 "
+                      f"{loop['reaction_latency_p50_us']} µs p99 "
+                      f"{loop['reaction_latency_p99_us']} µs; overruns "
+                      f"{loop['overrun_rate_pct']} %")
+                result["loop"] = loop
+                result["reaction_latency_p50_us"] = loop["reaction_latency_p50_us"]
+                result["reaction_latency_p99_us"] = loop["reaction_latency_p99_us"]
+                result["overrun_rate_pct"] = loop["overrun_rate_pct"]
+                result["where"] = loop["where"]
+                result.pop("responder", None)
     print(json.dumps(result))
     return 0
 

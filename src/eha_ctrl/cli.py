@@ -110,7 +110,8 @@ def _run(args: argparse.Namespace) -> int:
     def _watchdog() -> None:
         sd_notify("WATCHDOG=1")
 
-    loop = ControlLoop(io, step, period=cfg.period, watchdog=_watchdog)
+    loop = ControlLoop(io, step, period=cfg.period, watchdog=_watchdog,
+                       keep_step_times=args.stats is not None)
 
     def _stop(signum: int, frame: object) -> None:
         log.info("signal %d: going to HOLD and stopping", signum)
@@ -134,6 +135,11 @@ def _run(args: argparse.Namespace) -> int:
         bus.shutdown()
     log.info("stopped after %d steps in %.1f s: overruns=%d drops=%s", stats.steps,
              time.monotonic() - t0, stats.overruns, dict(io.rx.drops))
+    if args.stats is not None:
+        from eha_ctrl.paramfile import write_atomic
+
+        summary = {**stats.summary(), "drops": dict(io.rx.drops)}
+        write_atomic(args.stats, json.dumps(summary) + "\n")
     return 0
 
 
@@ -160,6 +166,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if name == "run":
             p.add_argument("--duration", type=float, help="stop after this many seconds")
             p.add_argument("--max-steps", type=int, help="lockstep: stop after this many steps")
+            p.add_argument("--stats", type=Path, help="write loop statistics (JSON) at exit")
     args = ap.parse_args(None if argv is None else list(argv))
     try:
         return _run(args) if args.cmd == "run" else _check(args)

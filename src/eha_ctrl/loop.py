@@ -262,6 +262,21 @@ class LoopStats:
     overruns: int = 0
     max_lateness_s: float = 0.0
     step_time_s: list[float] = field(default_factory=list)
+    reaction_s: list[float] = field(default_factory=list)
+
+    def summary(self) -> dict[str, float]:
+        """Counts and percentiles [us] for logs and benchmarks."""
+        import numpy as np
+
+        out: dict[str, float] = {"steps": self.steps, "overruns": self.overruns,
+                                 "overrun_rate_pct": 100.0 * self.overruns / max(1, self.steps),
+                                 "max_lateness_us": 1e6 * self.max_lateness_s}
+        for name, data in (("step", self.step_time_s), ("reaction", self.reaction_s)):
+            if data:
+                a = 1e6 * np.asarray(data)
+                out[f"{name}_p50_us"] = float(np.percentile(a, 50))
+                out[f"{name}_p99_us"] = float(np.percentile(a, 99))
+        return out
 
 
 class ControlLoop:
@@ -287,8 +302,12 @@ class ControlLoop:
 
     def _do_step(self, now: float, t_sim: float) -> None:
         t0 = time.perf_counter()
-        cmd, status = self.step(self.io.sensors(now), self.io.request(now), t_sim)
+        sensors = self.io.sensors(now)
+        cmd, status = self.step(sensors, self.io.request(now), t_sim)
         self.io.send_command(cmd)
+        if self._keep and math.isfinite(sensors.age_pressure):
+            # sensor frame received -> command frame sent [s]
+            self.stats.reaction_s.append(self.clock() - (now - sensors.age_pressure))
         if self.status_every_step or self.stats.steps % 10 == 0:
             self.io.send_status(status)
         self.last_status = status
