@@ -1,0 +1,291 @@
+"""One fault scenario: host, controller and rig exchanging the real DBC frames by direct calls.
+
+The order of one period k (t = k * period) is the lockstep order of
+:func:`hil.direct.run_direct`: the host sends its request, the rig force set-point and
+SYNC; the rig advances the plant with the commands of the previous period and publishes
+its frames (through the injector); a spoofing node, if any, sends its frames; the
+controller reads what arrived, steps and sends its commands, which the drives take for
+the next period. Unlike ``ControlLoop.on_message_lockstep`` the controller steps at every
+period end whatever arrived (as it does at its deadline in real time), so a missing
+frame shows as a stale stream, not as a stalled loop.
+
+Measured per period: true rod position and pressures, the controller's status, the
+commands the drives applied, and an *oracle* of what the controller's inputs show
+(:func:`cause_visible`), computed here independently of the supervisor.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from collections.abc import Callable
+from typing import Protocol
+from dataclasses import dataclass, field
+
+import can
+import numpy as np
+
+from eha_ctrl.controller import Controller
+from eha_ctrl.io.codec import Codec
+from eha_ctrl.io.e2e import E2EReceiver, Verdict
+from eha_ctrl.io.tx import Transmitter
+from eha_ctrl.params import ControllerParams, load_params
+from eha_ctrl.types import Sensors
+from firmware_model.faults import GuardedRigNodes, GuardParams, Injection
+from hil.faults.guard import GuardedBusIO
+from hil.params import RigParams, load_rig
+from hil.plant import Plant
+from hil.plant import layout as L
+
+
+
+class Spoofer(Protocol):
+    """A second node: sees every frame on the bus, puts its own frames on it."""
+
+    def observe(self, msg: can.Message, k: int) -> None: ...
+
+    def __call__(self, k: int, t: float) -> list[can.Message]: ...
+
+
+class _Host:
+    """The host's frames; a payload already encoded is only resealed with the next counter."""
+
+    def __init__(self, codec: Codec, out: _Capture) -> None:
+        self.tx = Transmitter(out, codec)
+        self.out = out
+        self._cache: dict[tuple[str, tuple[tuple[str, float], ...]], can.Message] = {}
+        self._ctr: dict[str, int] = {}
+
+    def send(self, name: str, signals: dict[str, float]) -> None:
+        key = (name, tuple(signals.items()))
+        tmpl = self._cache.get(key)
+        if tmpl is None:
+            tmpl = self._cache[key] = self.tx.frame(name, signals)
+        fid = tmpl.arbitration_id
+        data = bytes(tmpl.data)
+        if self.tx.e2e.is_protected(fid):
+            c = self._ctr[name] = (self._ctr.get(name, -1) + 1) % 16
+            data = self.tx.e2e.seal(fid, data, c)
+        self.out.send(can.Message(arbitration_id=fid, is_extended_id=tmpl.is_extended_id,
+                                  is_fd=tmpl.is_fd, bitrate_switch=tmpl.bitrate_switch,
+                                  data=data))
+
+
+class _Capture:
+    """A ``send`` target that keeps the frames of the period."""
+
+    def __init__(self) -> None:
+        self.frames: list[can.Message] = []
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        self.frames.append(msg)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A fault case: load, motion, injections and when the host resets.
+
+    Times [s] are simulated time. The host requests ``v_move`` from ``t_move`` on and holds
+    ``force`` [N] on the rod throughout (``force_profile`` overrides it); ``reset_at``..
+    ``reset_at + 0.05`` it sends ResetHold. ``kill`` = (t_stop, t_restart): the controller
+    sends nothing in between and restarts from its initial state.
+    """
+
+    name: str
+    injections: tuple[Injection, ...] = ()
+    force: float = -45e3
+    force_profile: Callable[[float], float] | None = None
+    x0: float = 0.15
+    p_acc0: float = 3.0e5  # [Pa abs]
+    v_move: float = 0.02
+    t_move: float = 0.3
+    onset: float = 0.8
+    reset_at: float = 6.3
+    duration: float = 7.0
+    kill: tuple[float, float] | None = None
+    spoofer: Spoofer | None = None
+    v_after: float | None = None  # request after the reset [m/s] (None: v_move)
+    refill_at: float = math.inf  # [s] service: the low-pressure circuit topped up to its start
+    expect_hold: bool = True
+    gap: str = ""  # a cause the controller does not handle yet (documented, see tests)
+
+
+@dataclass
+class Trace:
+    t: np.ndarray
+    x: np.ndarray  # true rod position [m]
+    p_max: np.ndarray  # max true pressure of p_pist, p_rod, p_A, p_B [Pa abs]
+    p_acc: np.ndarray  # true accumulator pressure [Pa abs]
+    hold: np.ndarray  # controller status HOLD (bool; False while killed)
+    faults: np.ndarray  # status fault bits
+    safe_cmd: np.ndarray  # the drives apply the safe state (LH 0 A, Diff off, speed 0)
+    visible: np.ndarray  # oracle: a cause is visible in the controller's inputs
+    inv_state: np.ndarray  # measured inverter state
+    i_lh: np.ndarray  # measured LH coil currents, the larger of the two [A]
+    events: list[str] = field(default_factory=list)
+    drops_ctrl: dict[str, int] = field(default_factory=dict)
+    drops_rig: dict[str, int] = field(default_factory=dict)
+    guard_ctrl: dict[str, int] = field(default_factory=dict)
+    guard_rig: dict[str, int] = field(default_factory=dict)
+    guard_log: list[str] = field(default_factory=list)
+    applied: list[can.Message] = field(default_factory=list)
+    spoofed: list[can.Message] = field(default_factory=list)
+    base_accepted: int = 0  # spoofed frames a plain E2E receiver would have accepted
+    injected: dict[str, int] = field(default_factory=dict)
+
+
+class CauseOracle:
+    """What a complete supervisor would see in the controller's inputs (debounced as the
+    supervisor's parameters say): stale or absent streams, non-finite values, a drive in
+    timeout or fault, valve-driver fault bits, pressures and accumulator out of their limits,
+    a frozen pressure stream (sensor noise makes bit-identical samples improbable), and a
+    port pressure that contradicts an LH valve commanded open."""
+
+    def __init__(self, params: ControllerParams) -> None:
+        self.sp = params.supervisor
+        self.hold_current = params.actuator.lh_current_full * 0.9
+        self.t_over = self.t_lo = self.t_hi = 0.0
+        self.t_impl = 0.0
+        self._last: deque[tuple[float, ...]] = deque(maxlen=20)
+
+    def step(self, s: Sensors, valve_fault: bool, i_lhp: float, i_lhr: float,
+             dt: float) -> bool:
+        sp = self.sp
+        vis = (s.age_pressure > sp.age_pressure or s.age_position > sp.age_position
+               or s.age_drive > sp.age_drive or s.age_valves > sp.age_valves)
+        ps = (s.p_pist, s.p_rod, s.p_a, s.p_b, s.p_acc)
+        if not all(math.isfinite(p) for p in (*ps, s.x)):
+            return True
+        vis = vis or s.inverter_state in (2, 3) or valve_fault
+        self.t_over = self.t_over + dt if max(ps[:4]) > sp.p_max else 0.0
+        self.t_lo = self.t_lo + dt if s.p_acc < sp.p_acc_min else 0.0
+        self.t_hi = self.t_hi + dt if s.p_acc > sp.p_acc_max else 0.0
+        vis = vis or self.t_over > sp.p_max_time or self.t_lo > sp.p_acc_time
+        vis = vis or self.t_hi > sp.p_acc_time
+        self._last.append(ps)
+        if len(self._last) == self._last.maxlen and len(set(self._last)) == 1:
+            vis = True
+        # an open LH valve joins chamber and port: they cannot differ by tens of bar
+        bad = ((i_lhp > self.hold_current and abs(s.p_pist - s.p_a) > 30e5)
+               or (i_lhr > self.hold_current and abs(s.p_rod - s.p_b) > 30e5))
+        self.t_impl = self.t_impl + dt if bad else 0.0
+        return vis or self.t_impl > 0.02
+
+
+def run_scenario(sc: Scenario, *, params: ControllerParams | None = None,
+                 rig: RigParams | None = None, guard: GuardParams | None = None,
+                 seed: int = 0, controller: Controller | None = None) -> Trace:
+    """Run one scenario (see module doc); deterministic for a given seed.
+
+    ``controller``: the controller under test (default: ``Controller(params)``)."""
+    params = params if params is not None else load_params()
+    rig = rig if rig is not None else load_rig()
+    dt = params.period
+    codec = Codec()
+    f0 = sc.force_profile(0.0) if sc.force_profile else sc.force
+    plant = Plant(rig, period=dt, x0=sc.x0, force0=f0, p_acc0=sc.p_acc0, seed=seed)
+    y_lp0 = plant.y[[L.OIL_A, L.OIL_B, L.OIL_LP]].copy()
+    rig_out, ctrl_out, host_out = _Capture(), _Capture(), _Capture()
+    nodes = GuardedRigNodes(rig_out, sc.injections, guard, codec=codec, force0=f0)
+    io = GuardedBusIO(ctrl_out, codec, guard)  # type: ignore[arg-type]
+    host = _Host(codec, host_out)
+    ctl = controller if controller is not None else Controller(params)
+    state = ctl.initial_state()
+    oracle = CauseOracle(params)
+    req_id = codec.message("HOST_MotionReq").frame_id
+    n = int(round(sc.duration / dt))
+    tr = Trace(t=dt * np.arange(n), x=np.zeros(n), p_max=np.zeros(n), p_acc=np.zeros(n),
+               hold=np.zeros(n, bool), faults=np.zeros(n, np.int64),
+               safe_cmd=np.zeros(n, bool), visible=np.zeros(n, bool), inv_state=np.zeros(n),
+               i_lh=np.zeros(n))
+    shadow = E2EReceiver(nodes.e2e)  # what the base receiver would have done
+    cmd_ids = {codec.message(m).frame_id for m in ("CTRL_InverterCmd", "CTRL_ValveCmd",
+                                                    "HOST_MotionReq")}
+    spoof_ids: set[int] = set()
+
+    def to_rig(f: can.Message) -> None:
+        if f.arbitration_id in cmd_ids:
+            ok = shadow.accept(f.arbitration_id, f.data) == Verdict.OK
+            if ok and id(f) in spoof_ids:
+                tr.base_accepted += 1
+        nodes.on_frame(f)
+
+    def to_ctrl(f: can.Message) -> None:
+        if f.arbitration_id == req_id:
+            ok = shadow.accept(f.arbitration_id, f.data) == Verdict.OK
+            if ok and id(f) in spoof_ids:
+                tr.base_accepted += 1
+        io.feed(f, t)
+    for k in range(n):
+        t = k * dt
+        nodes.t = t
+        force = sc.force_profile(t) if sc.force_profile else sc.force
+        v = sc.v_move if t >= sc.t_move else 0.0
+        if t >= sc.reset_at and sc.v_after is not None:
+            v = sc.v_after
+        if abs(t - sc.refill_at) < 0.5 * dt:
+            plant.y[[L.OIL_A, L.OIL_B, L.OIL_LP]] = y_lp0
+        reset = sc.reset_at <= t < sc.reset_at + 0.05
+        host.send("HOST_MotionReq", {"MotReq_Mode": 0, "MotReq_Enable": 1,
+                                     "MotReq_ResetHold": int(reset), "MotReq_Velocity": v,
+                                     "MotReq_Position": 0.0})
+        host.send("HOST_RigForceReq", {"RigForce_Enable": 1, "RigForce_Force": force})
+        host.send("HOST_Sync", {"Sync_Counter": k})
+        for m in host_out.frames:
+            if sc.spoofer is not None:
+                sc.spoofer.observe(m, k)
+            if m.arbitration_id == req_id:
+                to_ctrl(m)
+            else:
+                to_rig(m)
+        host_out.frames.clear()
+        # the SYNC advanced the plant: drives apply last period's commands
+        cmd = nodes.command()
+        tr.safe_cmd[k] = (cmd[L.C_I_LHP] == 0.0 and cmd[L.C_I_LHR] == 0.0
+                          and cmd[L.C_DIFF_PIST] == 0.0 and cmd[L.C_DIFF_ROD] == 0.0
+                          and cmd[L.C_SPEED] == 0.0)
+        meas = plant.step(cmd)
+        for f in nodes.frames(meas, plant.time):
+            io.feed(f, t)
+        if sc.spoofer is not None:
+            for f in sc.spoofer(k, t):
+                tr.spoofed.append(f)
+                spoof_ids.add(id(f))
+                to_ctrl(f)
+                if f.arbitration_id != req_id:
+                    to_rig(f)
+        tr.x[k] = plant.y[L.X]
+        tr.p_max[k] = max(plant.alg[L.A_P_PIST], plant.alg[L.A_P_ROD], plant.alg[L.A_P_A],
+                          plant.alg[L.A_P_B])
+        tr.p_acc[k] = plant.alg[L.A_P_LP]
+        tr.inv_state[k] = meas[L.M_INV_STATE]
+        tr.i_lh[k] = max(meas[L.M_I_LHP], meas[L.M_I_LHR])
+        killed = sc.kill is not None and sc.kill[0] <= t < sc.kill[1]
+        if sc.kill is not None and abs(t - sc.kill[1]) < 0.5 * dt:
+            state = ctl.initial_state()  # a restarted daemon
+        io.end_period()
+        s = io.sensors(t)
+        vf = io.valves.feedback(t)
+        tr.visible[k] = oracle.step(s, vf.fault, float(nodes.cmd[L.C_I_LHP]),
+                                    float(nodes.cmd[L.C_I_LHR]), dt)
+        tr.visible[k] |= io.guard.tripped or nodes.guard.tripped
+        if killed:
+            continue
+        state, c, status, ev = ctl.step(state, s, io.request(t))
+        tr.events.extend(f"{e.t:.3f} {e.kind}: {e.detail}" for e in ev)
+        tr.hold[k] = status.hold
+        tr.faults[k] = status.faults
+        io.send_command(c)
+        for f in ctrl_out.frames:
+            if sc.spoofer is not None:
+                sc.spoofer.observe(f, k)
+            to_rig(f)
+        ctrl_out.frames.clear()
+    tr.drops_ctrl = dict(io.rx.drops)
+    tr.drops_rig = dict(nodes.drops)
+    tr.guard_ctrl = dict(io.guard.rejected)
+    tr.guard_rig = dict(nodes.guard.rejected)
+    tr.guard_log = io.guard.log + nodes.guard.log
+    tr.applied = nodes.applied + io.applied
+    tr.injected = dict(nodes.injected)
+    return tr
