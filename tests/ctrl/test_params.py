@@ -9,8 +9,8 @@ from pathlib import Path
 import pytest
 
 from eha_ctrl.errors import ParamError
-from eha_ctrl.params import ControllerParams, default_params_path, load_params
 from eha_ctrl.paramfile import dumps, load, replace
+from eha_ctrl.params import ControllerParams, default_params_path, load_params
 
 
 def _data() -> dict:
