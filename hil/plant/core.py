@@ -607,12 +607,12 @@ def _rig_force_control(aux: np.ndarray, f_set: float, alg: np.ndarray, y: np.nda
     opening from the EHA velocity PREDICTED from pump speed and valve states."""
     # predicted EHA velocity: pump flow over the area of the high-pressure chamber
     q = p[K_DISP] * y[L.OMEGA]
-    # The pump flow moves the rod as long as the outflow chamber can empty through its LH
-    # valve (the inflow chamber always fills, through its LH valve or the parallel check
-    # valve); a (nearly) closed outflow valve is valve control: the rod stops.
-    s_out = aux[L.S_LHR] if q >= 0.0 else aux[L.S_LHP]
+    # The prediction scales with the more open LH valve: closed valves mean valve control
+    # (standstill). It ignores that a throttled outflow valve still passes the pump flow, a
+    # known imperfection of the rig's predictor (as on the real rig: paper 002, Sec. 3.1).
+    lh_open = max(aux[L.S_LHP], aux[L.S_LHR])
     area = p[K_AP] if aux[L.S_DR] >= aux[L.S_DP] else p[K_AA]
-    v_pred = q / area * min(1.0, s_out / 0.02)
+    v_pred = q / area * min(1.0, lh_open / 0.2)
     p1 = alg[L.A_P_L1]
     if v_pred >= 0.0:
         dpl = max(p[K_PS] - p1, 1e5)
