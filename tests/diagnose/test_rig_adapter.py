@@ -40,3 +40,40 @@ def test_hidden_rig_friction_is_found() -> None:
     assert d.after.errors["p_pist"] < 0.5 * d.before.errors["p_pist"]
     toml = d.updated.to_toml()
     assert f"coulomb_pos = {fc + d.selection.chosen.values['coulomb_friction']['Fc']!r}" in toml
+
+
+# hidden hydraulic effects: dotted rig key, change, effect id, main parameter and its truth
+HYDRAULIC = {
+    "cylinder_leakage": ("cylinder.leakage", 2e-12),
+    "pump_leakage": ("pump.leakage", 3e-12),
+    "pipe_loss": ("cylinder.hose_c2", 1e13),
+}
+# with both load-holding valves open (the synthetic profile), the pump's A-B leakage and
+# the cylinder's cross-port leakage are hydraulically in parallel: either may be named,
+# the other must then be listed as equally supported
+TWINS = {"pump_leakage": "cylinder_leakage", "cylinder_leakage": "pump_leakage"}
+# the competing explanations each case is tested against (a subset, to keep the test short)
+RIVALS = ["cylinder_leakage", "pump_leakage", "entrained_air", "coulomb_friction"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("effect_id", sorted(HYDRAULIC))
+def test_hidden_hydraulic_effect_is_found(effect_id: str) -> None:
+    from eha_ctrl import paramfile
+
+    model = load_rig_model()
+    key, delta = HYDRAULIC[effect_id]
+    base = paramfile.flatten(model.rig)[key]
+    rec = synthesise_rig({key: base + delta}, duration=3.0, seed=4)
+    cands = sorted({effect_id, *RIVALS})
+    d = diagnose(model, rec, candidates=cands, max_effects=1)
+    sel = d.selection
+    named = sel.chosen.ids
+    if effect_id in TWINS and named == (TWINS[effect_id],):
+        fit = next(a for a in sel.alternatives if a.ids == (effect_id,))
+    else:
+        assert named == (effect_id,), f"named {named}"
+        fit = sel.chosen
+    main = REGISTRY.get(effect_id).main
+    assert fit.values[effect_id][main] == pytest.approx(delta, rel=0.15)
+    assert d.after.errors["p_pist"] < d.before.errors["p_pist"]
