@@ -72,3 +72,10 @@ def test_truncated_csv_names_the_line(tmp_path: Path, capsys: pytest.CaptureFixt
     f.write_text("t [s],qg [m],qm [m],vir [V]\n0,0,0,0\n0.001,0,0\n")
     assert diagnose_main([str(f)]) == 2
     assert "line 3: expected 4 fields, but got 3" in capsys.readouterr().err
+
+
+def test_rig_model_on_a_recording_without_rig_channels(
+        csv_recording: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert diagnose_main([str(csv_recording), "--model", "rig"]) == 2
+    err = capsys.readouterr().err
+    assert "expected some of the model outputs" in err and str(csv_recording) in err

@@ -66,3 +66,10 @@ def test_sensor_offset_is_not_claimed_because_it_is_unobservable() -> None:
     # measured position, so a constant sensor offset leaves no trace (see hil.diagnose.emps)
     d = _run({"sensor_offset": {"x0": 0.002}}, seed=7)
     assert d.selection.nothing_missing
+
+
+@pytest.mark.slow
+def test_clean_recording_names_nothing_with_calibrated_nominal() -> None:
+    rec = synthesise({}, noise=NOISE, resolution=RESOLUTION, profile=PROFILE, seed=13)
+    d = diagnose(load_model(), rec, max_effects=2, calibrate=True)
+    assert d.selection.nothing_missing, f"named {d.selection.chosen.ids}"
