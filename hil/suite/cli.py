@@ -1,9 +1,12 @@
 """``replay``: run a test suite in-process and write recording-free metrics, plots, report.
 
     replay --suite synthetic --out DIR [--workers 2] [--cases SUBSTRING]
+    replay --suite synthetic --bus socketcan:vcan0 --out DIR
 
-Exit status: 0 all cases pass, 1 some fail, 2 usage error. Over-the-bus replay
-(``--bus``) is not available yet and is rejected.
+With ``--bus INTERFACE:CHANNEL`` every case runs in lockstep over that bus, the rig
+and the controller daemon as separate processes; the recordings (BLF) stay in
+``DIR/recordings`` and the metrics come from them. Exit status: 0 all cases pass,
+1 some fail, 2 usage error.
 """
 
 from __future__ import annotations
@@ -27,7 +30,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, type=Path, help="output directory")
     p.add_argument("--workers", type=int, default=2, help="processes (default 2)")
     p.add_argument("--cases", default="", help="only cases whose name contains this")
-    p.add_argument("--bus", default=None, help="(not available yet) replay over a bus")
+    p.add_argument("--bus", default=None, metavar="INTERFACE:CHANNEL",
+                   help="replay over this bus (e.g. socketcan:vcan0) instead of in-process")
     p.add_argument("--no-progress", action="store_true")
     return p
 
@@ -36,9 +40,13 @@ def replay_main(argv: list[str] | None = None) -> int:
     """Entry point of ``replay``; returns the exit status."""
     args = _parser().parse_args(argv)
     if args.bus is not None:
-        print(f"replay: expected an in-process replay (no --bus), but got --bus {args.bus}: "
-              "over-the-bus replay is not available yet", file=sys.stderr)
-        return 2
+        from hil.bus_replay import parse_bus
+
+        try:
+            parse_bus(args.bus)
+        except EhaError as exc:
+            print(f"replay: {exc}", file=sys.stderr)
+            return 2
     if args.workers < 1:
         print(f"replay: expected --workers >= 1, but got {args.workers}", file=sys.stderr)
         return 2
@@ -52,8 +60,18 @@ def replay_main(argv: list[str] | None = None) -> int:
     if not cases:
         print(f"replay: expected cases matching {args.cases!r}, but got none", file=sys.stderr)
         return 2
-    results = run_cases(cases, workers=args.workers, path=str(path),
-                        progress=not args.no_progress)
+    if args.bus is not None:
+        from hil.suite.runner import run_cases_over_bus
+
+        try:
+            results = run_cases_over_bus(cases, args.bus, args.out,
+                                         progress=not args.no_progress)
+        except EhaError as exc:
+            print(f"replay: {exc}", file=sys.stderr)
+            return 2
+    else:
+        results = run_cases(cases, workers=args.workers, path=str(path),
+                            progress=not args.no_progress)
     report = write_report(args.out, results, title=f"Suite '{suite.name}'")
     n_pass = sum(m["passed"] for m, _ in results)
     print(f"{n_pass}/{len(results)} cases pass; report: {report}")

@@ -76,12 +76,17 @@ def evaluate(case: Case, res: Result) -> dict[str, Any]:
     hold_seen = bool(np.any(res.status_of("phase") == Phase.HOLD))
     v_cmd = res.status_of("v_req")
     limited = bool(np.any(np.abs(v_cmd[after]) < np.abs(res.v_case[after]) - 1e-3))
+    # A request beyond the drive's 6 kW cannot be met (paper 002, Fig. 4.1): such a run is
+    # judged against the velocity the controller limited it to, and the shortfall reported.
+    dev_feasible = res.v - v_cmd
+    late_feasible = (float(np.max(np.abs(dev_feasible[late]))) if late.any() else math.nan)
     e = res.energy
     loss = sum(e[n] for i, n in enumerate(L.POWER_NAMES) if i in L.LOSS_SLOTS)
     checks = {
         "completed": complete,
         "sequence": seq == exp,
-        "settled": math.isfinite(late_dev) and late_dev < tm.tolerance,
+        "settled": (math.isfinite(late_dev) and late_dev < tm.tolerance) or (
+            limited and math.isfinite(late_feasible) and late_feasible < tm.tolerance),
         "rest_visible": (rest_s >= tm.rest_min) if case.spec.rest else True,
         "inlet_pressure": float(ports.min()) >= tm.p_inlet_min if len(ports) else False,
         "no_hold": not hold_seen,
@@ -92,6 +97,8 @@ def evaluate(case: Case, res: Result) -> dict[str, Any]:
     reasons = [k for k, ok in checks.items() if not ok]
     if limited and not checks["settled"]:
         reasons.append("power_limited_request")
+    shortfall = (float(np.max(np.abs(res.v_case[late]) - np.abs(v_cmd[late])))
+                 if limited and late.any() else 0.0)
     return {
         "case": case.name,
         "group": case.spec.group,
@@ -113,6 +120,8 @@ def evaluate(case: Case, res: Result) -> dict[str, Any]:
         "min_chamber_pressure_bar": _f(float(chambers.min()) / 1e5) if len(chambers) else None,
         "peak_pressure_bar": _f(float(p_all.max()) / 1e5) if len(p_all) else None,
         "power_limited": limited,
+        "power_shortfall_mm_s": _f(shortfall * 1e3),
+        "late_deviation_from_limited_mm_s": _f(late_feasible * 1e3),
         "energy_electric_J": round(e["electric"], 1),
         "energy_accumulator_J": round(e["accumulator"], 1),
         "energy_load_J": round(e["load"], 1),

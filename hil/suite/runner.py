@@ -20,6 +20,11 @@ PLOT_DECIMATE = 4  # keep every 4th period for the plots
 def run_case(case: Case) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
     """(metrics, decimated traces for the plots) of one case."""
     res = run(case.velocity, case.force, case.duration, x0=case.spec.x0)
+    return summarise(case, res)
+
+
+def summarise(case: Case, res: Any) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+    """(metrics, decimated plot traces) of one finished run (in-process or from a bus)."""
     met = evaluate(case, res)
     k = PLOT_DECIMATE
     a_p = 3.117e-3
@@ -52,3 +57,17 @@ def run_cases(
         jobs = [(path, c.name) for c in cases]
         return list(tqdm(pool.map(_job, jobs), total=len(jobs), desc="cases",
                          disable=not progress))
+
+
+def run_cases_over_bus(
+    cases: Iterable[Case], bus: str, workdir: Any, *, progress: bool = True
+) -> list[tuple[dict[str, Any], dict[str, np.ndarray]]]:
+    """Run cases one after the other over ``bus`` (INTERFACE:CHANNEL) in lockstep, the rig and
+    the controller daemon as separate processes; every case's recording stays in workdir."""
+    from hil.bus_replay import parse_bus, run_case_over_bus
+
+    iface, channel = parse_bus(bus)
+    out = []
+    for c in tqdm(list(cases), desc=f"cases over {bus}", disable=not progress):
+        out.append(summarise(c, run_case_over_bus(c, iface, channel, workdir)))
+    return out

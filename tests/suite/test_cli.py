@@ -1,4 +1,4 @@
-"""replay CLI: rejects --bus, writes report, summary.json and plots atomically."""
+"""replay CLI: checks --bus, writes report, summary.json and plots atomically."""
 
 from __future__ import annotations
 
@@ -8,10 +8,10 @@ from pathlib import Path
 from hil.suite.cli import replay_main
 
 
-def test_bus_is_rejected_clearly(tmp_path: Path, capsys) -> None:
+def test_malformed_bus_is_a_usage_error(tmp_path: Path, capsys) -> None:
     assert replay_main(["--suite", "synthetic", "--out", str(tmp_path), "--bus", "vcan0"]) == 2
     err = capsys.readouterr().err
-    assert "--bus vcan0" in err and "not available" in err
+    assert "--bus 'vcan0'" in err and "INTERFACE:CHANNEL" in err
     assert not any(tmp_path.iterdir())
 
 
