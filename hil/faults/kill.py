@@ -43,6 +43,7 @@ class KillResult:
     timeout_periods: int | None = None  # last command seen -> first INV_Status state 2
     drift_mm: float = float("nan")  # max |x - x(kill)| over 5 s of rig periods [mm]
     stop_mm: float = float("nan")  # kill -> drives stopped (the last command runs on) [mm]
+    resets_before: int = 0  # reset pulses the host sent before the kill
     resets: int = 0  # reset pulses the host sent after the restart
     moved_before_mm: float = 0.0
     moved_after_mm: float = 0.0  # after restart + reset [mm]
@@ -163,19 +164,46 @@ class _Host:
                     self.request(v, self.k < reset_until)
 
 
+AGE_LIMIT = 0.03  # [s] input age limits of the daemon in the process variant
+
+
+def relaxed_params(path: str) -> str:
+    """The shipped controller parameters with every input age limit set to AGE_LIMIT.
+
+    Three Python processes at 1 kHz on a loaded machine without real-time scheduling miss
+    5 ms now and then; the reference limits would hold the actuator on stale inputs before
+    the kill is ever reached. The kill, the drive timeouts and the reset do not depend on
+    these limits (the in-process matrix runs with the reference ones).
+    """
+    import re
+
+    from eha_ctrl.params import default_params_path, load_params
+
+    text = default_params_path().read_text()
+    text = re.sub(r"^(age_(pressure|position|drive|valves)\s*=\s*)[0-9.eE+-]+",
+                  lambda m: f"{m.group(1)}{AGE_LIMIT}", text, flags=re.M)
+    with open(path, "w") as fh:
+        fh.write(text)
+    load_params(path)  # validated before the daemon sees it
+    return path
+
+
 class _Processes:
     """Rig and daemon as processes; the kill is SIGKILL."""
 
     def __init__(self, interface: str, channel: str) -> None:
         import tempfile
 
+        self.dir = tempfile.mkdtemp(prefix="eha-kill-")
+        params = relaxed_params(os.path.join(self.dir, "controller.toml"))
         self.common = ["--interface", interface, "--channel", channel]
+        self.daemon_args = [*self.common, "--params", params]
         self.errlog = tempfile.TemporaryFile("w+")
         self.rig = _spawn(["-m", "hil.faults.kill", "--serve-rig", *self.common], "rig ready")
         self.ctl: subprocess.Popen[str] | None = None
 
     def start_controller(self) -> None:
-        self.ctl = _spawn(["-m", "eha_ctrl.cli", "run", *self.common], "controller ready",
+        self.ctl = _spawn(["-m", "eha_ctrl.cli", "run", *self.daemon_args], "controller ready",
                           self.errlog)
 
     def kill_controller(self) -> None:
@@ -189,6 +217,7 @@ class _Processes:
                 if " hold" in ln or "reset" in ln or "stopped" in ln][-12:]
 
     def close(self) -> None:
+        shutil.rmtree(self.dir, ignore_errors=True)
         for p in (self.ctl, self.rig):
             if p is not None and p.poll() is None:
                 p.terminate()
@@ -304,9 +333,17 @@ def run_kill(interface: str, channel: str, *, threads: bool = False) -> KillResu
         host.run(50, 0.0)
         parts.start_controller()
         host.expect_cmd = threads
-        host.run(200, 0.0, reset_periods=100)  # the daemon starts in HOLD (inputs absent)
+        host.run(100, 0.0)
+        # the daemon starts in HOLD (inputs absent); a starved host may hold again on
+        # stale inputs: the host resets until the actuator has moved (at most 5 times)
         x0 = host.x
-        host.run(400, V_MOVE)
+        for _ in range(5):
+            res.resets_before += 1
+            host.run(50, V_MOVE, reset_periods=50)
+            x0 = host.x
+            host.run(350, V_MOVE)
+            if host.hold is False and host.x - x0 > 2e-3:
+                break
         res.moved_before_mm = (host.x - x0) * 1e3
         parts.kill_controller()
         host.expect_cmd = False
