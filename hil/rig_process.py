@@ -44,10 +44,12 @@ class RigStats:
 class RigProcess:
     """Plant and firmware models bridged to a python-can bus."""
 
-    def __init__(self, bus: can.BusABC, plant: Plant) -> None:
+    def __init__(self, bus: can.BusABC, plant: Plant, nodes: RigNodes | None = None) -> None:
+        """``nodes``: the rig's bus nodes (default: the project's own protocol; see
+        :func:`make_nodes` for a CiA 402 inverter or a DBC-mapped valve driver)."""
         self.bus = bus
         self.plant = plant
-        self.nodes = RigNodes(bus, force0=plant.initial.force0)
+        self.nodes = nodes if nodes is not None else RigNodes(bus, force0=plant.initial.force0)
         self.stats = RigStats()
         self.stop_event = threading.Event()
 
@@ -107,6 +109,29 @@ class RigProcess:
         return self.stats
 
 
+def make_nodes(bus: object, plant: Plant, *, inverter: str = "own", inverter_node_id: int = 5,
+               valves: str = "own", lockstep: bool = True) -> RigNodes:
+    """The rig's nodes: ``inverter`` "own" or "cia402" (at ``inverter_node_id``), ``valves``
+    "own" or "mapped:PATH" (a valve mapping TOML, e.g. can_db/vendor/valve_j1939.toml)."""
+    if inverter == "own" and valves == "own":
+        return RigNodes(bus, force0=plant.initial.force0)
+    from firmware_model.cia402 import Cia402Drive, DriveRigNodes
+    from firmware_model.mapped_valve import MappedValveDriver
+
+    inv = None
+    if inverter == "cia402":
+        inv = Cia402Drive(bus, inverter_node_id, period=plant.period)
+        inv.tx_on_sync = not lockstep
+    elif inverter != "own":
+        raise EhaError(f"--inverter: expected 'own' or 'cia402', but got {inverter!r}")
+    val = None
+    if valves.startswith("mapped:"):
+        val = MappedValveDriver(valves.partition(":")[2], period=plant.period)
+    elif valves != "own":
+        raise EhaError(f"--valves: expected 'own' or 'mapped:PATH', but got {valves!r}")
+    return DriveRigNodes(bus, inverter=inv, valves=val, force0=plant.initial.force0)
+
+
 def main(argv: list[str]) -> int:
     """``python -m hil rig``: run the simulated rig on a bus."""
     from eha_ctrl.io.bus import open_bus
@@ -121,6 +146,10 @@ def main(argv: list[str]) -> int:
     ap.add_argument("--x0", type=float, default=0.05, help="initial rod position [m]")
     ap.add_argument("--force0", type=float, default=0.0, help="initial rig force [N]")
     ap.add_argument("--stats", type=Path, help="write the run statistics (JSON) here at exit")
+    ap.add_argument("--inverter", default="own", help="inverter protocol: own or cia402")
+    ap.add_argument("--inverter-node-id", type=int, default=5, help="CiA 402 node ID")
+    ap.add_argument("--valves", default="own",
+                    help="valve-driver protocol: own or mapped:PATH (mapping TOML)")
     args = ap.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(message)s",
                         stream=sys.stderr)
@@ -128,7 +157,10 @@ def main(argv: list[str]) -> int:
     plant = Plant(rig, initial=InitialConditions(x0=args.x0, force0=args.force0))
     Plant(rig, initial=plant.initial).step(RigNodes(None).command())  # load compiled code now
     bus = open_bus(args.interface, args.channel, fd=True)
-    proc = RigProcess(bus, plant)
+    nodes = make_nodes(bus, plant, inverter=args.inverter,
+                       inverter_node_id=args.inverter_node_id, valves=args.valves,
+                       lockstep=args.lockstep)
+    proc = RigProcess(bus, plant, nodes)
 
     def _stop(signum: int, frame: object) -> None:
         proc.stop_event.set()
