@@ -321,6 +321,20 @@ def _host_lockstep(self: _Host, periods: int, v: float, reset_periods: int,
 _Host._run_lockstep = _host_lockstep  # type: ignore[attr-defined]
 
 
+def _reset_and_move(host: _Host, tries: int = 5) -> tuple[int, float]:
+    """Reset, then ask for V_MOVE for 350 periods; again (up to ``tries``) while HOLD
+    comes back before the rod moved 2 mm. Returns (resets sent, last move [mm])."""
+    moved = 0.0
+    for n in range(1, tries + 1):
+        host.run(50, V_MOVE, reset_periods=50)
+        x0 = host.x
+        host.run(350, V_MOVE)
+        moved = (host.x - x0) * 1e3
+        if host.hold is False and moved > 2.0:
+            return n, moved
+    return tries, moved
+
+
 def run_kill(interface: str, channel: str, *, threads: bool = False) -> KillResult:
     """The whole sequence of the module doc on ``interface``/``channel`` (``threads``:
     rig and controller as threads, see :class:`_Threads`)."""
@@ -336,15 +350,7 @@ def run_kill(interface: str, channel: str, *, threads: bool = False) -> KillResu
         host.run(100, 0.0)
         # the daemon starts in HOLD (inputs absent); a starved host may hold again on
         # stale inputs: the host resets until the actuator has moved (at most 5 times)
-        x0 = host.x
-        for _ in range(5):
-            res.resets_before += 1
-            host.run(50, V_MOVE, reset_periods=50)
-            x0 = host.x
-            host.run(350, V_MOVE)
-            if host.hold is False and host.x - x0 > 2e-3:
-                break
-        res.moved_before_mm = (host.x - x0) * 1e3
+        res.resets_before, res.moved_before_mm = _reset_and_move(host)
         parts.kill_controller()
         host.expect_cmd = False
         k_kill, x_kill = host.k, host.x
@@ -367,16 +373,9 @@ def run_kill(interface: str, channel: str, *, threads: bool = False) -> KillResu
         parts.start_controller()
         host.expect_cmd = threads
         host.run(100, V_MOVE)
-        for _ in range(5):  # a starved host may hold again on stale inputs: reset again
-            res.resets += 1
-            host.run(150, V_MOVE, reset_periods=50)
-            if host.hold is False:
-                break
-        x1 = host.x
-        host.run(500, V_MOVE)
-        res.moved_after_mm = (host.x - x1) * 1e3
+        res.resets, res.moved_after_mm = _reset_and_move(host)
         res.hold_after_reset = host.hold
-        res.recovered = res.moved_after_mm > 0.5 * V_MOVE * 0.5 * 1e3
+        res.recovered = res.moved_after_mm > 2.0 and host.hold is False
         res.periods = host.k
     finally:
         res.log += parts.log()

@@ -1,0 +1,184 @@
+"""Soak: the controller daemon and the simulated rig over a bus in real time, bounded.
+
+    .venv/bin/python bench/soak.py [--minutes 10]
+
+Both run as processes (``eha-ctrl run`` and ``python -m hil rig``) on python-can
+``udp_multicast`` inside a private network namespace (``unshare -n``, loopback only, a
+224.0.0.0/4 route; needs root), never on the machine's own interfaces. This process is
+the host: it drives a slow extend/retract under a 20 kN load, resets after any HOLD, and
+samples the resident memory of both processes every 5 s. Memory must stay flat (≤ 1 %
+RSS growth from the end of the warm-up, the first 20 % of the run, to the end) and the
+daemon's overruns must not grow (the count in the last third of the run no larger than
+in the middle third, plus one). The last line is JSON with every counter.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+NETNS_SETUP = ("ip link set lo up && ip link set lo multicast on && "
+               "ip route add 224.0.0.0/4 dev lo")
+
+
+def rss_kb(pid: int) -> int:
+    try:
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1])
+    except OSError:
+        pass
+    return -1
+
+
+def inner(minutes: float) -> dict[str, object]:
+    import can
+    from can.interfaces.udp_multicast import UdpMulticastBus
+
+    from eha_ctrl.io.codec import Codec
+    from eha_ctrl.io.tx import Transmitter
+
+    seconds = minutes * 60.0
+    group = UdpMulticastBus.DEFAULT_GROUP_IPv4
+    common = ["--interface", "udp_multicast", "--channel", group]
+    tmp = tempfile.mkdtemp(prefix="eha-soak-")
+    rig_stats = os.path.join(tmp, "rig.json")
+    rig = subprocess.Popen([sys.executable, "-m", "hil", "rig", *common, "--x0", "0.15",
+                            "--force0", "-20000", "--stats", rig_stats],
+                           stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    assert rig.stdout is not None
+    rig.stdout.readline()
+    ctl_err = open(os.path.join(tmp, "ctl.log"), "w+")
+    ctl = subprocess.Popen([sys.executable, "-m", "eha_ctrl.cli", "run", *common],
+                           stdout=subprocess.PIPE, stderr=ctl_err, text=True)
+    assert ctl.stdout is not None
+    ctl.stdout.readline()
+    bus = can.Bus(interface="udp_multicast", channel=group, fd=True)
+    codec = Codec()
+    tx = Transmitter(bus, codec)
+    id_status = codec.message("CTRL_Status").frame_id
+    id_motion = codec.message("SENS_Motion").frame_id
+    samples: list[tuple[float, int, int, int]] = []  # t, rss ctl, rss rig, daemon overruns
+    last: dict[str, int] = {}
+    holds = resets = frames = status_frames = motion_frames = 0
+    hold = False
+    reset_until = 0.0
+    t0 = time.monotonic()
+    next_tx = next_sample = t0
+    try:
+        while True:
+            now = time.monotonic()
+            t = now - t0
+            if t >= seconds or ctl.poll() is not None or rig.poll() is not None:
+                break
+            if now >= next_tx:
+                v = 0.05 * math.sin(2 * math.pi * t / 8.0)
+                tx.send("HOST_MotionReq", {"MotReq_Mode": 0, "MotReq_Enable": 1,
+                                           "MotReq_ResetHold": int(t < reset_until),
+                                           "MotReq_Velocity": v, "MotReq_Position": 0.0})
+                tx.send("HOST_RigForceReq", {"RigForce_Enable": 1, "RigForce_Force": -20e3})
+                next_tx += 0.005
+            if now >= next_sample:
+                samples.append((t, rss_kb(ctl.pid), rss_kb(rig.pid),
+                                last.get("CtrlSt_Overruns", 0)))
+                next_sample += 5.0
+            msg = bus.recv(timeout=max(0.0, min(next_tx, next_sample) - time.monotonic()))
+            if msg is None:
+                continue
+            frames += 1
+            if msg.arbitration_id == id_motion:
+                motion_frames += 1
+            elif msg.arbitration_id == id_status:
+                status_frames += 1
+                _, sig = codec.decode(msg.arbitration_id, msg.data)
+                last = {k: int(v) for k, v in sig.items()}
+                if sig["CtrlSt_Hold"] and not hold:
+                    holds += 1
+                    if t >= reset_until:
+                        resets += 1
+                        reset_until = t + 0.05
+                hold = bool(sig["CtrlSt_Hold"])
+    finally:
+        bus.shutdown()
+        for p in (ctl, rig):
+            if p.poll() is None:
+                p.terminate()
+        for p in (ctl, rig):
+            try:
+                p.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                p.kill()
+    elapsed = time.monotonic() - t0
+    rig_st = json.loads(Path(rig_stats).read_text()) if Path(rig_stats).exists() else {}
+    ctl_err.seek(0)
+    stopped = [ln.strip() for ln in ctl_err if "stopped after" in ln]
+    shutil.rmtree(tmp, ignore_errors=True)
+    warm = [s for s in samples if s[0] >= 0.2 * elapsed]
+    ctl0, rig0 = (warm[0][1], warm[0][2]) if warm else (-1, -1)
+    ctl1, rig1 = (samples[-1][1], samples[-1][2]) if samples else (-1, -1)
+
+    def growth(a: int, b: int) -> float | None:
+        return round(100.0 * (b - a) / a, 3) if a > 0 and b > 0 else None
+
+    third = [s for s in samples if s[0] >= elapsed / 3]
+    mid = [s for s in third if s[0] < 2 * elapsed / 3]
+    ovr_mid = (mid[-1][3] - mid[0][3]) if len(mid) > 1 else 0
+    late = [s for s in samples if s[0] >= 2 * elapsed / 3]
+    ovr_late = (samples[-1][3] - late[0][3]) if late else 0
+    g_ctl, g_rig = growth(ctl0, ctl1), growth(rig0, rig1)
+    return {
+        "bus": "udp_multicast (private network namespace)",
+        "minutes": round(elapsed / 60.0, 2),
+        "rss_ctl_kb": [ctl0, ctl1], "rss_ctl_growth_pct": g_ctl,
+        "rss_rig_kb": [rig0, rig1], "rss_rig_growth_pct": g_rig,
+        "memory_flat": bool(g_ctl is not None and g_ctl <= 1.0
+                            and g_rig is not None and g_rig <= 1.0),
+        "daemon_overruns": last.get("CtrlSt_Overruns"),
+        "daemon_overruns_mid_third": ovr_mid, "daemon_overruns_last_third": ovr_late,
+        "overruns_not_growing": ovr_late <= ovr_mid + 1,
+        "daemon_drops": {k: last.get(k) for k in ("CtrlSt_DropCrc", "CtrlSt_DropRepeat",
+                                                  "CtrlSt_DropJump")},
+        "rig": rig_st,
+        "holds": holds, "resets": resets, "frames_seen": frames,
+        "status_frames": status_frames, "motion_frames": motion_frames,
+        "daemon_exit": stopped[-1] if stopped else None,
+        "rss_samples": len(samples),
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--minutes", type=float, default=10.0)
+    ap.add_argument("--inner", action="store_true", help=argparse.SUPPRESS)
+    args = ap.parse_args(argv)
+    if args.inner:
+        print(json.dumps(inner(args.minutes)))
+        return 0
+    if os.geteuid() != 0 or shutil.which("unshare") is None or shutil.which("ip") is None:
+        print(json.dumps({"skipped": "needs root, unshare and ip for a private network "
+                          "namespace (udp_multicast must not leave the machine)"}))
+        return 2
+    cmd = f"{NETNS_SETUP} && exec {sys.executable} {__file__} --inner --minutes {args.minutes}"
+    p = subprocess.run(["unshare", "-n", "sh", "-c", cmd], capture_output=True, text=True,
+                       timeout=args.minutes * 60 + 300)
+    sys.stderr.write(p.stderr[-3000:])
+    lines = p.stdout.strip().splitlines()
+    res = json.loads(lines[-1]) if lines else {"error": f"exit {p.returncode}"}
+    ok = bool(res.get("memory_flat")) and bool(res.get("overruns_not_growing"))
+    res["ok"] = ok
+    print(json.dumps(res))
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
