@@ -224,12 +224,14 @@ def _units() -> list[str]:
 
 
 def synthesise_rig(changes: Mapping[str, float], *, duration: float = 4.0, seed: int = 0,
-                   rig: RigParams | None = None) -> Recording:
+                   rig: RigParams | None = None, valve_period: float = 0.0) -> Recording:
     """A recording of the rig (rig mode, sensor noise on) with rig parameters ``changes``.
 
     ``changes`` maps dotted rig keys to new values (the hidden truth). The profile: a
     sinusoidal motor-speed request with both load-holding valves open against a rig
-    force that varies around -5 kN (the four quadrants are visited).
+    force that varies around -5 kN (the four quadrants are visited). With
+    ``valve_period`` [s] > 0 both valves are closed for the second half of every period
+    (the motor then stops), so the valve dynamics show in the pressures.
     """
     base = rig if rig is not None else load_rig()
     truth = paramfile.replace(base, dict(changes), source="<truth>")
@@ -244,6 +246,11 @@ def synthesise_rig(changes: Mapping[str, float], *, duration: float = 4.0, seed:
     cmds[:, L.C_VALID_VALVES] = 1.0
     cmds[:, L.C_I_LHP] = 1.0
     cmds[:, L.C_I_LHR] = 1.0
+    if valve_period > 0.0:
+        closed = (t % valve_period) >= 0.5 * valve_period
+        cmds[closed, L.C_I_LHP] = 0.0
+        cmds[closed, L.C_I_LHR] = 0.0
+        cmds[closed, L.C_SPEED] = 0.0
     cmds[:, L.C_FORCE] = -5000.0 + 6000.0 * np.sin(2 * np.pi * 0.3 * t)
     plant = Plant(truth, period=dt, x0=0.1, force0=-5000.0, seed=seed)
     name = ", ".join(f"{k}={v}" for k, v in changes.items()) or "reference rig"

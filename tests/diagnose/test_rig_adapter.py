@@ -77,3 +77,17 @@ def test_hidden_hydraulic_effect_is_found(effect_id: str) -> None:
     main = REGISTRY.get(effect_id).main
     assert fit.values[effect_id][main] == pytest.approx(delta, rel=0.15)
     assert d.after.errors["p_pist"] < d.before.errors["p_pist"]
+
+
+@pytest.mark.slow
+def test_hidden_valve_lag_is_found_when_the_valves_switch() -> None:
+    model = load_rig_model()
+    tau = model.rig.lh_valve.time_constant
+    rec = synthesise_rig({"lh_valve.time_constant": tau + 0.02}, duration=3.0, seed=4,
+                         valve_period=1.0)
+    reg = model.regimes(rec)
+    assert 0 < reg["around valve switching"].mean() < 0.5
+    d = diagnose(model, rec, candidates=["valve_lag", "cylinder_leakage"], max_effects=1)
+    assert d.selection.chosen.ids == ("valve_lag",)
+    assert d.selection.chosen.values["valve_lag"]["tau"] == pytest.approx(0.02, rel=0.15)
+    assert d.after.errors["p_pist"] < 0.5 * d.before.errors["p_pist"]
