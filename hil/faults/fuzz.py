@@ -30,7 +30,7 @@ from hypothesis import strategies as st
 
 from eha_ctrl.errors import EhaError, ParamError, ProtocolError, RecordingError
 from eha_ctrl.io.codec import Codec
-from eha_ctrl.io.e2e import E2E, COUNTER_MODULO, Verdict
+from eha_ctrl.io.e2e import COUNTER_MODULO, E2E, Verdict
 from eha_ctrl.io.rx import Receiver
 
 _WHERE = re.compile(r"line \d+|frame \d+|key '|column \d+|field '|byte \d+|unknown key|"
@@ -312,9 +312,9 @@ def run_can_recording(arg: tuple[str, bytes]) -> None:
 
 @lru_cache(maxsize=1)
 def _valid_csv() -> bytes:
-    return ("# constant kp = 160.18 [1/s]\n"
-            "t [s],x [m],p_pist [Pa]\n0.000,0.0500,3.1e5\n0.001,0.0501,3.2e5\n"
-            "0.002,0.0502,3.3e5\n").encode()
+    return (b"# constant kp = 160.18 [1/s]\n"
+            b"t [s],x [m],p_pist [Pa]\n0.000,0.0500,3.1e5\n0.001,0.0501,3.2e5\n"
+            b"0.002,0.0502,3.3e5\n")
 
 
 def _recording_strategy() -> st.SearchStrategy[tuple[str, bytes]]:

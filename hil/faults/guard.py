@@ -43,7 +43,7 @@ class GuardedBusIO(BusIO):
 
     def __init__(self, bus: can.BusABC, codec: Codec | None = None,
                  guard: GuardParams | None = None, **kw: object) -> None:
-        super().__init__(bus, codec, **kw)  # type: ignore[arg-type]
+        super().__init__(bus, codec, **kw)  # type: ignore[arg-type,unused-ignore]
         self.guard = SourceGuard((MOTION_REQ,), guard)
         self._own = {self.codec.message(n).frame_id for n in OWN_IDS}
         self._req_id = self.codec.message(MOTION_REQ).frame_id

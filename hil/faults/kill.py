@@ -25,6 +25,7 @@ import signal
 import subprocess
 import sys
 from dataclasses import asdict, dataclass, field
+from typing import IO
 
 import can
 
@@ -78,7 +79,6 @@ def serve_rig(interface: str, channel: str, x0: float, force0: float) -> int:
     """The simulated rig in real time; frames that arrived while it was late are read
     before the period is stepped (``RigProcess.run_realtime`` skips reading when late,
     so on a loaded machine its drives see no commands and time out)."""
-    import time
 
     from eha_ctrl.io.bus import open_bus
     from hil.params import load_rig
@@ -99,10 +99,9 @@ def serve_rig(interface: str, channel: str, x0: float, force0: float) -> int:
     return 0
 
 
-def _spawn(args: list[str], ready: str, err: object = subprocess.DEVNULL
+def _spawn(args: list[str], ready: str, err: int | IO[str] = subprocess.DEVNULL
            ) -> subprocess.Popen[str]:
-    p = subprocess.Popen([sys.executable, *args], stdout=subprocess.PIPE,
-                         stderr=err, text=True)  # type: ignore[arg-type]
+    p = subprocess.Popen([sys.executable, *args], stdout=subprocess.PIPE, stderr=err, text=True)
     assert p.stdout is not None
     line = p.stdout.readline()
     if ready not in line:
@@ -139,7 +138,7 @@ class _Host:
         """Watch ``periods`` rig periods, sending the request every 2 periods (lockstep:
         request and SYNC every period, then wait for the rig and the controller)."""
         if self.lockstep:
-            self._run_lockstep(periods, v, reset_periods, on_period)
+            _host_lockstep(self, periods, v, reset_periods, on_period)
             return
         end = self.k + periods
         reset_until = self.k + reset_periods
@@ -254,12 +253,13 @@ class _Threads:
     def start_controller(self) -> None:
         from eha_ctrl.controller import Controller
         from eha_ctrl.loop import BusIO, ControlLoop
+        from eha_ctrl.types import Command, Request, Sensors, Status
 
         ctl = Controller()
         state = [ctl.initial_state()]
         events = self.events
 
-        def step(sensors, request, t):  # type: ignore[no-untyped-def]
+        def step(sensors: Sensors, request: Request, t: float) -> tuple[Command, Status]:
             state[0], cmd, status, ev = ctl.step(state[0], sensors, request)
             events.extend(f"{e.kind} {e.detail}" for e in ev)
             return cmd, status
@@ -316,9 +316,6 @@ def _host_lockstep(self: _Host, periods: int, v: float, reset_periods: int,
         self.k += 1
         if callable(on_period):
             on_period(self)
-
-
-_Host._run_lockstep = _host_lockstep  # type: ignore[attr-defined]
 
 
 def _reset_and_move(host: _Host, tries: int = 5) -> tuple[int, float]:

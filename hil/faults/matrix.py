@@ -20,6 +20,7 @@ from __future__ import annotations
 import math
 import random
 from dataclasses import asdict, dataclass, field
+from typing import Any
 
 import can
 import numpy as np
@@ -121,7 +122,7 @@ def _inj(kind: str, target: str, length: float, **kw: object) -> tuple[Injection
 
 def scenarios() -> list[Scenario]:
     """The whole matrix (a fresh list: the spoofers keep state)."""
-    base = {"onset": ONSET, "reset_at": RESET, "duration": DURATION, "t_move": 0.2}
+    base: dict[str, Any] = {"onset": ONSET, "reset_at": RESET, "duration": DURATION, "t_move": 0.2}
     S = [
         Scenario("sensor_timeout", _inj("timeout", "SENS_Pressures", 0.3), **base),
         Scenario("stale_stuck_pressure", _inj("stuck", "SENS_Pressures", 0.3), gap=GAP_STUCK,

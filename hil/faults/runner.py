@@ -19,8 +19,8 @@ from __future__ import annotations
 import math
 from collections import deque
 from collections.abc import Callable
-from typing import Protocol
 from dataclasses import dataclass, field
+from typing import Protocol
 
 import can
 import numpy as np
@@ -36,7 +36,6 @@ from hil.faults.guard import GuardedBusIO
 from hil.params import RigParams, load_rig
 from hil.plant import Plant
 from hil.plant import layout as L
-
 
 
 class Spoofer(Protocol):
