@@ -4,6 +4,13 @@
     eha-ctrl run --config /etc/eha/daemon.toml
     eha-ctrl run --interface socketcan --channel vcan0 --lockstep
     eha-ctrl check --config daemon.toml [--params controller.toml]
+    eha-ctrl run --channel can0 --inverter cia402 --inverter-node-id 5 \
+                 --valves mapped --valve-mapping valve_driver.toml      real drives
+
+Drives: ``inverter = "own" | "cia402"`` and ``valves = "own" | "mapped"`` select the
+backends (docs/drives.md). Before "controller ready" the daemon runs their start-up (CiA
+402: NMT, SDO configuration and checks, OPERATIONAL) and exits with status 2 naming the
+failed step if a drive does not come up within ``startup_timeout``.
 
 SIGTERM and SIGINT take the actuator to HOLD, then the daemon exits with 0. Under
 systemd (``Type=notify``) it reports READY=1 once the bus is open and WATCHDOG=1
@@ -42,12 +49,37 @@ class DaemonConfig:
     cpu: int = param("-", -1, 1023, doc="pin to this CPU (-1: no pinning)", default=-1)
     priority: int = param("-", 1, 99, doc="SCHED_FIFO priority when permitted", default=50)
     log_format: str = param("-", doc="text or json", default="text")
+    inverter: str = param("-", doc="inverter protocol: own (eha.dbc) or cia402", default="own")
+    inverter_node_id: int = param("-", 1, 127, doc="CiA 402 node ID", default=5)
+    inverter_eds: str = param("-", doc="EDS of the CiA 402 drive ('' = simulated inverter)",
+                              default="")
+    inverter_mode: str = param("-", doc="CiA 402 mode: csv or pv", default="csv")
+    inverter_velocity_unit: float = param("rpm", 1e-4, 100.0,
+                                          doc="one increment of 0x60FF/0x606C", default=0.1)
+    heartbeat_timeout: float = param("s", 0.002, 10.0, doc="CiA 402 heartbeat consumer time",
+                                     default=0.05)
+    valves: str = param("-", doc="valve-driver protocol: own (eha.dbc) or mapped", default="own")
+    valve_mapping: str = param("-", doc="valves = mapped: the mapping TOML", default="")
+    startup_timeout: float = param("s", 0.1, 600.0, doc="drive start-up must finish within",
+                                   default=5.0)
 
     def validate(self) -> None:
         if self.log_format not in ("text", "json"):
             raise ParamError(
                 f"key 'log_format' [-]: expected 'text' or 'json', but got {self.log_format!r}"
             )
+        if self.inverter not in ("own", "cia402"):
+            raise ParamError(f"key 'inverter' [-]: expected 'own' or 'cia402', but got "
+                             f"{self.inverter!r}")
+        if self.inverter_mode not in ("csv", "pv"):
+            raise ParamError(f"key 'inverter_mode' [-]: expected 'csv' or 'pv', but got "
+                             f"{self.inverter_mode!r}")
+        if self.valves not in ("own", "mapped"):
+            raise ParamError(f"key 'valves' [-]: expected 'own' or 'mapped', but got "
+                             f"{self.valves!r}")
+        if self.valves == "mapped" and not self.valve_mapping:
+            raise ParamError("key 'valve_mapping' [-]: expected a mapping file with "
+                             "valves = 'mapped', but got ''")
 
 
 class _JsonFormatter(logging.Formatter):
@@ -68,7 +100,8 @@ def _config(args: argparse.Namespace) -> DaemonConfig:
     if args.config is not None:
         cfg = load_toml(DaemonConfig, args.config)
         base = {k: getattr(cfg, k) for k in DaemonConfig.__dataclass_fields__}
-    for k in ("interface", "channel", "params", "period"):
+    for k in ("interface", "channel", "params", "period", "inverter", "inverter_node_id",
+              "valves", "valve_mapping"):
         v = getattr(args, k, None)
         if v is not None:
             base[k] = str(v) if k == "params" else v
@@ -98,15 +131,47 @@ def make_step(params_path: str = "") -> StepFn:
     return step
 
 
+def make_io(bus: object, cfg: DaemonConfig) -> object:
+    """The loop's I/O edge with the configured drive backends (mappings validated here)."""
+    from eha_ctrl.loop import BusIO
+
+    if cfg.inverter == "own" and cfg.valves == "own":
+        return BusIO(bus)  # type: ignore[arg-type]
+    from eha_ctrl.drives import Cia402Config, DriveBusIO, cia402_factory, mapped_factory
+
+    kw: dict[str, object] = {}
+    if cfg.inverter == "cia402":
+        kw["inverter"] = cia402_factory(Cia402Config(
+            node_id=cfg.inverter_node_id, eds=cfg.inverter_eds, mode=cfg.inverter_mode,
+            velocity_unit=cfg.inverter_velocity_unit, heartbeat_timeout=cfg.heartbeat_timeout,
+            sync_producer=not cfg.lockstep))
+    if cfg.valves == "mapped":
+        kw["valves"] = mapped_factory(cfg.valve_mapping, period=cfg.period)
+    return DriveBusIO(bus, **kw)  # type: ignore[arg-type]
+
+
 def _run(args: argparse.Namespace) -> int:
     from eha_ctrl.io.bus import open_bus
+    from eha_ctrl.drives import DriveBusIO, start_backends
     from eha_ctrl.loop import BusIO, ControlLoop, realtime_setup, sd_notify
 
     cfg = _config(args)
     _setup_logging(cfg.log_format)
     step = make_step(cfg.params)  # parameters validated before the bus is touched
+    if cfg.valves == "mapped":  # a bad mapping file fails before the bus is touched
+        from eha_ctrl.drives import load_mapping
+
+        load_mapping(cfg.valve_mapping, period=cfg.period)
     bus = open_bus(cfg.interface, cfg.channel, fd=True)
-    io = BusIO(bus)
+    try:
+        io = make_io(bus, cfg)
+        assert isinstance(io, BusIO)
+        if isinstance(io, DriveBusIO):
+            start_backends(io, timeout=cfg.startup_timeout,
+                           now=(lambda: 0.0) if cfg.lockstep else time.monotonic)
+    except EhaError:
+        bus.shutdown()
+        raise
     def _watchdog() -> None:
         sd_notify("WATCHDOG=1")
 
@@ -131,6 +196,8 @@ def _run(args: argparse.Namespace) -> int:
                  else loop.run_realtime(duration=args.duration))
     finally:
         loop.hold()
+        io.inverter.stop()
+        io.valves.stop()
         sd_notify("STOPPING=1")
         bus.shutdown()
     log.info("stopped after %d steps in %.1f s: overruns=%d drops=%s", stats.steps,
@@ -148,6 +215,16 @@ def _check(args: argparse.Namespace) -> int:
     from eha_ctrl.params import load_params
 
     load_params(Path(cfg.params) if cfg.params else None)
+    if cfg.valves == "mapped":
+        from eha_ctrl.drives import load_mapping
+
+        load_mapping(cfg.valve_mapping, period=cfg.period)
+    if cfg.inverter == "cia402":
+        from eha_ctrl.drives import Cia402Config
+        from eha_ctrl.drives.cia402 import check_eds
+
+        check_eds(Cia402Config(node_id=cfg.inverter_node_id, eds=cfg.inverter_eds,
+                               mode=cfg.inverter_mode))
     print("ok")
     return 0
 
@@ -163,6 +240,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         p.add_argument("--params", help="controller parameter file")
         p.add_argument("--period", type=float, help="control period [s]")
         p.add_argument("--lockstep", action="store_true", help="step on SYNC frames")
+        p.add_argument("--inverter", help="inverter protocol: own or cia402")
+        p.add_argument("--inverter-node-id", type=int, help="CiA 402 node ID (1..127)")
+        p.add_argument("--valves", help="valve-driver protocol: own or mapped")
+        p.add_argument("--valve-mapping", help="valves = mapped: the mapping TOML")
         if name == "run":
             p.add_argument("--duration", type=float, help="stop after this many seconds")
             p.add_argument("--max-steps", type=int, help="lockstep: stop after this many steps")

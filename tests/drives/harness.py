@@ -174,15 +174,14 @@ def run_virtual(v_of: Callable[[float], float], f_of: Callable[[float], float], 
         for k in range(n):
             _host_frames(host, v_of(k * 1e-3), f_of(k * 1e-3), k, False)
             deadline = time.monotonic() + 10.0
-            while loop.stats.steps < k + 1 or len(seen) == 0 or not any(
-                    m.arbitration_id == 0x300 for m in seen[-12:]):
-                msg = buses[2].recv(timeout=0.5)
+            while loop.stats.steps < k + 1:
+                msg = buses[2].recv(timeout=0.05)
                 if msg is not None:
                     seen.append(msg)
                 if time.monotonic() > deadline:
                     raise AssertionError(f"period {k}: no controller answer within 10 s")
-                if loop.stats.steps >= k + 1 and msg is None:
-                    break
+        while (msg := buses[2].recv(timeout=0.2)) is not None:
+            seen.append(msg)
     finally:
         rig.stop_event.set()
         loop.stop_event.set()

@@ -23,7 +23,13 @@ from typing import Any
 
 import can
 
-from eha_ctrl.drives.cia402 import Cia402Config, Cia402Inverter, DriveError, cia402_factory
+from eha_ctrl.drives.cia402 import (
+    Cia402Config,
+    Cia402Inverter,
+    DriveError,
+    check_eds,
+    cia402_factory,
+)
 from eha_ctrl.drives.mapped import MappedValves, mapped_factory
 from eha_ctrl.drives.mapping import ValveMapping, load_mapping
 from eha_ctrl.loop import BusIO
@@ -35,6 +41,7 @@ __all__ = [
     "DriveError",
     "MappedValves",
     "ValveMapping",
+    "check_eds",
     "cia402_factory",
     "load_mapping",
     "mapped_factory",
@@ -64,17 +71,23 @@ def backends_ready(io: BusIO) -> tuple[bool, str]:
     return ok, err
 
 
-def start_backends(io: BusIO, *, timeout: float = 5.0, now: float = 0.0,
+def start_backends(io: BusIO, *, timeout: float = 5.0,
+                   now: Callable[[], float] = time.monotonic,
                    clock: Callable[[], float] = time.monotonic) -> None:
     """Run the backends' start-up on ``io.bus`` before the loop: read and feed frames until
     every backend is ready; raise :class:`DriveError` naming the failed step or the timeout.
 
-    ``now`` is the time passed to the backends ([s], the loop's clock; 0 in lockstep).
+    ``now()`` is the time passed to the backends ([s], the loop's clock: ``time.monotonic``
+    in real time, a constant 0 in lockstep); ``clock`` bounds the wait (``timeout`` [s]).
     """
     for b in (io.inverter, io.valves):
-        b.start(now)
+        b.start(now())
     t_end = clock() + timeout
     while True:
+        for b in (io.inverter, io.valves):
+            poll = getattr(b, "poll", None)
+            if poll is not None:
+                poll(now())
         ok, err = backends_ready(io)
         if err:
             raise DriveError(err)
@@ -88,7 +101,7 @@ def start_backends(io: BusIO, *, timeout: float = 5.0, now: float = 0.0,
                              f"but got no answer (step: {_step_of(io)})")
         msg = io.bus.recv(timeout=min(0.05, left))
         if msg is not None:
-            io.feed(msg, now + (clock() - t_end + timeout))
+            io.feed(msg, now())
 
 
 def _step_of(io: Any) -> str:

@@ -213,6 +213,50 @@ def cob_ids(node_id: int, sync: int = 0x080) -> dict[str, int]:
             "heartbeat": 0x700 + node_id}
 
 
+#: objects the backend reads, writes or maps (index, sub-index, what for)
+REQUIRED_OBJECTS: tuple[tuple[int, int, str], ...] = (
+    (0x1000, 0, "device type"), (0x1005, 0, "COB-ID SYNC"),
+    (0x1017, 0, "producer heartbeat time"), (0x1018, 2, "identity"),
+    (0x1400, 2, "RPDO1 communication"), (0x1600, 3, "RPDO1 mapping"),
+    (0x1800, 2, "TPDO1 communication"), (0x1A00, 3, "TPDO1 mapping"),
+    (0x1801, 2, "TPDO2 communication"), (0x1A01, 2, "TPDO2 mapping"),
+    (0x603F, 0, "error code"), (0x6040, 0, "controlword"), (0x6041, 0, "statusword"),
+    (0x6060, 0, "modes of operation"), (0x6061, 0, "modes of operation display"),
+    (0x606C, 0, "velocity actual value"), (0x6072, 0, "max torque"),
+    (0x6076, 0, "motor rated torque"), (0x6077, 0, "torque actual value"),
+    (0x6079, 0, "DC link circuit voltage"), (0x60FF, 0, "target velocity"),
+    (0x6502, 0, "supported drive modes"),
+)
+
+
+def project_ids(sync_cob_id: int = 0x080) -> dict[int, str]:
+    """Frame IDs of the project DBC other than HOST_Sync (which doubles as the SYNC)."""
+    import can_db
+
+    ids = {m.frame_id: m.name for m in can_db.load_database().messages}
+    ids.pop(sync_cob_id, None)
+    return ids
+
+
+def check_eds(cfg: Cia402Config, taken_ids: dict[int, str] | None = None) -> ObjectDictionary:
+    """Check the settings (COB-IDs against ``taken_ids``, default: the project DBC), load
+    the drive's EDS and check it has every object the backend uses."""
+    cfg.validate(project_ids(cfg.sync_cob_id) if taken_ids is None else taken_ids)
+    eds = cfg.eds or str(default_eds())
+    try:
+        od = canopen.import_od(eds, cfg.node_id)
+    except (OSError, ValueError, KeyError) as exc:
+        raise DriveError(f"cia402 eds: expected a readable EDS file, but got {eds!r}: "
+                         f"{exc}") from None
+    for index, sub, what in REQUIRED_OBJECTS:
+        obj = od.get(index)
+        ok = obj is not None and (isinstance(obj, ODVariable) or sub in obj)
+        if not ok:
+            raise DriveError(f"cia402 eds {eds}: expected object 0x{index:04X}:{sub} ({what}), "
+                             f"but got none")
+    return od
+
+
 # ---------------------------------------------------------------- start-up chain
 @dataclass
 class Step:
@@ -255,16 +299,9 @@ class Cia402Inverter:
     def __init__(self, io: Any, config: Cia402Config | None = None) -> None:
         self.io = io
         self.cfg = config if config is not None else Cia402Config()
-        taken = {m.frame_id: m.name for m in io.codec.db.messages} if hasattr(
-            io.codec, "db") else {}
+        taken = {m.frame_id: m.name for m in io.codec.db.messages}
         taken.pop(self.cfg.sync_cob_id, None)  # HOST_Sync doubles as the CANopen SYNC
-        self.cfg.validate(taken)
-        eds = self.cfg.eds or str(default_eds())
-        try:
-            self.od: ObjectDictionary = canopen.import_od(eds, self.cfg.node_id)
-        except (OSError, ValueError, KeyError) as exc:
-            raise DriveError(f"cia402 eds: expected a readable EDS file, but got {eds!r}: "
-                             f"{exc}") from None
+        self.od: ObjectDictionary = check_eds(self.cfg, taken)
         self.ids = cob_ids(self.cfg.node_id, self.cfg.sync_cob_id)
         self._mine = {self.ids[k] for k in ("EMCY", "TPDO1", "TPDO2", "SDO tx", "heartbeat")}
         self.mode_value, self.mode_bit = MODES[self.cfg.mode]
