@@ -163,12 +163,13 @@ def _run(args: argparse.Namespace) -> int:
 
         load_mapping(cfg.valve_mapping, period=cfg.period)
     bus = open_bus(cfg.interface, cfg.channel, fd=True)
+    early: list[object] = []  # frames read during the drives' start-up
     try:
         io = make_io(bus, cfg)
         assert isinstance(io, BusIO)
         if isinstance(io, DriveBusIO):
-            start_backends(io, timeout=cfg.startup_timeout,
-                           now=(lambda: 0.0) if cfg.lockstep else time.monotonic)
+            early = list(start_backends(io, timeout=cfg.startup_timeout,
+                                        now=(lambda: 0.0) if cfg.lockstep else time.monotonic))
     except EhaError:
         bus.shutdown()
         raise
@@ -186,6 +187,9 @@ def _run(args: argparse.Namespace) -> int:
     signal.signal(signal.SIGINT, _stop)
     if not cfg.lockstep:
         realtime_setup(None if cfg.cpu < 0 else cfg.cpu, cfg.priority)
+    else:
+        for msg in early:  # e.g. the host's first SYNC, sent while the drives started
+            loop.on_message_lockstep(msg)  # type: ignore[arg-type]
     log.info("controller on %s:%s, period %.4f s, %s", cfg.interface, cfg.channel, cfg.period,
              "lockstep" if cfg.lockstep else "real time")
     sd_notify("READY=1")

@@ -73,13 +73,16 @@ def backends_ready(io: BusIO) -> tuple[bool, str]:
 
 def start_backends(io: BusIO, *, timeout: float = 5.0,
                    now: Callable[[], float] = time.monotonic,
-                   clock: Callable[[], float] = time.monotonic) -> None:
+                   clock: Callable[[], float] = time.monotonic) -> list[can.Message]:
     """Run the backends' start-up on ``io.bus`` before the loop: read and feed frames until
     every backend is ready; raise :class:`DriveError` naming the failed step or the timeout.
 
     ``now()`` is the time passed to the backends ([s], the loop's clock: ``time.monotonic``
     in real time, a constant 0 in lockstep); ``clock`` bounds the wait (``timeout`` [s]).
+    Returns the frames read that no backend took, in order: in lockstep the caller hands
+    them to the loop (a host may already have sent the first period's SYNC).
     """
+    left_over: list[can.Message] = []
     for b in (io.inverter, io.valves):
         b.start(now())
     t_end = clock() + timeout
@@ -92,7 +95,7 @@ def start_backends(io: BusIO, *, timeout: float = 5.0,
         if err:
             raise DriveError(err)
         if ok:
-            return
+            return left_over
         left = t_end - clock()
         if left <= 0:
             waiting = [type(b).__name__ for b in (io.inverter, io.valves)
@@ -101,7 +104,9 @@ def start_backends(io: BusIO, *, timeout: float = 5.0,
                              f"but got no answer (step: {_step_of(io)})")
         msg = io.bus.recv(timeout=min(0.05, left))
         if msg is not None:
-            io.feed(msg, now())
+            t = now()
+            if not any(b.feed(msg, t) for b in (io.inverter, io.valves)):
+                left_over.append(msg)
 
 
 def _step_of(io: Any) -> str:
