@@ -9,6 +9,8 @@ resets at ``reset_at`` and the actuator must then move again. Figures (:func:`ev
   HOLD in the status (the HOLD command reaches the drives one period later); for the killed
   controller, periods from its last command to the drives' own safe state (timeout stop,
   coils off);
+- ``safe_periods``: periods from detection to the first period in which the drives apply the
+  safe state (motor 0, LH 0 A, Diff off); HOLD needs 0 and 1;
 - ``drift_mm``: the largest rod excursion [mm] over 5 s from that period (stopping included);
   for the stroke end (a limit that needs no HOLD) how far the rod went beyond ``x_max``;
 - ``p_max_bar``: the largest true pressure [bar abs] of the run, against the relief setting;
@@ -174,6 +176,7 @@ class Figures:
     detect_k: int | None
     hold_k: int | None
     detect_periods: int | None
+    safe_periods: int | None  # detect -> the drives apply motor 0, LH 0 A, Diff off
     latency_ms: float | None  # onset -> HOLD [ms]
     drift_mm: float
     p_max_bar: float
@@ -192,8 +195,12 @@ class Figures:
         """HOLD (or the drives' safe state) reached in time and the load held."""
         if not self.expect_hold:
             return self.drift_mm <= DRIFT_MAX_MM and self.hold_k is None
-        return (self.detect_periods is not None and self.detect_periods <= self.budget
-                and self.drift_mm <= DRIFT_MAX_MM)
+        if self.name == "controller_killed":
+            timely = self.detect_periods is not None and self.detect_periods <= self.budget
+        else:  # HOLD in the status in the period of detection, at the drives one later
+            timely = (self.detect_periods is not None and self.detect_periods <= 0
+                      and self.safe_periods is not None and self.safe_periods <= 1)
+        return timely and self.drift_mm <= DRIFT_MAX_MM
 
     @property
     def budget(self) -> int:
@@ -233,6 +240,10 @@ def evaluate(sc: Scenario, tr: Trace, params: ControllerParams, rig: RigParams) 
         h = np.nonzero(tr.hold[start:reset_k])[0]
         if h.size:
             hold_k = start + int(h[0])
+    safe_k = None
+    if hold_k is not None and sc.kill is None:
+        sk = np.nonzero(tr.safe_cmd[hold_k:reset_k])[0]
+        safe_k = hold_k + int(sk[0]) if sk.size else None
     ref_k = hold_k if hold_k is not None else (detect_k if detect_k is not None else onset_k)
     seg = tr.x[ref_k:min(n, reset_k, ref_k + win)]
     drift = float(np.max(np.abs(seg - tr.x[ref_k]))) * 1e3 if seg.size else math.nan
@@ -258,6 +269,9 @@ def evaluate(sc: Scenario, tr: Trace, params: ControllerParams, rig: RigParams) 
     return Figures(
         name=sc.name, expect_hold=sc.expect_hold, gap=sc.gap, detect_k=detect_k, hold_k=hold_k,
         detect_periods=None if hold_k is None or detect_k is None else hold_k - detect_k,
+        safe_periods=(None if detect_k is None else
+                      (hold_k - detect_k if sc.kill is not None and hold_k is not None else
+                       None if safe_k is None else safe_k - detect_k)),
         latency_ms=None if hold_k is None else (hold_k - onset_k) * dt * 1e3,
         drift_mm=drift, p_max_bar=float(tr.p_max.max()) / 1e5, relief_limit_bar=limit / 1e5,
         recovered=recovered, moved_after_mm=moved, spoof_sent=len(tr.spoofed),
@@ -291,13 +305,15 @@ def run_all(names: list[str] | None = None, processes: int = 2) -> list[Figures]
 
 def markdown(figs: list[Figures]) -> str:
     """The matrix as a Markdown table."""
-    head = ("| scenario | detect→HOLD [periods] | onset→HOLD [ms] | drift 5 s [mm] | "
-            "p_max [bar] | relief limit [bar] | recovered | result |")
-    lines = [head, "|" + "---|" * 8]
+    head = ("| scenario | detect→HOLD [periods] | detect→drives safe [periods] | "
+            "onset→HOLD [ms] | drift 5 s [mm] | p_max [bar] | relief limit [bar] | "
+            "recovered | result |")
+    lines = [head, "|" + "---|" * 9]
     for f in figs:
         res = "pass" if f.passed else ("GAP" if f.gap else "FAIL")
         dp = "-" if f.detect_periods is None else str(f.detect_periods)
         lat = "-" if f.latency_ms is None else f"{f.latency_ms:.0f}"
-        lines.append(f"| {f.name} | {dp} | {lat} | {f.drift_mm:.3f} | {f.p_max_bar:.1f} | "
+        sp = "-" if f.safe_periods is None else str(f.safe_periods)
+        lines.append(f"| {f.name} | {dp} | {sp} | {lat} | {f.drift_mm:.3f} | {f.p_max_bar:.1f} | "
                      f"{f.relief_limit_bar:.1f} | {'yes' if f.recovered else 'no'} | {res} |")
     return "\n".join(lines)

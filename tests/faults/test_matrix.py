@@ -18,6 +18,7 @@ NAMES = [s.name for s in scenarios()]
 
 def _why(f):
     return (f"{f.name}: detect->HOLD {f.detect_periods} periods (budget {f.budget}), "
+            f"detect->drives safe {f.safe_periods}, "
             f"drift {f.drift_mm:.3f} mm, p_max {f.p_max_bar:.1f} bar, recovered {f.recovered}")
 
 
@@ -36,6 +37,9 @@ def test_fault_held_and_recovered(figures, name):
         assert f.detect_k is not None, f"{name}: the cause never became visible"
         assert f.detect_periods is not None, f"{name}: no HOLD: {_why(f)}"
         assert f.detect_periods <= f.budget, _why(f)
+        if name != "controller_killed":  # the HOLD command is in force one period later
+            assert f.safe_periods is not None and f.safe_periods <= 1, _why(f)
+        assert f.held, _why(f)
     else:
         assert f.hold_k is None, f"{name}: a limit, not a fault, but HOLD: {f.events}"
     assert f.drift_mm <= DRIFT_MAX_MM, _why(f)
