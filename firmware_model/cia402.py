@@ -71,8 +71,8 @@ def device_transition(state: PowerState, cw: int, last_cw: int, cause_active: bo
 
     >>> device_transition(S.SWITCH_ON_DISABLED, 0x06, 0, False).name
     'READY_TO_SWITCH_ON'
-    >>> device_transition(S.FAULT, 0x80, 0x00, False).name, device_transition(S.FAULT, 0x80, 0x80, False).name
-    ('SWITCH_ON_DISABLED', 'FAULT')
+    >>> [device_transition(S.FAULT, 0x80, last, False).name for last in (0x00, 0x80)]
+    ['SWITCH_ON_DISABLED', 'FAULT']
     """
     if state in (S.FAULT, S.FAULT_REACTION_ACTIVE):
         if state == S.FAULT and cw & 0x80 and not last_cw & 0x80 and not cause_active:
@@ -133,7 +133,7 @@ class Cia402Drive:
         data = self.node.data_store.get(index, {}).get(sub)
         if data is not None:
             return int(var.decode_raw(data))
-        return int(var.value if var.value is not None else var.default)
+        return int(var.value if var.value is not None else (var.default or 0))
 
     @property
     def rated_torque(self) -> float:

@@ -62,7 +62,8 @@ class MappedValveDriver:
         if len(msg.data) != m.length:
             self.drops["length"] += 1
             return True
-        v = m.decode(bytes(msg.data), decode_choices=False, scaling=True)
+        v: dict[str, Any] = dict(m.decode(bytes(msg.data), decode_choices=False,  # type: ignore[arg-type]
+                                          scaling=True))
         if spec.counter:
             ctr = int(v[spec.counter])
             sig = m.get_signal_by_name(spec.counter)

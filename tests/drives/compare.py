@@ -70,8 +70,9 @@ def main(argv: list[str] | None = None) -> int:
               f"passed {r['own_passed']}/{r['drives_passed']}  "
               f"d_peak {r['diff']['peak_velocity_deviation_mm_s']} mm/s  "
               f"d_E_el {r['diff']['energy_electric_J']} J")
-    print(f"same quadrant sequence: {same}/{len(rows)}; passed own {sum(r['own_passed'] for r in rows)}, "
-          f"drives {sum(r['drives_passed'] for r in rows)}")
+    n_own = sum(r["own_passed"] for r in rows)
+    n_drv = sum(r["drives_passed"] for r in rows)
+    print(f"same quadrant sequence: {same}/{len(rows)}; passed own {n_own}, drives {n_drv}")
     print("largest |difference| per metric: " + ", ".join(f"{k} {v:g}" for k, v in worst.items()))
     if args.json:
         args.json.write_text(json.dumps({"rows": rows, "worst": worst}, indent=1) + "\n")

@@ -77,7 +77,8 @@ def test_range_that_cannot_carry_the_peak_current_is_rejected(tmp_path: Path) ->
 
 def test_coarse_current_resolution_is_rejected(tmp_path: Path) -> None:
     path = variant(tmp_path, "dbc = ", "dbc = ", (
-        'VD_Out2CurrentCmd : 16|16@1+ (1,0) [0|2000]', 'VD_Out2CurrentCmd : 16|16@1+ (20,0) [0|2000]'))
+        'VD_Out2CurrentCmd : 16|16@1+ (1,0) [0|2000]',
+        'VD_Out2CurrentCmd : 16|16@1+ (20,0) [0|2000]'))
     with pytest.raises(ParamError, match=r"\[command.i_lh_rod\]: expected a resolution of at "
                                          r"most 0.01 A, but got 0.02 A"):
         load_mapping(path)

@@ -43,7 +43,7 @@ from typing import Any
 
 import can
 import canopen
-from canopen.objectdictionary import ODVariable, ObjectDictionary
+from canopen.objectdictionary import ObjectDictionary, ODVariable
 
 from eha_ctrl.errors import ProtocolError
 from eha_ctrl.types import Command
@@ -147,8 +147,8 @@ def controlword(state: PowerState, enable: bool, reset: bool, last: int) -> int:
 
     >>> hex(controlword(PowerState.SWITCH_ON_DISABLED, True, False, 0))
     '0x6'
-    >>> hex(controlword(PowerState.FAULT, True, True, 0)), hex(controlword(PowerState.FAULT, True, True, 0x80))
-    ('0x80', '0x0')
+    >>> [hex(controlword(PowerState.FAULT, True, True, last)) for last in (0, 0x80)]
+    ['0x80', '0x0']
     """
     for st, en, rs, cw in CONTROLWORD_TABLE:
         if (st is None or st == state) and (en is None or en == enable) and (
@@ -333,12 +333,13 @@ class Cia402Inverter:
 
     def _chain(self) -> list[Step]:
         c = self.cfg
-        n = c.node_id
-        vendor = self._var(0x1018, 1).default
-        product = self._var(0x1018, 2).default
+        vendor = int(self._var(0x1018, 1).default or 0)
+        product = int(self._var(0x1018, 2).default or 0)
 
         def device_type(v: int) -> str | None:
-            return None if v & 0xFFFF == 402 else f"device profile 402 (0x1000 low word 0x0192), but got 0x{v:08X}"
+            if v & 0xFFFF == 402:
+                return None
+            return f"device profile 402 (0x1000 low word 0x0192), but got 0x{v:08X}"
 
         def ident(exp: int, what: str) -> Callable[[int], str | None]:
             def chk(v: int) -> str | None:
@@ -397,7 +398,6 @@ class Cia402Inverter:
             Step("nmt", "NMT start remote node", value=0x01),
             Step("operational", "heartbeat in state OPERATIONAL"),
         ]
-        del n
         return steps
 
     @property
@@ -609,7 +609,8 @@ class Cia402Inverter:
             self._send(0x000, bytes([0x80, self.cfg.node_id]))  # to PRE-OPERATIONAL
 
 
-def cia402_factory(config: Cia402Config | None = None, **kwargs: Any) -> Callable[[Any], Cia402Inverter]:
+def cia402_factory(config: Cia402Config | None = None,
+                   **kwargs: Any) -> Callable[[Any], Cia402Inverter]:
     """A ``BusIO`` backend factory: ``BusIO(bus, inverter=cia402_factory(node_id=5))``."""
     cfg = config if config is not None else Cia402Config(**kwargs)
     if config is not None and kwargs:

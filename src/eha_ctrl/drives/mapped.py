@@ -60,7 +60,8 @@ class MappedValves:
         if len(msg.data) != m.length:
             self.drops["length"] += 1
             return True
-        self._values[spec.name] = m.decode(bytes(msg.data), decode_choices=False, scaling=True)
+        self._values[spec.name] = dict(m.decode(bytes(msg.data), decode_choices=False,  # type: ignore[arg-type]
+                                                scaling=True))
         self._t[spec.name] = now
         return "VALVE_Status" if spec.name == self.completes else True
 

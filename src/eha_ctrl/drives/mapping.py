@@ -265,17 +265,17 @@ def load_mapping(path: str | Path, *, period: float = 1e-3) -> ValveMapping:
         faults.append(FaultMap(m, s, int(ft.get("ok", 0))))
 
     # every signal of a command message is mapped, the counter, or fixed
-    for m in (x for x in messages.values() if x.direction == "command"):
-        covered = {sm.signal for sm in command.values() if sm.message == m.name}
-        covered |= {s for (mm, s) in fixed if mm == m.name}
-        if m.counter:
-            covered.add(m.counter)
-        left = [s.name for s in names[m.name].signals if s.name not in covered]
+    for cm in [x for x in messages.values() if x.direction == "command"]:
+        covered = {sm.signal for sm in command.values() if sm.message == cm.name}
+        covered |= {s for (mm, s) in fixed if mm == cm.name}
+        if cm.counter:
+            covered.add(cm.counter)
+        left = [s.name for s in names[cm.name].signals if s.name not in covered]
         if left:
-            raise _err(src, f"messages.{m.name}", f"expected every signal mapped, counter or "
+            raise _err(src, f"messages.{cm.name}", f"expected every signal mapped, counter or "
                                                   f"fixed, but got unmapped {left}")
         used = {sm.message for sm in command.values()}
-        if m.name not in used:
-            raise _err(src, f"messages.{m.name}", "expected a command message that carries a "
+        if cm.name not in used:
+            raise _err(src, f"messages.{cm.name}", "expected a command message that carries a "
                                                   "logical signal, but got none mapped to it")
     return ValveMapping(src, db, messages, command, feedback, fixed, tuple(faults))
