@@ -97,3 +97,27 @@ def test_daemon_check_rejects_a_bad_mapping_before_the_bus(tmp_path: Path, capsy
     rc = main(["check", "--valves", "mapped", "--valve-mapping", str(path)])
     assert rc == 2
     assert "command.i_lh_pist" in capsys.readouterr().err
+
+
+def test_feedback_with_a_repeated_counter_is_dropped() -> None:
+    import numpy as np
+
+    from eha_ctrl.drives.mapped import MappedValves
+    from eha_ctrl.io.codec import Codec
+    from firmware_model.mapped_valve import MappedValveDriver
+    from hil.plant import layout as L
+
+    class _IO:
+        codec = Codec()
+
+    m = load_mapping(EXAMPLE)
+    drv, be = MappedValveDriver(m), MappedValves(_IO(), m)
+    meas = np.zeros(L.NM)
+    meas[L.M_I_LHP] = 0.8
+    first = [f for f in drv.frames(meas) if f.arbitration_id == 0x0CFF2080][0]
+    second = [f for f in drv.frames(meas) if f.arbitration_id == 0x0CFF2080][0]
+    assert be.feed(first, 0.001) == "VALVE_Status"
+    assert be.feed(first, 0.002) is True  # same counter again: dropped, not a new period
+    assert be.drops["repeat"] == 1
+    assert be.feed(second, 0.002) == "VALVE_Status"
+    assert be.feedback(0.002).i_lh_pist == pytest.approx(0.8)

@@ -5,7 +5,8 @@ from the logical command (currents in the signal's unit, on/off as raw values, f
 signals, the alive counter advanced by one per frame). Feedback: each feedback message is
 decoded with cantools (``strict``) and kept with its receive time; ``feedback(now)`` gives
 currents [A], Diff states, a fault if any fault signal is not ``ok`` or a fault message is
-older than three of its cycles, and the age of the oldest message that carries a current
+older than three of its cycles (a feedback frame whose alive counter repeats or jumps is
+dropped and counted in ``drops``), and the age of the oldest message that carries a current
 or Diff feedback. In lockstep the shortest-cycle feedback message completes a period
 (``feed`` returns ``"VALVE_Status"`` for it).
 """
@@ -40,7 +41,8 @@ class MappedValves:
         self._steps = 0
         self._now = 0.0
         self.completes = mapping.completes_period
-        self.drops = {"length": 0}
+        self._rx_counter: dict[str, int] = {}
+        self.drops = {"length": 0, "repeat": 0, "jump": 0}
         self.ready = True
         self.error = ""
         own = {m.frame_id for m in io.codec.db.messages} if hasattr(io.codec, "db") else set()
@@ -60,10 +62,25 @@ class MappedValves:
         if len(msg.data) != m.length:
             self.drops["length"] += 1
             return True
+        if spec.counter and not self._counter_ok(spec.name, spec.counter, msg.data):
+            return True
         self._values[spec.name] = dict(m.decode(bytes(msg.data), decode_choices=False,  # type: ignore[arg-type]
                                                 scaling=True))
         self._t[spec.name] = now
         return "VALVE_Status" if spec.name == self.completes else True
+
+    def _counter_ok(self, name: str, signal: str, data: bytes | bytearray) -> bool:
+        """Alive counter of a feedback frame: +1 (mod its range) or the frame is dropped."""
+        m = self._msg[name]
+        sig = m.get_signal_by_name(signal)
+        ctr = int(m.decode(bytes(data), decode_choices=False)[signal])  # type: ignore[index]
+        mod = int(sig.maximum if sig.maximum is not None else (1 << sig.length) - 1) + 1
+        last = self._rx_counter.get(name)
+        self._rx_counter[name] = ctr
+        if last is None or (ctr - last) % mod == 1:
+            return True
+        self.drops["repeat" if ctr == last else "jump"] += 1
+        return False
 
     def feedback(self, now: float) -> Any:
         from eha_ctrl.loop import ValveFeedback
