@@ -73,7 +73,7 @@ class MappedValves:
         """Alive counter of a feedback frame: +1 (mod its range) or the frame is dropped."""
         m = self._msg[name]
         sig = m.get_signal_by_name(signal)
-        ctr = int(m.decode(bytes(data), decode_choices=False)[signal])  # type: ignore[index]
+        ctr = int(dict(m.decode(bytes(data), decode_choices=False))[signal])  # type: ignore[arg-type]
         mod = int(sig.maximum if sig.maximum is not None else (1 << sig.length) - 1) + 1
         last = self._rx_counter.get(name)
         self._rx_counter[name] = ctr
