@@ -151,8 +151,8 @@ def make_io(bus: object, cfg: DaemonConfig) -> object:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from eha_ctrl.io.bus import open_bus
     from eha_ctrl.drives import DriveBusIO, start_backends
+    from eha_ctrl.io.bus import open_bus
     from eha_ctrl.loop import BusIO, ControlLoop, realtime_setup, sd_notify
 
     cfg = _config(args)
