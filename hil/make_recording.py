@@ -117,12 +117,12 @@ def write_recording(path: Path, t: np.ndarray, meas: np.ndarray, cmds: np.ndarra
     tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")
     try:
         if ext == ".csv":
-            from hil.diagnose.rig import _units
+            from hil.bus_decode import CHANNELS
             from hil.recordings import Recording
             from hil.recordings.csvfile import to_csv_text
 
             ch = {n: meas[:, i] for i, n in enumerate(L.MEAS_NAMES)}
-            units = dict(zip(L.MEAS_NAMES, _units(), strict=True))
+            units = {n: CHANNELS[n][1] if n in CHANNELS else "-" for n in L.MEAS_NAMES}
             ch["t"] = t - t[0]
             units["t"] = "s"
             rec = Recording.from_arrays(ch, units, source=source)
