@@ -33,6 +33,7 @@ from hil.plant import layout as L
 from hil.rig_process import RigProcess, make_nodes
 
 NODE_ID = 5
+RPM_PER_S = 2 * 3.141592653589793 / 60 * 1e-3  # [rad/s per period] for 1 rpm/s
 MAPPED = f"mapped:{example_mapping()}"
 
 Hook = Callable[[int, "Rig"], None]
@@ -51,8 +52,9 @@ class Rig:
 
 def backends(inverter: str, valves: str) -> dict[str, Any]:
     out: dict[str, Any] = {}
-    if inverter == "cia402":
-        out["inverter"] = cia402_factory(node_id=NODE_ID)
+    if inverter.startswith("cia402"):  # "cia402" (CSV) or "cia402-pv"
+        mode = "pv" if inverter.endswith("-pv") else "csv"
+        out["inverter"] = cia402_factory(node_id=NODE_ID, mode=mode)
     if valves.startswith("mapped:"):
         out["valves"] = mapped_factory(valves.partition(":")[2])
     return out
@@ -88,7 +90,7 @@ def run_profile(v_of: Callable[[float], float], f_of: Callable[[float], float], 
     hub = _Hub()
     plant = Plant(x0=x0, force0=f_of(0.0))
     rbus = DirectBus(hub, "rig")
-    rig = RigProcess(rbus, plant, make_nodes(rbus, plant, inverter=inverter,
+    rig = RigProcess(rbus, plant, make_nodes(rbus, plant, inverter=inverter.split("-")[0],
                                              inverter_node_id=NODE_ID, valves=valves))  # type: ignore[arg-type]
     codec = Codec()
     io = DriveBusIO(DirectBus(hub, "ctrl"), codec, **backends(inverter, valves))  # type: ignore[arg-type]

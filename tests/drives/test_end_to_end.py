@@ -168,3 +168,13 @@ def test_virtual_bus_gives_the_same_frames_as_direct_calls(both: tuple) -> None:
     assert loop.stats.steps == N
     assert len(got) >= len(ref) - 8  # the last period's frames may still be in flight
     assert got == ref[:len(got)]
+
+
+def test_profile_velocity_mode_ramps_at_the_profile_acceleration() -> None:
+    res, parts = H.run_profile(v_of, f_of, 200, x0=0.1, inverter="cia402-pv")
+    drive = parts.rig.nodes.devices[0]
+    assert drive.mode == 3
+    ref, _ = H.run_profile(v_of, f_of, 200, x0=0.1, inverter="cia402")
+    # 4e5 rpm/s: the ramp limits a speed step by at most 42 rad/s per period
+    assert np.max(np.abs(np.diff(res.cmd[:, L.C_SPEED]))) <= 4e5 * H.RPM_PER_S + 1e-9
+    assert abs(res.x[-1] - ref.x[-1]) < 2e-4
