@@ -69,15 +69,18 @@ class RigProcess:
     def run_lockstep(
         self, *, max_periods: int | None = None, idle_timeout: float = 30.0
     ) -> RigStats:
-        """Advance on every SYNC until stopped, ``max_periods`` or ``idle_timeout`` [s] idle."""
+        """Advance on every SYNC until stopped, ``max_periods`` or ``idle_timeout`` [s] idle
+        (counted once the first frame has arrived)."""
         last = time.monotonic()
+        started = False
         while not self.stop_event.is_set():
             msg = self.bus.recv(timeout=0.1)
             if msg is None:
-                if time.monotonic() - last > idle_timeout:
+                if started and time.monotonic() - last > idle_timeout:
                     log.info("no frame for %.1f s: stopping", idle_timeout)
                     break
                 continue
+            started = True
             last = time.monotonic()
             if self.on_message(msg):
                 if max_periods is not None and self.stats.periods >= max_periods:

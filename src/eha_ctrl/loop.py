@@ -362,14 +362,20 @@ class ControlLoop:
         return False
 
     def run_lockstep(self, idle_timeout: float = 30.0, max_steps: int | None = None) -> LoopStats:
-        """One step per SYNC, once all of INPUT_FRAMES of that period have arrived."""
+        """One step per SYNC, once all of INPUT_FRAMES of that period have arrived.
+
+        Waits for the first frame as long as it takes; stops after ``idle_timeout`` [s]
+        without a frame once the run has begun.
+        """
         last = time.monotonic()
+        started = False
         while not self.stop_event.is_set():
             msg = self.io.bus.recv(timeout=0.1)
             if msg is None:
-                if time.monotonic() - last > idle_timeout:
+                if started and time.monotonic() - last > idle_timeout:
                     break
                 continue
+            started = True
             last = time.monotonic()
             if self.on_message_lockstep(msg):
                 if max_steps is not None and self.stats.steps >= max_steps:
