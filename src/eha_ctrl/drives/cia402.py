@@ -510,7 +510,12 @@ class Cia402Inverter:
         """Consume the drive's frames; returns "INV_Status" for TPDO1 (completes a period)."""
         self._now = now
         cid = msg.arbitration_id
-        if msg.is_extended_id or cid not in self._mine or msg.is_error_frame:
+        if msg.is_extended_id or msg.is_error_frame:
+            return False
+        if cid == self.ids["RPDO1"] or (cid == self.cfg.sync_cob_id and not msg.data
+                                        and self.cfg.sync_producer):
+            return True  # our own frames, looped back by some buses (udp_multicast)
+        if cid not in self._mine:
             return False
         data = bytes(msg.data)
         if cid == self.ids["SDO tx"]:

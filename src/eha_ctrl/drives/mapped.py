@@ -42,6 +42,7 @@ class MappedValves:
         self._now = 0.0
         self.completes = mapping.completes_period
         self._rx_counter: dict[str, int] = {}
+        self._own = {m.frame_id for m in mapping.messages.values() if m.direction == "command"}
         self.drops = {"length": 0, "repeat": 0, "jump": 0}
         self.ready = True
         self.error = ""
@@ -57,7 +58,8 @@ class MappedValves:
         self._now = now
         spec = self._by_id.get(msg.arbitration_id)
         if spec is None or msg.is_extended_id != spec.is_extended:
-            return False
+            return msg.arbitration_id in self._own  # own command frames looped back: ours
+
         m = self._msg[spec.name]
         if len(msg.data) != m.length:
             self.drops["length"] += 1
