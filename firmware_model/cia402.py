@@ -2,7 +2,8 @@
 
 :class:`Cia402Drive` is a CANopen slave built on ``canopen.LocalNode`` with the object
 dictionary of ``can_db/eds/eha_inverter.eds``: the SDO server (expedited and segmented,
-from canopen) answers the master's configuration; NMT (reset communication -> boot-up ->
+from canopen) answers the master's configuration; NMT (boot-up at power-on; reset
+communication -> boot-up ->
 PRE-OPERATIONAL, start -> OPERATIONAL, stop, enter pre-operational) and the heartbeat
 producer (every ``0x1017`` ms of *simulated* time, i.e. counted in periods, so a lockstep
 run stays deterministic) are handled here. The PDOs follow whatever mapping the master
@@ -121,6 +122,8 @@ class Cia402Drive:
         self._rx_map: list[tuple[int, int, int]] = []
         self._tx_maps: list[tuple[int, int, list[tuple[int, int, int]]]] = []
         self.counts = {"rpdo": 0, "sync": 0, "sdo": 0, "nmt": 0, "emcy": 0}
+        if bus is not None:  # power-on: boot-up message, then PRE-OPERATIONAL
+            self._send(0x700 + node_id, b"\x00")
 
     # ---------------------------------------------------------------- object dictionary
     def _var(self, index: int, sub: int) -> ODVariable:

@@ -33,26 +33,27 @@ def v_of(t: float) -> float:
     return 0.03 if t > 0.05 else 0.0
 
 
-def test_processes_over_vcan_give_the_direct_frames() -> None:
+def test_processes_over_vcan_give_the_direct_frames(tmp_path: Path) -> None:
     _, parts = H.run_profile(v_of, lambda t: -20e3, N, x0=0.1, inverter="cia402",
                              valves=H.MAPPED)
     ref = [(m.arbitration_id, bytes(m.data)) for m in parts.frames if m.arbitration_id in IDS]
     mapping = str(example_mapping())
     bus = can.Bus(interface="socketcan", channel="vcan0", fd=True)
+    # the daemon first: it waits for the drive's boot-up (the emulated guest is slow)
+    cfg = tmp_path / "daemon.toml"
+    cfg.write_text("startup_timeout = 300.0\n")
+    ctl = subprocess.Popen([sys.executable, "-m", "eha_ctrl.cli", "run", "--config", str(cfg),
+                            "--interface", "socketcan", "--channel", "vcan0", "--lockstep",
+                            "--max-steps", str(N), "--inverter", "cia402", "--valves", "mapped",
+                            "--valve-mapping", mapping], stdout=subprocess.PIPE, text=True)
     rig = subprocess.Popen([sys.executable, "-m", "hil", "rig", "--interface", "socketcan",
                             "--channel", "vcan0", "--lockstep", "--x0", "0.1", "--force0",
                             "-20000", "--max-periods", str(N), "--inverter", "cia402",
                             "--valves", f"mapped:{mapping}"], stdout=subprocess.PIPE, text=True)
-    ctl = None
     got: list[can.Message] = []
     try:
-        assert rig.stdout is not None
+        assert rig.stdout is not None and ctl.stdout is not None
         assert rig.stdout.readline().strip() == "rig ready"
-        ctl = subprocess.Popen([sys.executable, "-m", "eha_ctrl.cli", "run", "--interface",
-                                "socketcan", "--channel", "vcan0", "--lockstep", "--max-steps",
-                                str(N), "--inverter", "cia402", "--valves", "mapped",
-                                "--valve-mapping", mapping], stdout=subprocess.PIPE, text=True)
-        assert ctl.stdout is not None
         assert ctl.stdout.readline().strip() == "controller ready"  # drives started
         tx = Transmitter(bus, Codec())
         for k in range(N):
