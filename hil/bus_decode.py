@@ -16,6 +16,7 @@ import numpy as np
 
 from eha_ctrl.errors import ProtocolError, RecordingError
 from eha_ctrl.io.codec import Codec
+from hil.recordings import Recording
 
 #: channel -> (DBC signal, unit)
 CHANNELS: dict[str, tuple[str, str]] = {
@@ -81,10 +82,9 @@ def decode_frames(frames: Iterable[can.Message], codec: Codec | None = None,
     return out
 
 
-def load_can_recording(path: str | os.PathLike[str]):  # type: ignore[no-untyped-def]
+def load_can_recording(path: str | os.PathLike[str]) -> Recording:
     """A CAN log (.blf, .asc, .log, .mf4) as a :class:`hil.recordings.Recording` of the rig."""
     from hil.recorder import read_log
-    from hil.recordings import Recording
 
     frames = read_log(path)
     ch = decode_frames(frames, source=str(path))

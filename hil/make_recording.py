@@ -24,6 +24,7 @@ import numpy as np
 from scipy.signal import lfilter
 
 from eha_ctrl.errors import EhaError, ParamError
+from hil.params import RigParams
 from hil.plant import layout as L
 
 CAN_FORMATS = (".blf", ".asc", ".log", ".mf4")
@@ -47,7 +48,9 @@ def parse_effect(spec: str) -> tuple[str, dict[str, float]]:
     return eid.strip(), vals
 
 
-def truth_rig(effects: Mapping[str, Mapping[str, float]], rig_path: Path | None = None):  # type: ignore[no-untyped-def]
+def truth_rig(
+    effects: Mapping[str, Mapping[str, float]], rig_path: Path | None = None
+) -> tuple[RigParams, tuple[float, float, float]]:
     """(rig parameters with the effects, position-sensor (offset, gain, lag))."""
     from hil.diagnose.effects import REGISTRY
     from hil.diagnose.model import supports

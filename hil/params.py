@@ -31,7 +31,8 @@ class Cylinder:
     force_offset: float = param("N", -1e5, 1e5, doc="constant external force opposing +x")
     hose_c1: float = param("Pa/(m^3/s)^1.75", 0.0, 1e18,
                            doc="pipe loss valve block -> chamber, c1*|q|^1.75")
-    hose_c2: float = param("Pa/(m^3/s)^2", 0.0, 1e20, doc="pipe loss valve block -> chamber, c2*q^2")
+    hose_c2: float = param("Pa/(m^3/s)^2", 0.0, 1e20,
+                           doc="pipe loss valve block -> chamber, c2*q^2")
 
     @property
     def area_piston(self) -> float:
