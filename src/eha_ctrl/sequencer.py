@@ -319,6 +319,13 @@ def _motor(st: SyncState, i: SyncInputs, p: ControllerParams,
         return Motor.FOLLOW, st.live, i.v_req, True, 0.0
     if st.kind == Kind.REST:
         to = TABLE[st.target]
+        # pre-pressurise the port whose LH valve must open on a loaded chamber (either side:
+        # a chamber can hold trapped pressure against the direction of the new motion)
+        need = _needs_prepress(st, s, p) if ph == Phase.PREPRESS else 0
+        if need == 1:
+            return Motor.PREPRESS, Q.NONE, 0.0, True, s.p_pist
+        if need == 2:
+            return Motor.PREPRESS, Q.NONE, 0.0, False, s.p_rod
         # hold the port of the loaded chamber whose valve opens, once it is isolated
         if to.lh_pist == O and direction(st.target) < 0 and not st.diff_pist:
             return Motor.PREPRESS, Q.NONE, 0.0, True, s.p_pist
