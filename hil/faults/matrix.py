@@ -9,8 +9,9 @@ resets at ``reset_at`` and the actuator must then move again. Figures (:func:`ev
   HOLD in the status (the HOLD command reaches the drives one period later); for the killed
   controller, periods from its last command to the drives' own safe state (timeout stop,
   coils off);
-- ``safe_periods``: periods from detection to the first period in which the drives apply the
-  safe state (motor 0, LH 0 A, Diff off); HOLD needs 0 and 1;
+- ``safe_periods``: periods from detection to the first period in which the valve driver
+  applies the safe state (LH 0 A, Diff off): at most 1; ``motor_periods`` the same for the
+  inverter (speed 0, or its own timeout stop when the bus-off cuts it off: 50 ms);
 - ``drift_mm``: the largest rod excursion [mm] over 5 s from that period (stopping included);
   for the stroke end (a limit that needs no HOLD) how far the rod went beyond ``x_max``;
 - ``p_max_bar``: the largest true pressure [bar abs] of the run, against the relief setting;
@@ -137,7 +138,8 @@ def scenarios() -> list[Scenario]:
         Scenario("counter_jump_inverter", _inj("jump", "INV_Status", 0.2), **base),
         Scenario("crc_error_valves", _inj("crc", "VALVE_Status", 0.2), **base),
         Scenario("busoff_sensors", _inj("busoff", "SENS", 0.2), **base),
-        Scenario("busoff_inverter", _inj("busoff", "INV", 0.2), **base),
+        # the inverter cannot hear HOLD: the LH valves hold at once, its own timeout stops it
+        Scenario("busoff_inverter", _inj("busoff", "INV", 0.2), motor_budget=52, **base),
         Scenario("inverter_fault", _inj("device", "plant", 0.2, bits=L.FAULT_INVERTER),
                  gap=GAP_INVERTER, **base),
         Scenario("valve_open_lh_rod", _inj("device", "plant", 0.2, bits=L.FAULT_LHR_OPEN),
@@ -176,7 +178,9 @@ class Figures:
     detect_k: int | None
     hold_k: int | None
     detect_periods: int | None
-    safe_periods: int | None  # detect -> the drives apply motor 0, LH 0 A, Diff off
+    safe_periods: int | None  # detect -> the valve driver applies LH 0 A, Diff off
+    motor_periods: int | None  # detect -> inverter at speed 0 or in its timeout stop
+    motor_budget: int
     latency_ms: float | None  # onset -> HOLD [ms]
     drift_mm: float
     p_max_bar: float
@@ -199,7 +203,9 @@ class Figures:
             timely = self.detect_periods is not None and self.detect_periods <= self.budget
         else:  # HOLD in the status in the period of detection, at the drives one later
             timely = (self.detect_periods is not None and self.detect_periods <= 0
-                      and self.safe_periods is not None and self.safe_periods <= 1)
+                      and self.safe_periods is not None and self.safe_periods <= 1
+                      and self.motor_periods is not None
+                      and self.motor_periods <= self.motor_budget)
         return timely and self.drift_mm <= DRIFT_MAX_MM
 
     @property
@@ -240,10 +246,13 @@ def evaluate(sc: Scenario, tr: Trace, params: ControllerParams, rig: RigParams) 
         h = np.nonzero(tr.hold[start:reset_k])[0]
         if h.size:
             hold_k = start + int(h[0])
-    safe_k = None
+    safe_k = motor_k = None
     if hold_k is not None and sc.kill is None:
         sk = np.nonzero(tr.safe_cmd[hold_k:reset_k])[0]
         safe_k = hold_k + int(sk[0]) if sk.size else None
+        stopped = (tr.motor_cmd == 0.0) | (tr.inv_state == 2)
+        mk = np.nonzero(stopped[hold_k:reset_k])[0]
+        motor_k = hold_k + int(mk[0]) if mk.size else None
     ref_k = hold_k if hold_k is not None else (detect_k if detect_k is not None else onset_k)
     seg = tr.x[ref_k:min(n, reset_k, ref_k + win)]
     drift = float(np.max(np.abs(seg - tr.x[ref_k]))) * 1e3 if seg.size else math.nan
@@ -272,6 +281,10 @@ def evaluate(sc: Scenario, tr: Trace, params: ControllerParams, rig: RigParams) 
         safe_periods=(None if detect_k is None else
                       (hold_k - detect_k if sc.kill is not None and hold_k is not None else
                        None if safe_k is None else safe_k - detect_k)),
+        motor_periods=(None if detect_k is None else
+                       (hold_k - detect_k if sc.kill is not None and hold_k is not None else
+                        None if motor_k is None else motor_k - detect_k)),
+        motor_budget=sc.motor_budget,
         latency_ms=None if hold_k is None else (hold_k - onset_k) * dt * 1e3,
         drift_mm=drift, p_max_bar=float(tr.p_max.max()) / 1e5, relief_limit_bar=limit / 1e5,
         recovered=recovered, moved_after_mm=moved, spoof_sent=len(tr.spoofed),
@@ -305,7 +318,7 @@ def run_all(names: list[str] | None = None, processes: int = 2) -> list[Figures]
 
 def markdown(figs: list[Figures]) -> str:
     """The matrix as a Markdown table."""
-    head = ("| scenario | detect→HOLD [periods] | detect→drives safe [periods] | "
+    head = ("| scenario | detect→HOLD [periods] | detect→valves safe / motor 0 [periods] | "
             "onset→HOLD [ms] | drift 5 s [mm] | p_max [bar] | relief limit [bar] | "
             "recovered | result |")
     lines = [head, "|" + "---|" * 9]
@@ -313,7 +326,7 @@ def markdown(figs: list[Figures]) -> str:
         res = "pass" if f.passed else ("GAP" if f.gap else "FAIL")
         dp = "-" if f.detect_periods is None else str(f.detect_periods)
         lat = "-" if f.latency_ms is None else f"{f.latency_ms:.0f}"
-        sp = "-" if f.safe_periods is None else str(f.safe_periods)
+        sp = "-" if f.safe_periods is None else f"{f.safe_periods} / {f.motor_periods}"
         lines.append(f"| {f.name} | {dp} | {sp} | {lat} | {f.drift_mm:.3f} | {f.p_max_bar:.1f} | "
                      f"{f.relief_limit_bar:.1f} | {'yes' if f.recovered else 'no'} | {res} |")
     return "\n".join(lines)

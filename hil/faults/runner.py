@@ -106,6 +106,7 @@ class Scenario:
     v_after: float | None = None  # request after the reset [m/s] (None: v_move)
     refill_at: float = math.inf  # [s] service: the low-pressure circuit topped up to its start
     expect_hold: bool = True
+    motor_budget: int = 1  # [periods] detect -> motor stopped (more if the inverter is cut off)
     gap: str = ""  # a cause the controller does not handle yet (documented, see tests)
 
 
@@ -117,7 +118,8 @@ class Trace:
     p_acc: np.ndarray  # true accumulator pressure [Pa abs]
     hold: np.ndarray  # controller status HOLD (bool; False while killed)
     faults: np.ndarray  # status fault bits
-    safe_cmd: np.ndarray  # the drives apply the safe state (LH 0 A, Diff off, speed 0)
+    safe_cmd: np.ndarray  # the valve driver applies the safe state (LH 0 A, Diff off)
+    motor_cmd: np.ndarray  # speed request the inverter applies [rad/s]
     visible: np.ndarray  # oracle: a cause is visible in the controller's inputs
     inv_state: np.ndarray  # measured inverter state
     i_lh: np.ndarray  # measured LH coil currents, the larger of the two [A]
@@ -195,8 +197,8 @@ def run_scenario(sc: Scenario, *, params: ControllerParams | None = None,
     n = int(round(sc.duration / dt))
     tr = Trace(t=dt * np.arange(n), x=np.zeros(n), p_max=np.zeros(n), p_acc=np.zeros(n),
                hold=np.zeros(n, bool), faults=np.zeros(n, np.int64),
-               safe_cmd=np.zeros(n, bool), visible=np.zeros(n, bool), inv_state=np.zeros(n),
-               i_lh=np.zeros(n))
+               safe_cmd=np.zeros(n, bool), motor_cmd=np.zeros(n), visible=np.zeros(n, bool),
+               inv_state=np.zeros(n), i_lh=np.zeros(n))
     shadow = E2EReceiver(nodes.e2e)  # what the base receiver would have done
     cmd_ids = {codec.message(m).frame_id for m in ("CTRL_InverterCmd", "CTRL_ValveCmd",
                                                     "HOST_MotionReq")}
@@ -241,8 +243,8 @@ def run_scenario(sc: Scenario, *, params: ControllerParams | None = None,
         # the SYNC advanced the plant: drives apply last period's commands
         cmd = nodes.command()
         tr.safe_cmd[k] = (cmd[L.C_I_LHP] == 0.0 and cmd[L.C_I_LHR] == 0.0
-                          and cmd[L.C_DIFF_PIST] == 0.0 and cmd[L.C_DIFF_ROD] == 0.0
-                          and cmd[L.C_SPEED] == 0.0)
+                          and cmd[L.C_DIFF_PIST] == 0.0 and cmd[L.C_DIFF_ROD] == 0.0)
+        tr.motor_cmd[k] = cmd[L.C_SPEED]
         meas = plant.step(cmd)
         for f in nodes.frames(meas, plant.time):
             io.feed(f, t)

@@ -18,7 +18,7 @@ NAMES = [s.name for s in scenarios()]
 
 def _why(f):
     return (f"{f.name}: detect->HOLD {f.detect_periods} periods (budget {f.budget}), "
-            f"detect->drives safe {f.safe_periods}, "
+            f"detect->valves safe {f.safe_periods}, motor 0 {f.motor_periods}, "
             f"drift {f.drift_mm:.3f} mm, p_max {f.p_max_bar:.1f} bar, recovered {f.recovered}")
 
 
@@ -39,6 +39,7 @@ def test_fault_held_and_recovered(figures, name):
         assert f.detect_periods <= f.budget, _why(f)
         if name != "controller_killed":  # the HOLD command is in force one period later
             assert f.safe_periods is not None and f.safe_periods <= 1, _why(f)
+            assert f.motor_periods is not None and f.motor_periods <= f.motor_budget, _why(f)
         assert f.held, _why(f)
     else:
         assert f.hold_k is None, f"{name}: a limit, not a fault, but HOLD: {f.events}"
