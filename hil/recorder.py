@@ -251,8 +251,8 @@ def read_log(path: str | os.PathLike[str]) -> list[can.Message]:
     out: list[can.Message] = []
     try:
         reader = can.LogReader(p)
-    except (OSError, ValueError, ImportError) as exc:
-        raise RecordingError(f"{p}: cannot open recording: {exc}") from None
+    except Exception as exc:  # the readers' header parsers raise struct.error, BLFParseError...
+        raise RecordingError(f"{p}: cannot open recording: {type(exc).__name__}: {exc}") from None
     try:
         for msg in reader:
             out.append(msg)

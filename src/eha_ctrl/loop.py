@@ -188,8 +188,10 @@ class BusIO:
         return [s.name for s in self.codec.message(message).signals if "_Flt" in s.name]
 
     def feed(self, msg: can.Message, now: float) -> str | None:
-        if self.inverter.feed(msg, now) or self.valves.feed(msg, now):
-            return "drive"
+        for backend in (self.inverter, self.valves):
+            got = backend.feed(msg, now)
+            if got:
+                return got if isinstance(got, str) else "drive"
         return self.rx.on_frame(msg, now)
 
     def sensors(self, now: float) -> Sensors:
@@ -304,7 +306,7 @@ class ControlLoop:
         t0 = time.perf_counter()
         sensors = self.io.sensors(now)
         cmd, status = self.step(sensors, self.io.request(now), t_sim)
-        self.io.send_command(cmd)
+        self.io.send_command(cmd, now)
         if self._keep and math.isfinite(sensors.age_pressure):
             # sensor frame received -> command frame sent [s]
             self.stats.reaction_s.append(self.clock() - (now - sensors.age_pressure))

@@ -112,7 +112,7 @@ def step(
         f |= _IMPL
     if not f & _STALE_R and not _isfinite(r.v):
         f |= _IMPL
-    if not f & _STALE_D and s.inverter_state == 2:
+    if not f & _STALE_D and s.inverter_state >= 2:  # 2 timeout stop, 3 fault
         f |= _DRIVE
     if s.oil_temp > sp.t_oil_max:  # NaN (not fitted) compares False
         f |= _TEMP

@@ -91,7 +91,7 @@ class Sensors:
     x: float
     speed: float = 0.0
     torque: float = 0.0
-    inverter_state: int = 1  # 0 disabled, 1 enabled, 2 timeout/fault
+    inverter_state: int = 1  # 0 disabled, 1 enabled, 2 timeout stop, 3 fault
     diff_pist_fb: bool = False
     diff_rod_fb: bool = False
     oil_temp: float = math.nan  # [K]

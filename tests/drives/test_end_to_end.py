@@ -106,8 +106,6 @@ def test_heartbeat_loss_is_state_3_and_disables_the_drive() -> None:
     assert seen[-1] == 1
 
 
-@pytest.mark.xfail(strict=True, reason="supervisor.step raises DRIVE_FAULT for "
-                   "inverter_state == 2 only; state 3 (fault) does not hold yet")
 def test_supervisor_holds_on_a_drive_fault() -> None:
     def hook(k: int, p: H.Rig) -> None:
         p.rig.nodes.device_faults = L.FAULT_INVERTER if k >= 100 else 0

@@ -4,10 +4,7 @@ documented error (eha_ctrl.errors.*) that says where, never in anything else.
 
 from __future__ import annotations
 
-import struct
-
 import pytest
-from can.io.blf import BLFParseError
 from hypothesis import HealthCheck, given, seed, settings
 
 from hil.faults.fuzz import run_can_recording, run_read_log, targets
@@ -50,15 +47,13 @@ def test_a_target_can_fail():
         bad()
 
 
-BLF_FINDING = ("hil.recorder.read_log catches only OSError/ValueError/ImportError around "
-               "can.LogReader(): a short or foreign BLF header raises struct.error or "
-               "can.io.blf.BLFParseError from the constructor, which escapes")
+# A short or foreign BLF header makes python-can's reader raise struct.error or BLFParseError
+# from its constructor; read_log turns that into RecordingError naming the file.
 
 
-@pytest.mark.xfail(strict=True, reason=BLF_FINDING, raises=(struct.error, BLFParseError))
 @pytest.mark.parametrize("data", [b"", b"LOGG" + bytes(10), b"not a blf file at all" * 4],
                          ids=["empty", "short-header", "foreign"])
 @pytest.mark.parametrize("run", [run_read_log, run_can_recording],
                          ids=["read_log", "load_can_recording"])
-def test_blf_header_finding(run, data):
+def test_bad_blf_header_is_a_recording_error(run, data):
     run((".blf", data))
