@@ -9,8 +9,7 @@ from hypothesis import HealthCheck, given, seed, settings
 
 from hil.faults.fuzz import run_can_recording, run_read_log, targets
 
-# BLF opening has a known finding (below); the other formats are fuzzed here in full
-TARGETS = targets(log_formats=(".log", ".asc", ".csv"))
+TARGETS = targets()  # every log format, BLF included
 SMALL = {"decode": 300, "e2e": 300, "daemon_cfg": 200}
 
 
@@ -47,8 +46,9 @@ def test_a_target_can_fail():
         bad()
 
 
-# A short or foreign BLF header makes python-can's reader raise struct.error or BLFParseError
-# from its constructor; read_log turns that into RecordingError naming the file.
+# Found by fuzzing: a short or foreign BLF header made python-can's reader raise struct.error
+# or BLFParseError from its constructor, which escaped; read_log now turns that into a
+# RecordingError naming the file.
 
 
 @pytest.mark.parametrize("data", [b"", b"LOGG" + bytes(10), b"not a blf file at all" * 4],
