@@ -43,8 +43,6 @@ HOLD_WINDOW = 5.0  # [s] drift window
 DRIFT_MAX_MM = 1.0
 RELIEF_OVERRIDE = 10e5  # [Pa] relief pressure rise at its rated flow (40 L/min over 10 bar)
 
-GAP_INVERTER = ("the supervisor takes only inverter state 2 as DRIVE_FAULT; the drive "
-                "reports a trip as state 3 (INV_Status.InvSt_State), which passes unnoticed")
 GAP_VALVE = ("the valve driver's open-circuit bits (VALVE_Status.ValveSt_Flt*Open) are not in "
              "Sensors, so the supervisor cannot react to them")
 GAP_STUCK = "the supervisor has no frozen-value check on a stream whose counter keeps running"
@@ -141,7 +139,7 @@ def scenarios() -> list[Scenario]:
         # the inverter cannot hear HOLD: the LH valves hold at once, its own timeout stops it
         Scenario("busoff_inverter", _inj("busoff", "INV", 0.2), motor_budget=52, **base),
         Scenario("inverter_fault", _inj("device", "plant", 0.2, bits=L.FAULT_INVERTER),
-                 gap=GAP_INVERTER, **base),
+                 **base),
         Scenario("valve_open_lh_rod", _inj("device", "plant", 0.2, bits=L.FAULT_LHR_OPEN),
                  gap=GAP_VALVE, **base),
         Scenario("valve_open_diff_rod", _inj("device", "plant", 0.2, bits=L.FAULT_DR_OPEN),
