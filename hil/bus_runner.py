@@ -22,7 +22,8 @@ from eha_ctrl.errors import EhaError
 from eha_ctrl.io.codec import Codec
 from eha_ctrl.io.tx import Transmitter
 
-COMMAND_FRAMES = ("CTRL_InverterCmd", "CTRL_ValveCmd")
+#: the controller's answer to one SYNC in lockstep (it sends its status every period there)
+COMMAND_FRAMES = ("CTRL_InverterCmd", "CTRL_ValveCmd", "CTRL_Status")
 
 
 class LockstepTimeout(EhaError, TimeoutError):

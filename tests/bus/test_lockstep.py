@@ -39,7 +39,9 @@ def profile(n: int = N) -> HostProfile:
 
 
 def frames_of(msgs: list[can.Message]) -> list[tuple[int, bytes]]:
-    return [(m.arbitration_id, bytes(m.data)) for m in msgs if m.arbitration_id in IDS]
+    """Every stream's frames in order, streams one after the other (the order *between*
+    senders on a real bus depends on scheduling; each sender's own order does not)."""
+    return [(i, bytes(m.data)) for i in sorted(IDS) for m in msgs if m.arbitration_id == i]
 
 
 @pytest.fixture(scope="module")
@@ -80,9 +82,7 @@ def test_virtual_bus_threads_bit_identical_to_direct(direct_frames: list[tuple[i
         for b in buses:
             b.shutdown()
     got = frames_of(read_log(tmp_path / "run.blf"))
-    n = min(len(got), len(direct_frames))
-    assert n >= len(direct_frames) - 2  # the last status frame may still be in flight
-    assert got[:n] == direct_frames[:n]
+    assert got == direct_frames
 
 
 def _vcan_available() -> bool:
@@ -119,6 +119,4 @@ def test_separate_processes_over_vcan_bit_identical(direct_frames: list[tuple[in
             if p.poll() is None:
                 p.kill()
     got = frames_of(read_log(tmp_path / "run.blf"))
-    n = min(len(got), len(direct_frames))
-    assert n >= len(direct_frames) - 2
-    assert got[:n] == direct_frames[:n]
+    assert got == direct_frames
