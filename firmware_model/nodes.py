@@ -28,6 +28,8 @@ VALVE_CMD = "CTRL_ValveCmd"
 RIG_FORCE = "HOST_RigForceReq"
 SYNC = "HOST_Sync"
 
+#: consecutive clean command frames after which a drive clears its E2E fault bit
+E2E_CLEAR_AFTER = 100
 #: inverter state on the bus: 0 disabled, 1 enabled, 2 timeout stop, 3 fault
 _INV_STATE = {0.0: 0, 1.0: 1, 2.0: 2}
 
@@ -48,6 +50,7 @@ class RigNodes:
         self.periods = 0
         self.drops: Counter[str] = Counter()
         self.e2e_fault = {INVERTER_CMD: False, VALVE_CMD: False}
+        self._clean = {INVERTER_CMD: 0, VALVE_CMD: 0}
         self._ids = {self.codec.message(n).frame_id: n
                      for n in (INVERTER_CMD, VALVE_CMD, RIG_FORCE, SYNC)}
         self._rig_state_every = rig_state_every
@@ -65,7 +68,13 @@ class RigNodes:
             self.drops[f"{name}:{verdict.value}"] += 1
             if name in self.e2e_fault:
                 self.e2e_fault[name] = True
+                self._clean[name] = 0
             return None
+        if name in self._clean:
+            # the E2E fault bit clears after a run of clean frames (a restarted sender)
+            self._clean[name] += 1
+            if self._clean[name] >= E2E_CLEAR_AFTER:
+                self.e2e_fault[name] = False
         _, v = self.codec.decode(msg.arbitration_id, msg.data)
         if name == INVERTER_CMD:
             self.cmd[L.C_SPEED] = float(v["InvCmd_SpeedReq"])

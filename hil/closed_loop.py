@@ -96,7 +96,7 @@ def sensors_of(m: np.ndarray) -> Sensors:
     return Sensors(
         v[L.M_P_PIST], v[L.M_P_ROD], v[L.M_P_A], v[L.M_P_B], v[L.M_P_ACC], v[L.M_X],
         v[L.M_SPEED], v[L.M_TORQUE], int(v[L.M_INV_STATE]), v[L.M_DIFF_PIST] > 0.5,
-        v[L.M_DIFF_ROD] > 0.5,
+        v[L.M_DIFF_ROD] > 0.5, v[L.M_VALVE_FAULT] > 0.5,
     )
 
 

@@ -100,6 +100,9 @@ class RigProcess:
                 if msg is not None:
                     self.nodes.on_frame(msg)
                 now = time.monotonic()
+            # late or not: take every frame already waiting before the step
+            while (msg := self.bus.recv(timeout=0.0)) is not None:
+                self.nodes.on_frame(msg)
             late = now - due
             if late > period:
                 self.stats.overruns += 1

@@ -46,6 +46,7 @@ _FAULT_BITS = {
     "CtrlSt_FltInputStale": Fault.STALE_PRESSURE | Fault.STALE_POSITION | Fault.STALE_DRIVE
     | Fault.STALE_VALVES | Fault.STALE_REQUEST | Fault.SYNC_TIMEOUT,
     "CtrlSt_FltInverter": Fault.DRIVE_FAULT,
+    "CtrlSt_FltValve": Fault.VALVE_FAULT,
     "CtrlSt_FltSensor": Fault.IMPLAUSIBLE,
     "CtrlSt_FltPressure": Fault.OVERPRESSURE,
     "CtrlSt_FltAccu": Fault.ACC_LOW | Fault.ACC_HIGH,
@@ -148,7 +149,10 @@ class OwnValves:
         def g(n: str) -> float:
             return float(st.get(n, now, math.inf) or 0.0)
 
-        fault = any(g(n) > 0.5 for n in self.io.fault_signals("VALVE_Status"))
+        # coil faults only (open/short circuit): the driver's E2E and timeout bits describe
+        # the command link, which the supervisor already watches through the stream ages
+        fault = any(g(n) > 0.5 for n in self.io.fault_signals("VALVE_Status")
+                    if n.endswith(("Open", "Short")))
         return ValveFeedback(diff_pist=g("ValveSt_DiffPistFb") > 0.5,
                              diff_rod=g("ValveSt_DiffRodFb") > 0.5,
                              i_lh_pist=g("ValveSt_LhPistCurrent"),
@@ -215,6 +219,7 @@ class BusIO:
             inverter_state=inv.state,
             diff_pist_fb=vf.diff_pist,
             diff_rod_fb=vf.diff_rod,
+            valve_fault=vf.fault,
             age_pressure=_age(st.age("Press_Pist", now)),
             age_position=_age(st.age("Motion_RodPosition", now)),
             age_drive=inv.age,

@@ -34,6 +34,7 @@ Every change of the request is reported as an event with its cause.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -106,6 +107,8 @@ def step(
     """One period: (new state, requested quadrant, events)."""
     qp = params.quadrant
     raw = inp.p_pist - params.actuator.alpha * inp.p_rod
+    if not math.isfinite(raw):
+        raw = state.p_load  # an absent/implausible pressure must not poison the filter
     if state.primed and qp.filter_time > 0.0:
         a = dt / (qp.filter_time + dt)
         pl = state.p_load + a * (raw - state.p_load)

@@ -31,6 +31,7 @@ _STALE_V, _STALE_R, _IMPL = int(Fault.STALE_VALVES), int(Fault.STALE_REQUEST), i
     Fault.IMPLAUSIBLE)
 _OVERP, _ACC_LO, _ACC_HI = int(Fault.OVERPRESSURE), int(Fault.ACC_LOW), int(Fault.ACC_HIGH)
 _DRIVE, _TEMP = int(Fault.DRIVE_FAULT), int(Fault.OVERTEMPERATURE)
+_VALVE = int(Fault.VALVE_FAULT)
 _isfinite = math.isfinite
 
 
@@ -114,6 +115,8 @@ def step(
         f |= _IMPL
     if not f & _STALE_D and s.inverter_state >= 2:  # 2 timeout stop, 3 fault
         f |= _DRIVE
+    if not f & _STALE_V and s.valve_fault:
+        f |= _VALVE
     if s.oil_temp > sp.t_oil_max:  # NaN (not fitted) compares False
         f |= _TEMP
     events = NO_EVENTS

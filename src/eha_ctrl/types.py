@@ -73,6 +73,7 @@ class Fault(IntFlag):
     DRIVE_FAULT = 512
     SYNC_TIMEOUT = 1024
     OVERTEMPERATURE = 2048
+    VALVE_FAULT = 4096  # the valve driver reports a coil fault (open or short circuit)
 
 
 @dataclass(frozen=True, slots=True)
@@ -94,6 +95,7 @@ class Sensors:
     inverter_state: int = 1  # 0 disabled, 1 enabled, 2 timeout stop, 3 fault
     diff_pist_fb: bool = False
     diff_rod_fb: bool = False
+    valve_fault: bool = False  # the valve driver reports a coil fault
     oil_temp: float = math.nan  # [K]
     age_pressure: float = 0.0
     age_position: float = 0.0
