@@ -97,10 +97,6 @@ def test_replay_over_udp_multicast_matches_in_process(in_process: tuple[Path, di
 @pytest.mark.vcan
 @pytest.mark.skipif(not os.path.exists("/sys/class/net/vcan0"),
                     reason="no vcan0 here: run scripts/test-vcan")
-@pytest.mark.skipif(os.environ.get("EHA_IN_VCAN_VM") == "1"
-                    and os.environ.get("EHA_VCAN_SLOW") != "1",
-                    reason="~8 min in the emulated guest; EHA_VCAN_SLOW=1 runs it (the lockstep "
-                    "test covers separate processes over vcan; udp_multicast covers replay --bus)")
 def test_replay_over_vcan_matches_in_process(in_process: tuple[Path, dict],
                                              tmp_path: Path) -> None:
     suite, ref = in_process
