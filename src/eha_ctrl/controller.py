@@ -94,7 +94,9 @@ def step(
     t = state.t + dt
     a = params.actuator
     sup_st, sup, ev_sup = supervisor.step(
-        state.sup, supervisor.SupervisorInputs(s, r, t, state.pending), params, dt)
+        state.sup,
+        supervisor.SupervisorInputs(s, r, t, state.pending, state.i_lp_pist, state.i_lp_rod),
+        params, dt)
     pos_st, v, _ = position.step(
         state.pos, position.PositionInputs(r.v, r.x_ref, s.x), params, dt)
     v = 0.0 if sup.hold else supervisor.stroke_limit(v, s.x, params)

@@ -227,6 +227,13 @@ class SupervisorParams:
     age_drive: float = param("s", 1e-4, 10.0)
     age_valves: float = param("s", 1e-4, 10.0)
     age_request: float = param("s", 1e-4, 10.0)
+    frozen_time: float = param("s", 1e-3, 10.0,
+                               doc="all pressures of a live stream bit-identical this long: frozen")
+    dp_open_max: float = param("Pa", 1e5, 1e8,
+                               doc="chamber-port difference an open LH valve cannot carry")
+    dp_open_time: float = param("s", 0.0, 1.0, doc="debounce of that contradiction")
+    lh_open_time: float = param("s", 0.0, 1.0,
+                                doc="an LH valve commanded open this long is taken as open")
 
 
 @dataclass(frozen=True)

@@ -42,6 +42,11 @@ class SupervisorState:
     t_over: float = 0.0  # time above p_max [s]
     t_acc_low: float = 0.0
     t_acc_high: float = 0.0
+    p_last: tuple[float, ...] = ()  # last period's pressures (frozen-stream check)
+    t_frozen: float = 0.0  # time all pressures have been bit-identical [s]
+    t_open_pist: float = 0.0  # time the LH valve has been commanded open [s]
+    t_open_rod: float = 0.0
+    t_contra: float = 0.0  # time a port pressure has contradicted an open LH valve [s]
 
 
 @dataclass(frozen=True, slots=True)
@@ -50,6 +55,8 @@ class SupervisorInputs:
     request: Request
     t: float  # [s]
     extra: int = 0  # faults raised by other blocks this period (Fault bits)
+    i_lh_pist: float = 0.0  # LH valve current commanded last period, low-passed [A]
+    i_lh_rod: float = 0.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -93,6 +100,11 @@ def step(
     if r.age > sp.age_request:
         f |= _STALE_R
     t_over, t_lo, t_hi = state.t_over, state.t_acc_low, state.t_acc_high
+    p_last, t_frz, t_con = state.p_last, state.t_frozen, state.t_contra
+    # an LH valve is taken as open once commanded at (nearly) full current for lh_open_time
+    i_open = 0.9 * params.actuator.lh_current_full
+    t_op = state.t_open_pist + dt if inp.i_lh_pist >= i_open else 0.0
+    t_or = state.t_open_rod + dt if inp.i_lh_rod >= i_open else 0.0
     if not f & _STALE_P:
         pp, pr, pa, pb, pacc = s.p_pist, s.p_rod, s.p_a, s.p_b, s.p_acc
         if not (_isfinite(pp) and _isfinite(pr) and _isfinite(pa) and _isfinite(pb)
@@ -109,6 +121,19 @@ def step(
                 f |= _ACC_LO
             if t_hi > sp.p_acc_time:
                 f |= _ACC_HI
+            # a live stream whose values never change: sensor noise makes bit-identical
+            # samples of all five pressures over frozen_time improbable
+            p_now = (pp, pr, pa, pb, pacc)
+            t_frz = t_frz + dt if p_now == p_last else 0.0
+            p_last = p_now
+            if t_frz > sp.frozen_time:
+                f |= _IMPL
+            # an open LH valve joins chamber and port: a large difference is implausible
+            bad = ((t_op > sp.lh_open_time and abs(pp - pa) > sp.dp_open_max)
+                   or (t_or > sp.lh_open_time and abs(pr - pb) > sp.dp_open_max))
+            t_con = t_con + dt if bad else 0.0
+            if t_con > sp.dp_open_time:
+                f |= _IMPL
     if not f & _STALE_X and not _isfinite(s.x):
         f |= _IMPL
     if not f & _STALE_R and not _isfinite(r.v):
@@ -131,7 +156,7 @@ def step(
             events = (Event(inp.t, "reset", "HOLD left on reset"),)
     v = 0.0 if hold else stroke_limit(r.v, s.x, params)
     return (
-        SupervisorState(hold, latched, t_over, t_lo, t_hi),
+        SupervisorState(hold, latched, t_over, t_lo, t_hi, p_last, t_frz, t_op, t_or, t_con),
         SupervisorOutputs(hold, f, v),
         events,
     )

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import pytest
 
@@ -18,10 +19,17 @@ DT = 1e-3
 REQ = Request(0.1)
 
 
-def _run(state, sens, req=REQ, n=1):
+def _live(sens, k):
+    """``sens`` with one LSB (1 kPa) of sensor noise on the accumulator pressure, as a live
+    stream has: a pressure frame that never changes is a frozen stream (a fault)."""
+    return replace(sens, p_acc=sens.p_acc + 1e3 * (k % 2))
+
+
+def _run(state, sens, req=REQ, n=1, i_lh=(0.0, 0.0)):
     out = ev = None
     for k in range(n):
-        state, out, ev = sv.step(state, SupervisorInputs(sens, req, k * DT), P, DT)
+        state, out, ev = sv.step(
+            state, SupervisorInputs(_live(sens, k), req, k * DT, 0, *i_lh), P, DT)
     return state, out, ev
 
 
@@ -93,3 +101,43 @@ def test_stroke_end_ramps_the_request_to_zero() -> None:
     assert sv.stroke_limit(0.1, SP.x_max + 0.001, P) == 0.0
     assert sv.stroke_limit(-0.1, SP.x_min - 0.001, P) == 0.0
     assert sv.stroke_limit(-0.1, SP.x_max + 0.001, P) == -0.1  # away from the end: free
+
+
+def test_a_frozen_pressure_stream_is_implausible() -> None:
+    """Every value of a live pressure frame unchanged (its counter may run on) for longer
+    than frozen_time: IMPLAUSIBLE; a single new value restarts the count."""
+    n = int(round(SP.frozen_time / DT))
+    state = SupervisorState()
+    for k in range(n):
+        state, out, _ = sv.step(state, SupervisorInputs(sensors(), REQ, k * DT), P, DT)
+        assert not out.hold, k
+    moved = sensors(p_acc=sensors().p_acc + 1e3)
+    state, out, _ = sv.step(state, SupervisorInputs(moved, REQ, n * DT), P, DT)
+    assert not out.hold and state.t_frozen == 0.0
+    for k in range(n + 1):
+        state, out, _ = sv.step(state, SupervisorInputs(moved, REQ, k * DT), P, DT)
+    assert out.hold and Fault(out.faults) == Fault.IMPLAUSIBLE
+
+
+@pytest.mark.parametrize("rod", [False, True])
+def test_a_port_pressure_contradicting_an_open_lh_valve_is_implausible(rod: bool) -> None:
+    i_full = P.actuator.lh_current_full
+    i_lh = (0.0, i_full) if rod else (i_full, 0.0)
+    far = sensors(p_pist=150 * BAR, p_rod=60 * BAR, p_a=150 * BAR, p_b=60 * BAR)
+    far = replace(far, **({"p_b": 3 * BAR} if rod else {"p_a": 3 * BAR}))
+    n_open = int(round(SP.lh_open_time / DT))
+    n_deb = int(round(SP.dp_open_time / DT))
+    # valve commanded closed, or not yet open long enough: a difference is normal
+    _, out, _ = _run(SupervisorState(), far, n=n_open + n_deb + 5)
+    assert not out.hold
+    s, out, _ = _run(SupervisorState(), far, n=n_open - 1, i_lh=i_lh)
+    assert not out.hold
+    s, out, _ = _run(s, far, n=n_deb - 1, i_lh=i_lh)  # contradiction, not yet debounced
+    assert not out.hold
+    s, out, _ = _run(s, far, n=3, i_lh=i_lh)
+    assert out.hold and Fault(out.faults) == Fault.IMPLAUSIBLE
+    # the same difference within dp_open_max is the valve's flow loss: no fault
+    near = replace(far, **({"p_b": 60 * BAR - 0.9 * SP.dp_open_max} if rod
+                           else {"p_a": 150 * BAR - 0.9 * SP.dp_open_max}))
+    _, out, _ = _run(SupervisorState(), near, n=n_open + n_deb + 5, i_lh=i_lh)
+    assert not out.hold
