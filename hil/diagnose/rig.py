@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -109,6 +109,10 @@ class RigModel:
     #: relative finite-difference step of the fits: the adaptive stiff integrator makes
     #: the outputs smooth in the parameters only above its tolerance [-]
     fd_step: float = 0.02
+    #: the initial accumulator pressure is the intercept at t0 of a straight line fitted
+    #: to the recorded p_acc over this first part of the recording [s] (one noisy sample
+    #: would offset the whole predicted p_acc; the accumulator changes slowly)
+    init_window: float = 0.05
 
     @property
     def inputs(self) -> dict[str, str]:
@@ -163,7 +167,7 @@ class RigModel:
         cmds[:, L.C_VALID_VALVES] = 1.0
         cmds[:, L.C_TORQUE_LIMIT] = rig.inverter.peak_torque
         plant = Plant(rig, period=rec.dt, mode="replay", x0=float(rec["x"][0]),
-                      force0=float(rec["f_lc"][0]), p_acc0=float(rec["p_acc"][0]))
+                      force0=float(rec["f_lc"][0]), p_acc0=self.initial_p_acc(rec))
         trace = plant.run(cmds)
         out = {c: trace.channel(c).copy() for c in OUTPUTS}
         off, gain, tau = (float(params[s]) for s in SENSOR_SLOTS)
@@ -173,6 +177,16 @@ class RigModel:
             x, _ = lfilter([1.0 - a], [1.0, -a], x, zi=[a * x[0]])
         out["x"] = off + (1.0 + gain) * x
         return out
+
+    def initial_p_acc(self, rec: Recording) -> float:
+        """Accumulator pressure [Pa] at the first sample, estimated over ``init_window``."""
+        p = rec["p_acc"]
+        n = min(p.size, max(1, int(round(self.init_window / rec.dt))))
+        if n < 3:
+            return float(p[0])
+        k = np.arange(n, dtype=float)
+        slope, intercept = np.polyfit(k, p[:n], 1)
+        return float(intercept)
 
     def with_params(self, values: Mapping[str, float]) -> RigModel:
         if values:
@@ -188,8 +202,8 @@ class RigModel:
         vec = compose(self, [REGISTRY.get(k) for k in values], values)
         rig = self._rig_with(vec)
         rig = paramfile.replace(rig, {k: paramfile.flatten(self.rig)[k] for k in _NOISELESS})
-        return RigModel(rig, tuple(float(vec[s]) for s in SENSOR_SLOTS),  # type: ignore[arg-type]
-                        self.thresholds, self.name, self.nominal_slots, self.fd_step)
+        sensor = tuple(float(vec[s]) for s in SENSOR_SLOTS)
+        return replace(self, rig=rig, sensor=sensor)  # type: ignore[arg-type]
 
     def to_toml(self) -> str:
         off, gain, tau = self.sensor
@@ -223,35 +237,97 @@ def _units() -> list[str]:
     return [u.get(n, "-") for n in L.MEAS_NAMES]
 
 
+#: the controller's commands a recording may carry beside the measurements (names as in
+#: ``hil.bus_decode.CHANNELS``) -> command column of the plant
+COMMANDS = {"cmd_speed": L.C_SPEED, "cmd_i_lh_pist": L.C_I_LHP, "cmd_i_lh_rod": L.C_I_LHR,
+            "cmd_diff_pist": L.C_DIFF_PIST, "cmd_diff_rod": L.C_DIFF_ROD}
+COMMAND_UNITS = {"cmd_speed": "rad/s", "cmd_i_lh_pist": "A", "cmd_i_lh_rod": "A",
+                 "cmd_diff_pist": "-", "cmd_diff_rod": "-"}
+
+
+@dataclass(frozen=True)
+class RigProfile:
+    """The open-loop command profile of :func:`synthesise_rig`.
+
+    A sinusoidal motor-speed request with both load-holding valves open against a rig
+    force around a mean. With ``valve_period`` > 0 both valves are closed for the second
+    half of every period (the motor then stops), so the valve dynamics show in the
+    pressures. With ``diff_rod`` the Diff_rod valve is open throughout: under a pushing
+    force the rod side is the low-pressure side, and the differential flow
+    (A_pist - A_ann)*v passes through the accumulator.
+    """
+
+    speed: float = 150.0  # speed request amplitude [rad/s]
+    speed_frequency: float = 0.5  # [Hz]
+    force: float = -5000.0  # mean rig force [N], + = pulling
+    force_amplitude: float = 6000.0  # [N]
+    force_frequency: float = 0.3  # [Hz]
+    valve_period: float = 0.0  # [s], 0 = valves open throughout
+    diff_rod: bool = False
+    x0: float = 0.1  # initial rod position [m]
+    p_acc0: float = 3.0e5  # initial accumulator pressure [Pa abs]
+
+
 def synthesise_rig(changes: Mapping[str, float], *, duration: float = 4.0, seed: int = 0,
-                   rig: RigParams | None = None, valve_period: float = 0.0) -> Recording:
+                   rig: RigParams | None = None, valve_period: float = 0.0,
+                   profile: RigProfile | None = None,
+                   sensor: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> Recording:
     """A recording of the rig (rig mode, sensor noise on) with rig parameters ``changes``.
 
-    ``changes`` maps dotted rig keys to new values (the hidden truth). The profile: a
-    sinusoidal motor-speed request with both load-holding valves open against a rig
-    force that varies around -5 kN (the four quadrants are visited). With
-    ``valve_period`` [s] > 0 both valves are closed for the second half of every period
-    (the motor then stops), so the valve dynamics show in the pressures.
+    ``changes`` maps dotted rig keys to new values (the hidden truth); ``profile`` is the
+    command profile (default :class:`RigProfile` with ``valve_period`` [s]). ``sensor``
+    = (offset [m], gain error [-], lag [s]) of the position sensor in the truth: it acts
+    on the true position before the sensor's noise and quantisation. Besides every
+    measured channel the recording holds the commands (``cmd_*``, see :data:`COMMANDS`).
     """
     base = rig if rig is not None else load_rig()
     truth = paramfile.replace(base, dict(changes), source="<truth>")
+    prof = profile if profile is not None else RigProfile(valve_period=valve_period)
     dt = 1e-3
     n = int(round(duration / dt))
     t = np.arange(n) * dt
     cmds = np.zeros((n, L.NC))
-    cmds[:, L.C_SPEED] = 150.0 * np.sin(2 * np.pi * 0.5 * t)
+    cmds[:, L.C_SPEED] = prof.speed * np.sin(2 * np.pi * prof.speed_frequency * t)
     cmds[:, L.C_ENABLE] = 1.0
     cmds[:, L.C_TORQUE_LIMIT] = truth.inverter.peak_torque
     cmds[:, L.C_VALID] = 1.0
     cmds[:, L.C_VALID_VALVES] = 1.0
     cmds[:, L.C_I_LHP] = 1.0
     cmds[:, L.C_I_LHR] = 1.0
-    if valve_period > 0.0:
-        closed = (t % valve_period) >= 0.5 * valve_period
+    cmds[:, L.C_DIFF_ROD] = float(prof.diff_rod)
+    if prof.valve_period > 0.0:
+        closed = (t % prof.valve_period) >= 0.5 * prof.valve_period
         cmds[closed, L.C_I_LHP] = 0.0
         cmds[closed, L.C_I_LHR] = 0.0
         cmds[closed, L.C_SPEED] = 0.0
-    cmds[:, L.C_FORCE] = -5000.0 + 6000.0 * np.sin(2 * np.pi * 0.3 * t)
-    plant = Plant(truth, period=dt, x0=0.1, force0=-5000.0, seed=seed)
+    cmds[:, L.C_FORCE] = prof.force + prof.force_amplitude * np.sin(
+        2 * np.pi * prof.force_frequency * t)
+    plant = Plant(truth, period=dt, x0=prof.x0, force0=prof.force, p_acc0=prof.p_acc0,
+                  seed=seed)
     name = ", ".join(f"{k}={v}" for k, v in changes.items()) or "reference rig"
-    return recording_from_trace(plant.run(cmds), f"<synthetic rig: {name}, seed {seed}>")
+    if any(sensor):
+        name += f", position sensor (offset, gain error, lag) {sensor}"
+    trace = plant.run(cmds)
+    rec = recording_from_trace(trace, f"<synthetic rig: {name}, seed {seed}>")
+    ch = {c: cmds[:, col].copy() for c, col in COMMANDS.items()}
+    units = dict(COMMAND_UNITS)
+    if any(sensor):
+        s = truth.sensors
+        rng = np.random.default_rng(seed + 7)
+        ch["x"] = _sensed_position(trace.x + rng.normal(0.0, s.position_noise, n), sensor, dt,
+                                   s.position_resolution, s.position_range)
+        units["x"] = "m"
+    return rec.with_channels(ch, units)
+
+
+def _sensed_position(x: np.ndarray, sensor: tuple[float, float, float], dt: float,
+                     resolution: float, span: float) -> np.ndarray:
+    """Position sensor (offset [m], gain error [-], lag [s]), quantised and in range [m]."""
+    off, gain, tau = sensor
+    if tau > 0.0:
+        a = np.exp(-dt / tau)
+        x, _ = lfilter([1.0 - a], [1.0, -a], x, zi=[a * x[0]])
+    x = off + (1.0 + gain) * x
+    if resolution > 0.0:
+        x = resolution * np.round(x / resolution)
+    return np.asarray(np.clip(x, 0.0, span))

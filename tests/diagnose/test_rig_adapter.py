@@ -47,6 +47,9 @@ HYDRAULIC = {
     "cylinder_leakage": ("cylinder.leakage", 2e-12),
     "pump_leakage": ("pump.leakage", 3e-12),
     "pipe_loss": ("cylinder.hose_c2", 1e13),
+    # 0.2 % free air: the chambers at a few bar are several times softer, the loaded one
+    # hardly (about 3 % NRMSE on the pressures before)
+    "entrained_air": ("oil.air_fraction", 0.002),
 }
 # with both load-holding valves open (the synthetic profile), the pump's A-B leakage and
 # the cylinder's cross-port leakage are hydraulically in parallel: either may be named,
