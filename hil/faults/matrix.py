@@ -13,7 +13,9 @@ resets at ``reset_at`` and the actuator must then move again. Figures (:func:`ev
   applies the safe state (LH 0 A, Diff off): at most 1; ``motor_periods`` the same for the
   inverter (speed 0, or its own timeout stop when the bus-off cuts it off: 50 ms);
 - ``drift_mm``: the largest rod excursion [mm] over 5 s from that period (stopping included);
-  for the stroke end (a limit that needs no HOLD) how far the rod went beyond ``x_max``;
+  for the stroke end (a limit that needs no HOLD) how far the rod went beyond ``x_max``; for
+  an overload beyond the relief setting (``drift_after_cause``) over 5 s from the end of the
+  overload, the motion while the relief yields being reported as ``yield_mm``;
 - ``p_max_bar``: the largest true pressure [bar abs] of the run, against the relief setting;
 - ``recovered``: after the reset HOLD is off and the rod moved at least half the requested way.
 """
@@ -41,18 +43,8 @@ RESET = 5.75  # [s] host reset
 DURATION = 6.25  # [s]
 HOLD_WINDOW = 5.0  # [s] drift window
 DRIFT_MAX_MM = 1.0
+SPRING_BACK = 0.1  # [s] the oil springs back when an overload ends (not drift)
 RELIEF_OVERRIDE = 10e5  # [Pa] relief pressure rise at its rated flow (40 L/min over 10 bar)
-
-GAP_VALVE = ("the valve driver's open-circuit bits (VALVE_Status.ValveSt_Flt*Open) are not in "
-             "Sensors, so the supervisor cannot react to them")
-GAP_STUCK = "the supervisor has no frozen-value check on a stream whose counter keeps running"
-GAP_IMPL = ("the supervisor checks pressures only for finiteness; a port pressure that "
-            "contradicts an open LH valve is not detected")
-GAP_NAN = ("a NaN input taken while in HOLD stays in the quadrant machine's p_load filter: "
-           "after the reset p_load is NaN and the actuator does not move again")
-GAP_RELIEF = ("the supervisor's p_max (265 bar) lies above the relief setting (250 bar): an "
-              "overload the relief valve limits is never seen as OVERPRESSURE")
-
 
 class CommandSpoofer:
     """A second node sending the controller's command frames (see ``mode``).
@@ -126,12 +118,15 @@ def scenarios() -> list[Scenario]:
     base: dict[str, Any] = {"onset": ONSET, "reset_at": RESET, "duration": DURATION, "t_move": 0.2}
     S = [
         Scenario("sensor_timeout", _inj("timeout", "SENS_Pressures", 0.3), **base),
-        Scenario("stale_stuck_pressure", _inj("stuck", "SENS_Pressures", 0.3), gap=GAP_STUCK,
-                 **base),
+        Scenario("stale_stuck_pressure", _inj("stuck", "SENS_Pressures", 0.3), **base),
         Scenario("out_of_range_p_rod", _inj("raw", "SENS_Pressures", 0.1, signal="Press_Rod",
-                                            value=0xFFFF), gap=GAP_NAN, **base),
+                                            value=0xFFFF), **base),
+        # the piston chamber fills through LH_pist's check valve: port A cannot read 3 bar
         Scenario("implausible_p_a", _inj("value", "SENS_Pressures", 0.3, signal="Press_A",
-                                         value=3e5), gap=GAP_IMPL, **base),
+                                         value=3e5), **base),
+        # LH_rod is open for the outflow: port B cannot read 100 bar above the rod chamber
+        Scenario("implausible_p_b_open_valve", _inj("value", "SENS_Pressures", 0.3,
+                                                    signal="Press_B", value=100e5), **base),
         Scenario("counter_repeat_motion", _inj("repeat", "SENS_Motion", 0.2), **base),
         Scenario("counter_jump_inverter", _inj("jump", "INV_Status", 0.2), **base),
         Scenario("crc_error_valves", _inj("crc", "VALVE_Status", 0.2), **base),
@@ -141,11 +136,14 @@ def scenarios() -> list[Scenario]:
         Scenario("inverter_fault", _inj("device", "plant", 0.2, bits=L.FAULT_INVERTER),
                  **base),
         Scenario("valve_open_lh_rod", _inj("device", "plant", 0.2, bits=L.FAULT_LHR_OPEN),
-                 gap=GAP_VALVE, **base),
-        Scenario("valve_open_diff_rod", _inj("device", "plant", 0.2, bits=L.FAULT_DR_OPEN),
-                 gap=GAP_VALVE, **base),
-        Scenario("overpressure_rig", _inj("force", "rig", 0.3, value=-85e3), gap=GAP_RELIEF,
                  **base),
+        Scenario("valve_open_diff_rod", _inj("device", "plant", 0.2, bits=L.FAULT_DR_OPEN),
+                 **base),
+        # 85 kN needs 273 bar: the chamber relief (250 bar) yields while it lasts, by design;
+        # the supervisor holds at 240 bar and the load must stay put once the overload ends
+        Scenario("overpressure_rig", _inj("force", "rig", 0.1, value=-85e3),
+                 drift_after_cause=True, **{**base, "reset_at": RESET + 0.25,
+                                            "duration": DURATION + 0.25}),
         Scenario("overpressure_sensor", _inj("value", "SENS_Pressures", 0.1,
                                              signal="Press_Pist", value=270e5), **base),
         Scenario("acc_low_leak", _inj("device", "plant", 3.0, bits=L.FAULT_LP_LEAK),
@@ -181,6 +179,7 @@ class Figures:
     motor_budget: int
     latency_ms: float | None  # onset -> HOLD [ms]
     drift_mm: float
+    yield_mm: float  # rod motion while the cause itself moved it (relief yielding) [mm]
     p_max_bar: float
     relief_limit_bar: float
     recovered: bool
@@ -252,6 +251,13 @@ def evaluate(sc: Scenario, tr: Trace, params: ControllerParams, rig: RigParams) 
         mk = np.nonzero(stopped[hold_k:reset_k])[0]
         motor_k = hold_k + int(mk[0]) if mk.size else None
     ref_k = hold_k if hold_k is not None else (detect_k if detect_k is not None else onset_k)
+    yield_mm = 0.0
+    if sc.drift_after_cause and hold_k is not None:
+        end_k = int(round(max(i.end for i in sc.injections) / dt))
+        end_k += int(round(SPRING_BACK / dt))
+        if end_k > ref_k:
+            yield_mm = float(np.max(np.abs(tr.x[ref_k:end_k + 1] - tr.x[ref_k]))) * 1e3
+            ref_k = end_k
     seg = tr.x[ref_k:min(n, reset_k, ref_k + win)]
     drift = float(np.max(np.abs(seg - tr.x[ref_k]))) * 1e3 if seg.size else math.nan
     if hold_k is None and sc.expect_hold:
@@ -284,7 +290,8 @@ def evaluate(sc: Scenario, tr: Trace, params: ControllerParams, rig: RigParams) 
                         None if motor_k is None else motor_k - detect_k)),
         motor_budget=sc.motor_budget,
         latency_ms=None if hold_k is None else (hold_k - onset_k) * dt * 1e3,
-        drift_mm=drift, p_max_bar=float(tr.p_max.max()) / 1e5, relief_limit_bar=limit / 1e5,
+        drift_mm=drift, yield_mm=yield_mm, p_max_bar=float(tr.p_max.max()) / 1e5,
+        relief_limit_bar=limit / 1e5,
         recovered=recovered, moved_after_mm=moved, spoof_sent=len(tr.spoofed),
         spoof_applied=applied, spoof_base_accepted=tr.base_accepted, rejected=rej,
         guard_log=tr.guard_log, events=tr.events,
@@ -317,14 +324,16 @@ def run_all(names: list[str] | None = None, processes: int = 2) -> list[Figures]
 def markdown(figs: list[Figures]) -> str:
     """The matrix as a Markdown table."""
     head = ("| scenario | detect→HOLD [periods] | detect→valves safe / motor 0 [periods] | "
-            "onset→HOLD [ms] | drift 5 s [mm] | p_max [bar] | relief limit [bar] | "
-            "recovered | result |")
-    lines = [head, "|" + "---|" * 9]
+            "onset→HOLD [ms] | drift 5 s [mm] | relief yield [mm] | p_max [bar] | "
+            "relief limit [bar] | recovered | result |")
+    lines = [head, "|" + "---|" * 10]
     for f in figs:
         res = "pass" if f.passed else ("GAP" if f.gap else "FAIL")
         dp = "-" if f.detect_periods is None else str(f.detect_periods)
         lat = "-" if f.latency_ms is None else f"{f.latency_ms:.0f}"
         sp = "-" if f.safe_periods is None else f"{f.safe_periods} / {f.motor_periods}"
-        lines.append(f"| {f.name} | {dp} | {sp} | {lat} | {f.drift_mm:.3f} | {f.p_max_bar:.1f} | "
+        yl = f"{f.yield_mm:.1f}" if f.yield_mm else "-"
+        lines.append(f"| {f.name} | {dp} | {sp} | {lat} | {f.drift_mm:.3f} | {yl} | "
+                     f"{f.p_max_bar:.1f} | "
                      f"{f.relief_limit_bar:.1f} | {'yes' if f.recovered else 'no'} | {res} |")
     return "\n".join(lines)

@@ -108,6 +108,7 @@ class Scenario:
     expect_hold: bool = True
     motor_budget: int = 1  # [periods] detect -> motor stopped (more if the inverter is cut off)
     gap: str = ""  # a cause the controller does not handle yet (documented, see tests)
+    drift_after_cause: bool = False  # the cause moves the load itself: drift from its end
 
 
 @dataclass
@@ -144,10 +145,13 @@ class CauseOracle:
 
     def __init__(self, params: ControllerParams) -> None:
         self.sp = params.supervisor
-        self.hold_current = params.actuator.lh_current_full * 0.9
+        self.open_current = params.actuator.lh_current_full * 0.9
         self.t_over = self.t_lo = self.t_hi = 0.0
         self.t_impl = 0.0
-        self._last: deque[tuple[float, ...]] = deque(maxlen=20)
+        self.t_open = [0.0, 0.0]
+        self.hist: deque[tuple[float, float, float]] = deque(maxlen=21)
+        self._last: deque[tuple[float, ...]] = deque(
+            maxlen=int(round(self.sp.frozen_time / params.period)) + 2)
 
     def step(self, s: Sensors, valve_fault: bool, i_lhp: float, i_lhr: float,
              dt: float) -> bool:
@@ -167,10 +171,21 @@ class CauseOracle:
         if len(self._last) == self._last.maxlen and len(set(self._last)) == 1:
             vis = True
         # an open LH valve joins chamber and port: they cannot differ by tens of bar
-        bad = ((i_lhp > self.hold_current and abs(s.p_pist - s.p_a) > 30e5)
-               or (i_lhr > self.hold_current and abs(s.p_rod - s.p_b) > 30e5))
+        for j, i in enumerate((i_lhp, i_lhr)):
+            self.t_open[j] = self.t_open[j] + dt if i >= self.open_current else 0.0
+        # ... and a chamber that fills is fed from its port: the port cannot be far below it
+        # (expanding while its pressure does not fall, as it does in decompression)
+        self.hist.append((s.x, s.p_pist, s.p_rod))
+        span = dt * (len(self.hist) - 1)  # means over 20 ms
+        v, pdp, pdr = ((a - b) / span for a, b in zip(self.hist[-1], self.hist[0], strict=True)) \
+            if span > 0 else (0.0, 0.0, 0.0)
+        dpp, dpr = s.p_pist - s.p_a, s.p_rod - s.p_b
+        bad = ((self.t_open[0] > sp.lh_open_time and abs(dpp) > sp.dp_open_max)
+               or (self.t_open[1] > sp.lh_open_time and abs(dpr) > sp.dp_open_max)
+               or (v > sp.v_fill and pdp > -sp.dp_fall and dpp > sp.dp_open_max)
+               or (v < -sp.v_fill and pdr > -sp.dp_fall and dpr > sp.dp_open_max))
         self.t_impl = self.t_impl + dt if bad else 0.0
-        return vis or self.t_impl > 0.02
+        return vis or self.t_impl > sp.dp_open_time
 
 
 def run_scenario(sc: Scenario, *, params: ControllerParams | None = None,

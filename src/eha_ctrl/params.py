@@ -46,6 +46,7 @@ class Actuator:
     power_limit: float = param("W", 10.0, 1e6, doc="mechanical power limit of the drive")
     pump_friction_torque: float = param("N*m", 0.0, 100.0, doc="for the power/torque budget")
     pump_pressure_torque: float = param("N*m/Pa", 0.0, 1e-5, doc="friction torque per |dp|")
+    pump_viscous_torque: float = param("N*m*s/rad", 0.0, 1.0, doc="friction torque per |omega|")
     speed_time_constant: float = param("s", 1e-4, 1.0, doc="drive speed loop, first-order fit")
     lh_rated_flow: float = param("m^3/s", 1e-6, 0.1, doc="LH valve fully open")
     lh_rated_dp: float = param("Pa", 1e3, 1e7, doc="at lh_rated_flow")
@@ -234,6 +235,12 @@ class SupervisorParams:
     dp_open_time: float = param("s", 0.0, 1.0, doc="debounce of that contradiction")
     lh_open_time: float = param("s", 0.0, 1.0,
                                 doc="an LH valve commanded open this long is taken as open")
+    v_fill: float = param("m/s", 1e-4, 1.0,
+                          doc="a chamber expanding faster is being fed from its port")
+    v_filter: float = param("s", 1e-4, 1.0,
+                            doc="time constant of the rod velocity and pressure rate estimates")
+    dp_fall: float = param("Pa/s", 1e5, 1e10,
+                           doc="a chamber whose pressure falls faster expands by decompression")
 
 
 @dataclass(frozen=True)

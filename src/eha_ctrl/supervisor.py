@@ -47,6 +47,10 @@ class SupervisorState:
     t_open_pist: float = 0.0  # time the LH valve has been commanded open [s]
     t_open_rod: float = 0.0
     t_contra: float = 0.0  # time a port pressure has contradicted an open LH valve [s]
+    x_last: float = math.nan  # last period's rod position [m]
+    v_est: float = 0.0  # low-passed rod velocity [m/s]
+    pdot_pist: float = 0.0  # low-passed chamber pressure rates [Pa/s]
+    pdot_rod: float = 0.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -105,6 +109,13 @@ def step(
     i_open = 0.9 * params.actuator.lh_current_full
     t_op = state.t_open_pist + dt if inp.i_lh_pist >= i_open else 0.0
     t_or = state.t_open_rod + dt if inp.i_lh_rod >= i_open else 0.0
+    x_last, v_est = state.x_last, state.v_est
+    a_f = dt / (sp.v_filter + dt)
+    if _isfinite(s.x) and not f & _STALE_X:
+        if _isfinite(x_last):
+            v_est += a_f * ((s.x - x_last) / dt - v_est)
+        x_last = s.x
+    pd_p, pd_r = state.pdot_pist, state.pdot_rod
     if not f & _STALE_P:
         pp, pr, pa, pb, pacc = s.p_pist, s.p_rod, s.p_a, s.p_b, s.p_acc
         if not (_isfinite(pp) and _isfinite(pr) and _isfinite(pa) and _isfinite(pb)
@@ -125,12 +136,21 @@ def step(
             # samples of all five pressures over frozen_time improbable
             p_now = (pp, pr, pa, pb, pacc)
             t_frz = t_frz + dt if p_now == p_last else 0.0
+            if p_last:
+                pd_p += a_f * ((pp - p_last[0]) / dt - pd_p)
+                pd_r += a_f * ((pr - p_last[1]) / dt - pd_r)
             p_last = p_now
             if t_frz > sp.frozen_time:
                 f |= _IMPL
-            # an open LH valve joins chamber and port: a large difference is implausible
-            bad = ((t_op > sp.lh_open_time and abs(pp - pa) > sp.dp_open_max)
-                   or (t_or > sp.lh_open_time and abs(pr - pb) > sp.dp_open_max))
+            # an open LH valve joins chamber and port: a large difference is implausible;
+            # a chamber that fills (expands, its pressure not falling as in decompression)
+            # is fed from its port through the LH valve or its check valve, so its port
+            # cannot be far below it
+            dpp, dpr = pp - pa, pr - pb
+            bad = ((t_op > sp.lh_open_time and abs(dpp) > sp.dp_open_max)
+                   or (t_or > sp.lh_open_time and abs(dpr) > sp.dp_open_max)
+                   or (v_est > sp.v_fill and pd_p > -sp.dp_fall and dpp > sp.dp_open_max)
+                   or (v_est < -sp.v_fill and pd_r > -sp.dp_fall and dpr > sp.dp_open_max))
             t_con = t_con + dt if bad else 0.0
             if t_con > sp.dp_open_time:
                 f |= _IMPL
@@ -156,7 +176,8 @@ def step(
             events = (Event(inp.t, "reset", "HOLD left on reset"),)
     v = 0.0 if hold else stroke_limit(r.v, s.x, params)
     return (
-        SupervisorState(hold, latched, t_over, t_lo, t_hi, p_last, t_frz, t_op, t_or, t_con),
+        SupervisorState(hold, latched, t_over, t_lo, t_hi, p_last, t_frz, t_op, t_or, t_con,
+                        x_last, v_est, pd_p, pd_r),
         SupervisorOutputs(hold, f, v),
         events,
     )

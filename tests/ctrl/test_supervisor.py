@@ -141,3 +141,25 @@ def test_a_port_pressure_contradicting_an_open_lh_valve_is_implausible(rod: bool
                            else {"p_a": 150 * BAR - 0.9 * SP.dp_open_max}))
     _, out, _ = _run(SupervisorState(), near, n=n_open + n_deb + 5, i_lh=i_lh)
     assert not out.hold
+
+
+def _moving(n, v, p_pist, p_a, pdot=0.0):
+    """n periods of a rod moving at v [m/s], piston chamber at p_pist + pdot*t."""
+    state, out = SupervisorState(), None
+    for k in range(n):
+        sens = _live(sensors(x=0.15 + v * k * DT, p_pist=p_pist + pdot * k * DT, p_a=p_a), k)
+        state, out, _ = sv.step(state, SupervisorInputs(sens, REQ, k * DT), P, DT)
+    return out
+
+
+def test_a_filling_chamber_fed_from_a_low_port_is_implausible() -> None:
+    """The piston chamber expands only with oil from port A (LH valve or its check valve):
+    expanding at 20 mm/s with port A 145 bar below it cannot be; the same while the chamber
+    pressure falls fast is decompression (the rod springing back), which is real."""
+    n = 80
+    assert _moving(n, 0.02, 150 * BAR, 148 * BAR) is not None
+    assert not _moving(n, 0.02, 150 * BAR, 148 * BAR).hold  # fed: port above the chamber
+    out = _moving(n, 0.02, 150 * BAR, 3 * BAR)
+    assert out.hold and Fault(out.faults) == Fault.IMPLAUSIBLE
+    assert not _moving(n, 0.02, 150 * BAR, 3 * BAR, pdot=-5 * SP.dp_fall).hold
+    assert not _moving(n, 0.5 * SP.v_fill, 150 * BAR, 3 * BAR).hold  # too slow to tell

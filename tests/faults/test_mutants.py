@@ -7,6 +7,7 @@ import dataclasses
 import math
 
 from eha_ctrl.controller import Controller
+from eha_ctrl.params import load_params
 from hil.faults.matrix import evaluate, scenarios
 from hil.faults.runner import run_scenario
 from hil.params import load_rig
@@ -26,12 +27,27 @@ def _short(name, **kw):
     return dataclasses.replace(sc, duration=1.6, reset_at=1.3, **kw)
 
 
-def test_blind_watchdog_fails_the_timeout_case():
-    ctl = BlindController()
+def _run_blind(frozen_time):
+    p = load_params()
+    p = dataclasses.replace(p, supervisor=dataclasses.replace(p.supervisor,
+                                                              frozen_time=frozen_time))
+    ctl = BlindController(p)
     sc = _short("sensor_timeout")
-    f = evaluate(sc, run_scenario(sc, params=ctl.params, controller=ctl), ctl.params, load_rig())
+    return evaluate(sc, run_scenario(sc, params=p, controller=ctl), p, load_rig())
+
+
+def test_blind_watchdog_fails_the_timeout_case():
+    # a silent stream's last values stay frozen: the frozen-stream check is a second line
+    # behind the watchdog, so switch it off (10 s) to see the watchdog alone
+    f = _run_blind(10.0)
     assert f.detect_k is not None  # the oracle sees the cause ...
     assert f.hold_k is None and not f.held  # ... the blind controller does not hold
+
+
+def test_frozen_stream_check_backs_up_a_blind_watchdog():
+    f = _run_blind(load_params().supervisor.frozen_time)
+    assert f.hold_k is not None
+    assert f.hold_k - f.detect_k <= round(load_params().supervisor.frozen_time / 1e-3) + 2
 
 
 def test_no_fault_no_cause_no_hold():
