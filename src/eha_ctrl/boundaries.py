@@ -11,7 +11,9 @@ unless said otherwise; velocities [m/s], + = extending.
   the accumulator, the motor-mode quadrant (Q2/Q4) where the pump's high port would
   fall below its low port;
 - throttle: with the outflow valve throttled to a drop dp_thr the pump-mode quadrant
-  reaches further; its limit depends on the accumulator pressure (min/max).
+  reaches further; its limit depends on the accumulator pressure (min/max);
+- power: the drive's shaft power limit at the pump's pressure, less the pump's friction
+  torques, leakage and oil compression (what reaches the chamber).
 
 >>> from eha_ctrl.params import load_params
 >>> A = load_params().actuator
@@ -96,15 +98,50 @@ def p_bound_throttle_range(
     return (min(b1, b2), max(b1, b2))
 
 
-def pump_torque(a: Actuator, dp: float) -> float:
-    """Torque the pump needs against |dp| [N*m] (ideal + friction)."""
+def pump_torque(a: Actuator, dp: float, w: float = 0.0) -> float:
+    """Torque the pump needs against |dp| [N*m] at speed w [rad/s] (ideal + friction)."""
     dp = abs(dp)
-    return a.disp_rad * dp + a.pump_friction_torque + a.pump_pressure_torque * dp
+    return (a.disp_rad * dp + a.pump_friction_torque + a.pump_pressure_torque * dp
+            + a.pump_viscous_torque * abs(w))
 
 
-def v_max_power(a: Actuator, area: float, dp_pump: float, margin: float) -> float:
+def speed_max_power(a: Actuator, dp: float, margin: float) -> float:
+    """Largest |omega| [rad/s] whose shaft power T(omega, dp)*omega stays within
+    ``margin`` of the drive's power limit (and within its speed limit)."""
+    p = margin * a.power_limit
+    t0 = a.disp_rad * abs(dp) + a.pump_friction_torque + a.pump_pressure_torque * abs(dp)
+    tv = a.pump_viscous_torque
+    if tv > 0.0:  # tv*w^2 + t0*w = p
+        w = 2.0 * p / (t0 + math.sqrt(t0 * t0 + 4.0 * tv * p))
+    elif t0 > 0.0:
+        w = p / t0
+    else:
+        return a.max_speed_rad
+    return w if w < a.max_speed_rad else a.max_speed_rad
+
+
+def compression(a: Actuator, dp: float) -> float:
+    """Volume delivered into the high-pressure side per volume displaced at the low side
+    in pump mode, 1 - |dp|/B [-] (the oil is compressed by the pressure rise)."""
+    c = 1.0 - abs(dp) / a.bulk_modulus
+    return c if c > 0.5 else 0.5
+
+
+def v_max_power(a: Actuator, area: float, dp_pump: float, margin: float,
+                direction: int = 1) -> float:
     """Largest |v| [m/s] the drive's power and speed limits allow at pump dp [Pa] when the
-    pump carries the flow of chamber area ``area`` [m^2]."""
-    t = pump_torque(a, dp_pump)
-    w_max = min(a.max_speed_rad, margin * a.power_limit / t) if t > 0.0 else a.max_speed_rad
-    return w_max * a.disp_rad / area
+    pump carries the flow of chamber area ``area`` [m^2], moving in ``direction`` (+1
+    extending, -1 retracting).
+
+    The shaft power covers the pump's friction torques; in pump mode (dp in the direction
+    of motion) the internal leakage k*|dp| and the compression of the delivered oil are
+    lost on the way to the chamber, in motor mode the leakage passes the unit besides its
+    displacement (volumetric efficiency: divide in pump mode, multiply in motor mode).
+    """
+    w = speed_max_power(a, dp_pump, margin)
+    leak = a.pump_leakage * abs(dp_pump)
+    if (dp_pump > 0.0) == (direction > 0) and dp_pump != 0.0:  # pump mode
+        q = (a.disp_rad * w - leak) * compression(a, dp_pump)
+    else:
+        q = a.disp_rad * w + leak
+    return q / area if q > 0.0 else 0.0

@@ -105,7 +105,7 @@ def step(
     area = a.area_piston if (live in (Quadrant.Q1, Quadrant.Q4) or
                              (live == Quadrant.NONE and v >= 0.0)) else a.area_annulus
     dp_pump = s.p_a - s.p_b
-    v_pow = v_max_power(a, area, dp_pump, params.speed.power_margin)
+    v_pow = v_max_power(a, area, dp_pump, params.speed.power_margin, 1 if v >= 0.0 else -1)
     if v > v_pow:
         v = v_pow
     elif v < -v_pow:

@@ -7,9 +7,11 @@ A_ann*v in Q2/Q3. Leakage (laminar, from the high to the low port) is made up:
 
 which is ``Q/(D*eta_v)`` in pump mode and ``Q*eta_v/D`` in motor mode with the
 volumetric efficiency eta_v = 1 - k_leak*|dp|/(D*|omega|): one signed formula divides in
-pump mode and multiplies in motor mode. A high-passed load-pressure feedback removes
-flow while the load pressure rises (damping of the oil-spring/mass mode). Limits: speed,
-the drive's power limit at the measured dp, and a torque limit from the measured dp
+pump mode and multiplies in motor mode. In pump mode the chamber flow is also divided by
+1 - |dp|/B: the pump displaces oil at the low port, the chamber takes it compressed.
+A high-passed load-pressure feedback removes flow while the load pressure rises (damping
+of the oil-spring/mass mode). Limits: speed, the drive's shaft power limit at the
+measured dp (pump friction torques included), and a torque limit from the measured dp
 (overload protection: the motor gets only the torque the present pressure needs plus a
 reserve, never more than the torque at ``p_max``).
 
@@ -18,14 +20,14 @@ reserve, never more than the torque at ``p_max``).
 >>> s0 = SpeedState(v_cmd=0.1)                # already following 0.1 m/s
 >>> s, out, _ = step(s0, SpeedInputs(Motor.FOLLOW, 1, 0.1, 50e5, 3e5, 0.0, 0.0), P, 1e-3)
 >>> round(out.speed)                       # 0.1 m/s extending in Q1
-370
+372
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-from eha_ctrl.boundaries import pump_torque
+from eha_ctrl.boundaries import compression, pump_torque, speed_max_power
 from eha_ctrl.params import ControllerParams
 from eha_ctrl.types import Motor
 
@@ -88,6 +90,8 @@ def step(
         v_cmd = min(state.v_cmd + dv, max(state.v_cmd - dv, inp.v))
         q = high_area(params, inp.quadrant) * v_cmd
         q -= sp.pressure_feedback * (inp.p_load - p_lp)
+        if q * dp > 0.0:  # pump mode: the delivered oil is compressed by dp on its way
+            q /= compression(a, dp)
         w = (q + leak) / d
     elif inp.mode == Motor.PREPRESS:  # PI on the port pressure, leakage made up
         sy = params.sync
@@ -116,7 +120,7 @@ def step(
     limits = 0
     t_dp = pump_torque(a, dp)
     w_max = a.max_speed_rad
-    w_pow = sp.power_margin * a.power_limit / t_dp
+    w_pow = speed_max_power(a, dp, sp.power_margin)
     if w_pow < w_max:
         w_max = w_pow
         if abs(w) > w_max:

@@ -43,3 +43,19 @@ def test_power_limit_velocity() -> None:
     assert 0.11 < v < 0.13
     assert b.v_max_power(A, A.area_piston, 0.0, 1.0) == pytest.approx(
         A.max_speed_rad * A.disp_rad / A.area_piston)
+
+
+def test_power_limit_counts_the_pump_losses() -> None:
+    """Shaft power covers the friction torques (viscous included); in pump mode leakage and
+    compression are lost before the chamber, in motor mode the leakage adds to the flow."""
+    dp = 220 * BAR
+    w = b.speed_max_power(A, dp, 1.0)
+    assert w * b.pump_torque(A, dp, w) == pytest.approx(A.power_limit)
+    leak = A.pump_leakage * dp
+    pump = b.v_max_power(A, A.area_annulus, -dp, 1.0, -1)  # Q3: retracting, B high
+    assert pump == pytest.approx((A.disp_rad * w - leak) * (1 - dp / A.bulk_modulus)
+                                 / A.area_annulus)
+    motor = b.v_max_power(A, A.area_annulus, -dp, 1.0, +1)  # Q2: extending, B high
+    assert motor == pytest.approx((A.disp_rad * w + leak) / A.area_annulus)
+    assert pump < w * A.disp_rad / A.area_annulus < motor
+    assert b.speed_max_power(A, dp, 0.5) < w

@@ -50,9 +50,10 @@ def test_volumetric_efficiency_divides_in_pump_and_multiplies_in_motor_mode(
     w_geo = abs(ideal)
     eta = 1.0 - A.pump_leakage * abs(pa - pb) / (D * abs(out.speed))
     assert out.speed * ideal > 0
-    if pump_mode:
-        assert abs(out.speed) == pytest.approx(w_geo / (1.0 - A.pump_leakage * abs(pa - pb) /
-                                                         (D * abs(out.speed))))
+    if pump_mode:  # and the delivered oil is compressed by dp
+        comp = 1.0 - abs(pa - pb) / A.bulk_modulus
+        assert abs(out.speed) == pytest.approx(w_geo / comp / (
+            1.0 - A.pump_leakage * abs(pa - pb) / (D * abs(out.speed))))
         assert abs(out.speed) > w_geo
     else:
         assert abs(out.speed) == pytest.approx(w_geo * (1.0 - A.pump_leakage * abs(pa - pb) /
@@ -71,8 +72,29 @@ def test_power_limit() -> None:
     dp = 200 * BAR
     out = _w(1, 0.2, dp + 3 * BAR, 3 * BAR)
     assert out.limits & ss.LIMIT_POWER
-    assert out.speed * pump_torque(A, dp) == pytest.approx(
+    assert out.speed * pump_torque(A, dp, out.speed) == pytest.approx(
         P.speed.power_margin * A.power_limit)
+
+
+@pytest.mark.parametrize(("q", "v", "pa", "pb"), [
+    (1, 0.15, 147 * BAR, 3 * BAR),    # Q1 against -45 kN
+    (3, -0.15, 3 * BAR, 223 * BAR),   # Q3 against +45 kN
+])
+def test_power_limited_request_is_what_the_limited_speed_delivers(
+        q: int, v: float, pa: float, pb: float) -> None:
+    """The controller's request clamp (v_max_power) and the speed sync's clamp agree: the
+    clamped request asks for exactly the limited speed, with leakage and compression."""
+    from eha_ctrl.boundaries import v_max_power
+
+    area = A.area_piston if q in (1, 4) else A.area_annulus
+    v_lim = v_max_power(A, area, pa - pb, P.speed.power_margin, 1 if v > 0 else -1)
+    assert v_lim < abs(v)
+    out = _w(q, v_lim if v > 0 else -v_lim, pa, pb)
+    assert abs(out.speed) == pytest.approx(abs(_w(q, v, pa, pb).speed), rel=1e-6)
+    # what that speed delivers into the chamber, with the leakage and the compression
+    dp = abs(pa - pb)
+    q_ch = (D * abs(out.speed) - A.pump_leakage * dp) * (1.0 - dp / A.bulk_modulus)
+    assert q_ch / area == pytest.approx(v_lim, rel=1e-6)
 
 
 def test_torque_limit_follows_the_measured_pressure() -> None:
