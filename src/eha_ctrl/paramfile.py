@@ -190,7 +190,11 @@ def load_toml(cls: type[T], path: str | os.PathLike[str]) -> T:
     except UnicodeDecodeError as exc:
         raise ParamError(f"{p}: expected UTF-8 text, but got byte {exc.start}") from None
     except tomllib.TOMLDecodeError as exc:
-        raise ParamError(f"{p}: invalid TOML: {exc}") from None
+        msg = str(exc)
+        if "(at end of document)" in msg:  # tomllib names no line there: the last one
+            last = text.decode("utf-8").count("\n") + (0 if text.endswith(b"\n") else 1)
+            msg = msg.replace("(at end of document)", f"(at line {max(last, 1)}, end of file)")
+        raise ParamError(f"{p}: invalid TOML: {msg}") from None
     return load(cls, data, source=str(p))
 
 

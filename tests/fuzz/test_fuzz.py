@@ -59,13 +59,9 @@ def test_bad_blf_header_is_a_recording_error(run, data):
     run((".blf", data))
 
 
-TOML_EOF_FINDING = ("found by bench/fuzz.py: a TOML syntax error at the end of the file is "
-                    "reported by tomllib as '(at end of document)', and load_toml passes "
-                    "that on without a line number")
-
-
-@pytest.mark.xfail(strict=True, raises=AssertionError, reason=TOML_EOF_FINDING)
 def test_toml_error_at_end_of_file_names_its_line():
+    """Found by bench/fuzz.py: tomllib reports a syntax error at the end of the file as
+    '(at end of document)'; the loader names the file's last line instead."""
     from hil.faults.fuzz import run_ctrl_toml
 
     run_ctrl_toml("period = 0.001\n'")
