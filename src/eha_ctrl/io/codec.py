@@ -14,6 +14,8 @@ or dimensionless ("-").
 
 from __future__ import annotations
 
+import functools
+
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -64,17 +66,23 @@ def si_unit(dbc_unit: str | None) -> tuple[str, float]:
     return SI.get(unit, (unit, 1.0))
 
 
+@functools.lru_cache(maxsize=1)
+def _packaged_db() -> cantools.database.Database:
+    import can_db
+
+    return can_db.load_database()
+
+
 class Codec:
     """Encode and decode the frames of one DBC, values in SI units.
 
-    ``db`` defaults to the packaged database (:func:`can_db.load_database`).
+    ``db`` defaults to the packaged database (:func:`can_db.load_database`), parsed once
+    per process and shared by every default codec (nothing here changes a database).
     """
 
     def __init__(self, db: cantools.database.Database | None = None) -> None:
         if db is None:
-            import can_db
-
-            db = can_db.load_database()
+            db = _packaged_db()
         self.db = db
         self._by_name: dict[str, Message] = {m.name: m for m in db.messages}
         self._by_id: dict[int, Message] = {m.frame_id: m for m in db.messages}
