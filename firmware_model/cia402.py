@@ -14,7 +14,7 @@ runs its power state machine on the controlword (CiA 402 Fig. 4, table below), a
 the plant's inverter what to do: enable only in *Operation enabled*, speed from the
 target velocity (CSV: as received; PV: ramped at the profile acceleration), torque limit
 from 0x6072. After the plant's period it samples the plant (statusword, velocity actual,
-torque actual, error code, DC link voltage) into its TPDOs.
+torque actual, error code, DC link voltage and current) into its TPDOs.
 
 Faults: the plant's inverter trip (``M_INV_STATE == 3``, e.g. an injected device fault)
 -> *Fault* with error code 0x2310 (continuous over-current); a command timeout stop of the
@@ -61,7 +61,7 @@ TRANSITIONS: tuple[tuple[tuple[PowerState, ...], int, int, PowerState], ...] = (
 )
 
 #: objects whose value is the drive's present state (read callback, not the data store)
-LIVE = (0x6041, 0x606C, 0x6077, 0x603F, 0x6079, 0x6061, 0x1001)
+LIVE = (0x6041, 0x606C, 0x6077, 0x603F, 0x6079, 0x6061, 0x1001, 0x2010)
 ERR_OVERCURRENT = 0x2310
 ERR_RPDO_TIMEOUT = 0x8250
 
@@ -146,14 +146,15 @@ class Cia402Drive:
     def _live(self) -> dict[int, int]:
         m = self._meas
         sw = STATUSWORD_OF[self.state] | 0x0200  # bit 9 remote
-        vel = tq = mv = 0
+        vel = tq = mv = ma10 = 0
         if m is not None:
             vel = round(float(m[L.M_SPEED]) / (self.velocity_unit * RPM))
             tq = round(float(m[L.M_TORQUE]) / self.rated_torque * 1000.0)
             mv = max(0, round(float(m[L.M_U_DC]) * 1000.0))
+            ma10 = round(float(m[L.M_I_DC]) * 100.0)
         return {0x6041: sw, 0x606C: vel, 0x6077: max(-32768, min(32767, tq)),
                 0x603F: self.error_code, 0x6079: mv, 0x6061: self.mode,
-                0x1001: 1 if self.error_code else 0}
+                0x1001: 1 if self.error_code else 0, 0x2010: max(-32768, min(32767, ma10))}
 
     def _on_read(self, index: int, subindex: int, od: ODVariable) -> int | None:
         if subindex != 0 or index not in LIVE:
@@ -343,6 +344,11 @@ class DriveRigNodes(RigNodes):
         self.devices = [d for d in (inverter, valves) if d is not None]
         self._replaced = {self.codec.message(n).frame_id for n, d in
                           (("INV_Status", inverter), ("VALVE_Status", valves)) if d is not None}
+        self._own_ids = {(m.frame_id, m.is_extended_frame) for m in self.codec.db.messages}
+
+    def is_drive_frame(self, msg: can.Message) -> bool:
+        """A frame of a swapped device (not of the project DBC): it goes on the drive bus."""
+        return (msg.arbitration_id, msg.is_extended_id) not in self._own_ids
 
     def on_frame(self, msg: can.Message) -> str | None:
         for d in self.devices:

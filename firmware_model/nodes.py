@@ -103,6 +103,10 @@ class RigNodes:
         self.cmd[L.C_VALID_VALVES] = 0.0
         return c
 
+    def is_drive_frame(self, msg: can.Message) -> bool:
+        """Whether ``msg`` belongs on a separate drive bus (never, with the own protocol)."""
+        return False
+
     # ------------------------------------------------------------------ transmit
     def frames(self, meas: np.ndarray, sim_time: float) -> list[can.Message]:
         """Status and sensor frames of one period from the plant's measurement array."""

@@ -9,6 +9,13 @@ Two clocks:
   deadline (``due += period``); overruns are counted, not absorbed by drifting.
 
 Run it with ``python -m hil rig --interface socketcan --channel vcan0 [--lockstep]``.
+
+With a drive bus (``--drive-channel vcan1``) the swapped devices (a CiA 402 inverter, a
+mapped valve driver) talk on that bus and the sensors and the rig node on the first one;
+both are read in kernel order (:class:`eha_ctrl.drives.buses.MergedReader`). In lockstep
+the devices take ``HOST_Sync`` from the machine bus as their period's SYNC (the rig is one
+process); in real time the CiA 402 drive acts on the DLC-0 SYNC the controller produces
+on the drive bus.
 """
 
 from __future__ import annotations
@@ -22,6 +29,7 @@ import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import can
 
@@ -44,10 +52,18 @@ class RigStats:
 class RigProcess:
     """Plant and firmware models bridged to a python-can bus."""
 
-    def __init__(self, bus: can.BusABC, plant: Plant, nodes: RigNodes | None = None) -> None:
+    def __init__(self, bus: can.BusABC, plant: Plant, nodes: RigNodes | None = None, *,
+                 drive_bus: can.BusABC | None = None) -> None:
         """``nodes``: the rig's bus nodes (default: the project's own protocol; see
-        :func:`make_nodes` for a CiA 402 inverter or a DBC-mapped valve driver)."""
+        :func:`make_nodes` for a CiA 402 inverter or a DBC-mapped valve driver);
+        ``drive_bus``: the swapped devices' bus (see module doc)."""
         self.bus = bus
+        self.drive_bus = drive_bus
+        self.reader: Any = bus
+        if drive_bus is not None:
+            from eha_ctrl.drives.buses import MergedReader
+
+            self.reader = MergedReader([bus, drive_bus])
         self.plant = plant
         self.nodes = nodes if nodes is not None else RigNodes(bus, force0=plant.initial.force0)
         self.stats = RigStats()
@@ -56,7 +72,10 @@ class RigProcess:
     def _step_and_publish(self) -> None:
         meas = self.plant.step(self.nodes.command())
         for frame in self.nodes.frames(meas, self.plant.time):
-            self.bus.send(frame)
+            if self.drive_bus is not None and self.nodes.is_drive_frame(frame):
+                self.drive_bus.send(frame)
+            else:
+                self.bus.send(frame)
         self.stats.periods += 1
 
     def on_message(self, msg: can.Message) -> bool:
@@ -74,7 +93,7 @@ class RigProcess:
         last = time.monotonic()
         started = False
         while not self.stop_event.is_set():
-            msg = self.bus.recv(timeout=0.1)
+            msg = self.reader.recv(timeout=0.1)
             if msg is None:
                 if started and time.monotonic() - last > idle_timeout:
                     log.info("no frame for %.1f s: stopping", idle_timeout)
@@ -96,12 +115,12 @@ class RigProcess:
         while not self.stop_event.is_set():
             now = time.monotonic()
             while now < due:
-                msg = self.bus.recv(timeout=due - now)
+                msg = self.reader.recv(timeout=due - now)
                 if msg is not None:
                     self.nodes.on_frame(msg)
                 now = time.monotonic()
             # late or not: take every frame already waiting before the step
-            while (msg := self.bus.recv(timeout=0.0)) is not None:
+            while (msg := self.reader.recv(timeout=0.0)) is not None:
                 self.nodes.on_frame(msg)
             late = now - due
             if late > period:
@@ -116,9 +135,11 @@ class RigProcess:
 
 
 def make_nodes(bus: object, plant: Plant, *, inverter: str = "own", inverter_node_id: int = 5,
-               valves: str = "own", lockstep: bool = True) -> RigNodes:
+               valves: str = "own", lockstep: bool = True,
+               drive_bus: object | None = None) -> RigNodes:
     """The rig's nodes: ``inverter`` "own" or "cia402" (at ``inverter_node_id``), ``valves``
-    "own" or "mapped:PATH" (a valve mapping TOML, e.g. can_db/vendor/valve_j1939.toml)."""
+    "own" or "mapped:PATH" (a valve mapping TOML, e.g. can_db/vendor/valve_j1939.toml);
+    the CiA 402 drive answers on ``drive_bus`` if given."""
     if inverter == "own" and valves == "own":
         return RigNodes(bus, force0=plant.initial.force0)
     from firmware_model.cia402 import Cia402Drive, DriveRigNodes
@@ -126,7 +147,8 @@ def make_nodes(bus: object, plant: Plant, *, inverter: str = "own", inverter_nod
 
     inv = None
     if inverter == "cia402":
-        inv = Cia402Drive(bus, inverter_node_id, period=plant.period)
+        inv = Cia402Drive(bus if drive_bus is None else drive_bus, inverter_node_id,
+                          period=plant.period)
         inv.tx_on_sync = not lockstep
     elif inverter != "own":
         raise EhaError(f"--inverter: expected 'own' or 'cia402', but got {inverter!r}")
@@ -145,6 +167,8 @@ def main(argv: list[str]) -> int:
     ap = argparse.ArgumentParser(prog="python -m hil rig", description=__doc__.splitlines()[0])
     ap.add_argument("--interface", default="socketcan")
     ap.add_argument("--channel", default="vcan0")
+    ap.add_argument("--drive-interface", help="the drive bus's interface (default: --interface)")
+    ap.add_argument("--drive-channel", help="a separate bus for the CiA 402 / mapped devices")
     ap.add_argument("--rig", type=Path, help="rig parameter file (default: the reference rig)")
     ap.add_argument("--lockstep", action="store_true", help="advance on SYNC frames")
     ap.add_argument("--duration", type=float, help="real time: stop after this many seconds")
@@ -162,11 +186,23 @@ def main(argv: list[str]) -> int:
     rig = load_rig(args.rig)
     plant = Plant(rig, initial=InitialConditions(x0=args.x0, force0=args.force0))
     Plant(rig, initial=plant.initial).step(RigNodes(None).command())  # load compiled code now
+    if args.drive_channel and args.inverter == "own" and args.valves == "own":
+        raise EhaError("--drive-channel: expected --inverter cia402 or --valves mapped:PATH "
+                       "(the own protocol stays on --channel), but got neither")
     bus = open_bus(args.interface, args.channel, fd=True)
-    nodes = make_nodes(bus, plant, inverter=args.inverter,
-                       inverter_node_id=args.inverter_node_id, valves=args.valves,
-                       lockstep=args.lockstep)
-    proc = RigProcess(bus, plant, nodes)
+    dbus = None
+    try:
+        if args.drive_channel:
+            dbus = open_bus(args.drive_interface or args.interface, args.drive_channel, fd=True)
+        nodes = make_nodes(bus, plant, inverter=args.inverter,
+                           inverter_node_id=args.inverter_node_id, valves=args.valves,
+                           lockstep=args.lockstep, drive_bus=dbus)
+    except EhaError:
+        bus.shutdown()
+        if dbus is not None:
+            dbus.shutdown()
+        raise
+    proc = RigProcess(bus, plant, nodes, drive_bus=dbus)
 
     def _stop(signum: int, frame: object) -> None:
         proc.stop_event.set()
@@ -183,6 +219,8 @@ def main(argv: list[str]) -> int:
         raise
     finally:
         bus.shutdown()
+        if dbus is not None:
+            dbus.shutdown()
     log.info("periods=%d overruns=%d drops=%s", stats.periods, stats.overruns, stats.drops)
     if args.stats:
         from eha_ctrl.paramfile import write_atomic

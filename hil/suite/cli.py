@@ -2,11 +2,19 @@
 
     replay --suite synthetic --out DIR [--workers 2] [--cases SUBSTRING]
     replay --suite synthetic --bus socketcan:vcan0 --out DIR
+    replay --suite synthetic --bus socketcan:vcan0 --drive-bus socketcan:vcan1 \
+           --inverter cia402 --valves mapped --out DIR
+    replay --suite synthetic --bus direct [--inverter cia402 --valves mapped] --out DIR
 
 With ``--bus INTERFACE:CHANNEL`` every case runs in lockstep over that bus, the rig
 and the controller daemon as separate processes; the recordings (BLF) stay in
-``DIR/recordings`` and the metrics come from them. Exit status: 0 all cases pass,
-1 some fail, 2 usage error.
+``DIR/recordings`` and the metrics come from them. ``--inverter cia402`` and
+``--valves mapped`` give both the daemon and the rig the real-drive protocols (the
+simulated CiA 402 inverter at node 5, the valve driver of ``--valve-mapping``, default
+the shipped example), on the drive bus ``--drive-bus`` if given. ``--bus direct`` runs
+the same lockstep with direct calls in this process and decodes its frames like a
+recording: the result any bus gives in lockstep. Exit status: 0 all cases pass, 1 some
+fail, 2 usage error.
 """
 
 from __future__ import annotations
@@ -32,6 +40,14 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--cases", default="", help="only cases whose name contains this")
     p.add_argument("--bus", default=None, metavar="INTERFACE:CHANNEL",
                    help="replay over this bus (e.g. socketcan:vcan0) instead of in-process")
+    p.add_argument("--drive-bus", default=None, metavar="INTERFACE:CHANNEL",
+                   help="with --bus: a separate bus for the cia402 / mapped drives")
+    p.add_argument("--inverter", default="own", choices=("own", "cia402"),
+                   help="with --bus: the inverter protocol")
+    p.add_argument("--valves", default="own", choices=("own", "mapped"),
+                   help="with --bus: the valve-driver protocol")
+    p.add_argument("--valve-mapping", default="", metavar="TOML",
+                   help="--valves mapped: the mapping (default: the shipped example)")
     p.add_argument("--no-progress", action="store_true")
     return p
 
@@ -39,14 +55,35 @@ def _parser() -> argparse.ArgumentParser:
 def replay_main(argv: list[str] | None = None) -> int:
     """Entry point of ``replay``; returns the exit status."""
     args = _parser().parse_args(argv)
+    drives = None
     if args.bus is not None:
         from hil.bus_replay import parse_bus
+        from hil.direct import DriveSetup
 
         try:
-            parse_bus(args.bus)
+            for b in (args.bus, args.drive_bus):
+                if b is not None and b != "direct":
+                    parse_bus(b)
+            if args.drive_bus is not None and (args.bus == "direct" or args.drive_bus == "direct"
+                                               or args.drive_bus == args.bus):
+                raise EhaError(f"--drive-bus {args.drive_bus!r}: expected a second bus beside "
+                               f"--bus {args.bus!r}")
+            if args.drive_bus is not None and args.inverter == "own" and args.valves == "own":
+                raise EhaError("--drive-bus: expected --inverter cia402 or --valves mapped "
+                               "(the own protocol stays on --bus), but got neither")
+            drives = DriveSetup(inverter=args.inverter, valves=args.valves,
+                                mapping=args.valve_mapping)
+            if drives.valves == "mapped":
+                from eha_ctrl.drives import load_mapping
+
+                load_mapping(drives.mapping_path)  # a bad mapping fails before anything runs
         except EhaError as exc:
             print(f"replay: {exc}", file=sys.stderr)
             return 2
+    elif args.drive_bus is not None or args.inverter != "own" or args.valves != "own":
+        print("replay: expected --bus with --drive-bus, --inverter or --valves, but got none",
+              file=sys.stderr)
+        return 2
     if args.workers < 1:
         print(f"replay: expected --workers >= 1, but got {args.workers}", file=sys.stderr)
         return 2
@@ -65,7 +102,8 @@ def replay_main(argv: list[str] | None = None) -> int:
 
         try:
             results = run_cases_over_bus(cases, args.bus, args.out,
-                                         progress=not args.no_progress)
+                                         progress=not args.no_progress, drives=drives,
+                                         drive_bus=args.drive_bus)
         except EhaError as exc:
             print(f"replay: {exc}", file=sys.stderr)
             return 2

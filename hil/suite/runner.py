@@ -2,19 +2,26 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
 from collections.abc import Iterable
 from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
 from typing import Any
 
+import can
 import numpy as np
 from tqdm import tqdm
 
+from eha_ctrl.errors import EhaError
 from hil.closed_loop import run
 from hil.plant import layout as L
 from hil.suite.cases import Case, load_suite
 from hil.suite.metrics import evaluate
 
 PLOT_DECIMATE = 4  # keep every 4th period for the plots
+#: ``--bus direct``: lockstep with direct calls, decoded like a bus recording
+DIRECT = "direct"
 
 
 def run_case(case: Case) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
@@ -59,15 +66,132 @@ def run_cases(
                          disable=not progress))
 
 
-def run_cases_over_bus(
-    cases: Iterable[Case], bus: str, workdir: Any, *, progress: bool = True
-) -> list[tuple[dict[str, Any], dict[str, np.ndarray]]]:
-    """Run cases one after the other over ``bus`` (INTERFACE:CHANNEL) in lockstep, the rig and
-    the controller daemon as separate processes; every case's recording stays in workdir."""
-    from hil.bus_replay import parse_bus, run_case_over_bus
+def host_profile(case: Case, period: float = 1e-3) -> Any:
+    """The host's per-period request and force of ``case`` (velocity mode)."""
+    import math
+
+    from hil.bus_runner import HostProfile
+
+    n = int(round(case.duration / period))
+    tk = period * np.arange(n)
+    return HostProfile(v=np.array([case.velocity(t) for t in tk]), x=np.full(n, math.nan),
+                       force=np.array([case.force(t) for t in tk]))
+
+
+def run_case_direct(case: Case, workdir: Path, drives: Any = None,
+                    period: float = 1e-3) -> Any:
+    """``case`` in lockstep with direct calls (:func:`hil.direct.run_direct`), its frames
+    written as a recording and decoded like one from a bus: the result any bus run in
+    lockstep gives (the frames are the same)."""
+    from eha_ctrl.cli import make_step
+    from hil.bus_replay import result_from_recording
+    from hil.direct import run_direct
+    from hil.plant import Plant
+
+    prof = host_profile(case, period)
+    frames = run_direct(prof, Plant(x0=case.spec.x0, force0=case.force(0.0)), make_step(),
+                        period, drives=drives)
+    path = workdir / "recordings" / f"{case.name}.blf"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".blf.tmp")
+    with can.BLFWriter(str(tmp)) as w:
+        for m in frames:
+            w.on_message_received(m)
+    tmp.replace(path)
+    return result_from_recording(path, prof, period)
+
+
+def _spawn(args: list[str]) -> subprocess.Popen[str]:
+    return subprocess.Popen([sys.executable, *args], stdout=subprocess.PIPE, text=True)
+
+
+def _ready(proc: subprocess.Popen[str], word: str, what: str) -> None:
+    assert proc.stdout is not None
+    line = proc.stdout.readline().strip()
+    if line != word:
+        proc.kill()
+        raise EhaError(f"{what}: expected {word!r} on start-up, but got {line!r} "
+                       f"(exit {proc.wait()})")
+
+
+def run_case_over_buses(case: Case, bus: str, workdir: Path, drives: Any,
+                        drive_bus: str | None = None, period: float = 1e-3) -> Any:
+    """``case`` in lockstep over ``bus`` (and the drives on ``drive_bus``, both
+    INTERFACE:CHANNEL), the rig and the daemon as processes with the drive protocols of
+    ``drives`` (:class:`hil.direct.DriveSetup`); the recording (both buses) stays in
+    workdir."""
+    from eha_ctrl.io.bus import open_bus
+    from eha_ctrl.io.codec import Codec
+    from hil.bus_replay import parse_bus, result_from_recording
+    from hil.bus_runner import BusRunner
+    from hil.direct import daemon_toml
+    from hil.recorder import Recorder
 
     iface, channel = parse_bus(bus)
+    d_iface, d_channel = parse_bus(drive_bus) if drive_bus else ("", "")
+    prof = host_profile(case, period)
+    n = len(prof)
+    rec_path = workdir / "recordings" / f"{case.name}.blf"
+    rec_path.parent.mkdir(parents=True, exist_ok=True)
+    settings = {"interface": iface, "channel": channel, "lockstep": True, "period": period,
+                "startup_timeout": 600.0, **drives.daemon_settings()}
+    rig_bus = ["--interface", iface, "--channel", channel]
+    if drive_bus:
+        settings.update(drive_interface=d_iface, drive_channel=d_channel)
+        rig_bus += ["--drive-interface", d_iface, "--drive-channel", d_channel]
+    cfg = workdir / "daemon.toml"
+    cfg.write_text(daemon_toml(settings))
+    # the daemon first: its CiA 402 start-up waits for the drive's boot-up at power-on
+    ctl = _spawn(["-m", "eha_ctrl.cli", "run", "--config", str(cfg), "--max-steps", str(n)])
+    rig = _spawn(["-m", "hil", "rig", *rig_bus, "--lockstep", "--x0", str(case.spec.x0),
+                  "--force0", str(case.force(0.0)), "--max-periods", str(n),
+                  *drives.rig_args()])
+    try:
+        _ready(rig, "rig ready", "rig process")
+        _ready(ctl, "controller ready", "controller daemon")
+        hbus = open_bus(iface, channel, fd=True)
+        dbus = open_bus(d_iface, d_channel, fd=True) if drive_bus else None
+        rec = Recorder(rec_path)
+        try:
+            BusRunner(hbus, listeners=[rec], answer_timeout=60.0, drive_bus=dbus,
+                      answer=drives.answer(Codec(), period)).run(prof)
+        finally:
+            rec.stop()
+            hbus.shutdown()
+            if dbus is not None:
+                dbus.shutdown()
+        for p, what in ((rig, "rig process"), (ctl, "controller daemon")):
+            rc = p.wait(timeout=120)
+            if rc != 0:
+                raise EhaError(f"{what} exited with status {rc}")
+    finally:
+        for p in (rig, ctl):
+            if p.poll() is None:
+                p.kill()
+    return result_from_recording(rec_path, prof, period)
+
+
+def run_cases_over_bus(
+    cases: Iterable[Case], bus: str, workdir: Any, *, progress: bool = True,
+    drives: Any = None, drive_bus: str | None = None,
+) -> list[tuple[dict[str, Any], dict[str, np.ndarray]]]:
+    """Run cases one after the other over ``bus`` (INTERFACE:CHANNEL, or ``direct``: direct
+    calls) in lockstep, the rig and the controller daemon as separate processes; every
+    case's recording stays in workdir. ``drives``: the drive protocols
+    (:class:`hil.direct.DriveSetup`, default the own), on ``drive_bus`` if given."""
+    from hil.bus_replay import parse_bus, run_case_over_bus
+    from hil.direct import DriveSetup
+
+    drives = drives if drives is not None else DriveSetup()
+    workdir = Path(workdir)
     out = []
     for c in tqdm(list(cases), desc=f"cases over {bus}", disable=not progress):
-        out.append(summarise(c, run_case_over_bus(c, iface, channel, workdir)))
+        if bus == DIRECT:
+            res = run_case_direct(c, workdir, drives)
+        elif drives.own and not drive_bus:
+            iface, channel = parse_bus(bus)
+            res = run_case_over_bus(c, iface, channel, workdir)
+        else:
+            res = run_case_over_buses(c, bus, workdir, drives, drive_bus)
+        out.append(summarise(c, res))
     return out

@@ -6,11 +6,14 @@
     eha-ctrl check --config daemon.toml [--params controller.toml]
     eha-ctrl run --channel can0 --inverter cia402 --inverter-node-id 5 \
                  --valves mapped --valve-mapping valve_driver.toml      real drives
+    eha-ctrl run --channel can0 --drive-channel can1 --inverter cia402 ...  drives on can1
 
 Drives: ``inverter = "own" | "cia402"`` and ``valves = "own" | "mapped"`` select the
 backends (docs/drives.md). Before "controller ready" the daemon runs their start-up (CiA
 402: NMT, SDO configuration and checks, OPERATIONAL) and exits with status 2 naming the
-failed step if a drive does not come up within ``startup_timeout``.
+failed step if a drive does not come up within ``startup_timeout``. ``drive_channel``
+gives the drives a classic CAN bus of their own beside the machine bus (``channel``);
+the daemon reads both in kernel order.
 
 SIGTERM and SIGINT take the actuator to HOLD, then the daemon exits with 0. Under
 systemd (``Type=notify``) it reports READY=1 once the bus is open and WATCHDOG=1
@@ -43,6 +46,10 @@ class DaemonConfig:
 
     interface: str = param("-", doc="python-can interface, e.g. socketcan", default="socketcan")
     channel: str = param("-", doc="e.g. can0", default="can0")
+    drive_interface: str = param("-", doc="the drive bus's interface ('' = interface)",
+                                 default="")
+    drive_channel: str = param("-", doc="a separate bus for the cia402 / mapped drives, e.g. "
+                               "can1 ('' = the drives share channel)", default="")
     period: float = param("s", 1e-4, 0.1, doc="control period", default=1e-3)
     lockstep: bool = param("-", doc="step on SYNC frames instead of the clock", default=False)
     params: str = param("-", doc="controller parameter file ('' = shipped reference)", default="")
@@ -58,6 +65,9 @@ class DaemonConfig:
                                           doc="one increment of 0x60FF/0x606C", default=0.1)
     heartbeat_timeout: float = param("s", 0.002, 10.0, doc="CiA 402 heartbeat consumer time",
                                      default=0.05)
+    inverter_dc_current_object: int = param(
+        "-", 0, 0x5FFF, doc="CiA 402 manufacturer object of the DC link current [10 mA] "
+        "mapped into TPDO2 (0: none; the simulated inverter: 0x2010)", default=0)
     valves: str = param("-", doc="valve-driver protocol: own (eha.dbc) or mapped", default="own")
     valve_mapping: str = param("-", doc="valves = mapped: the mapping TOML", default="")
     startup_timeout: float = param("s", 0.1, 600.0, doc="drive start-up must finish within",
@@ -80,6 +90,18 @@ class DaemonConfig:
         if self.valves == "mapped" and not self.valve_mapping:
             raise ParamError("key 'valve_mapping' [-]: expected a mapping file with "
                              "valves = 'mapped', but got ''")
+        if self.drive_channel:
+            if self.inverter == "own" and self.valves == "own":
+                raise ParamError("key 'drive_channel' [-]: expected inverter = 'cia402' or "
+                                 "valves = 'mapped' (the own protocol stays on 'channel'), "
+                                 f"but got drive_channel = {self.drive_channel!r} with neither")
+            if (self.drive_interface or self.interface, self.drive_channel) == (
+                    self.interface, self.channel):
+                raise ParamError(f"key 'drive_channel' [-]: expected a bus other than "
+                                 f"'channel', but got {self.drive_channel!r} twice")
+        elif self.drive_interface:
+            raise ParamError(f"key 'drive_interface' [-]: expected it only with a "
+                             f"drive_channel, but got {self.drive_interface!r} without one")
 
 
 class _JsonFormatter(logging.Formatter):
@@ -101,7 +123,7 @@ def _config(args: argparse.Namespace) -> DaemonConfig:
         cfg = load_toml(DaemonConfig, args.config)
         base = {k: getattr(cfg, k) for k in DaemonConfig.__dataclass_fields__}
     for k in ("interface", "channel", "params", "period", "inverter", "inverter_node_id",
-              "valves", "valve_mapping"):
+              "valves", "valve_mapping", "drive_interface", "drive_channel"):
         v = getattr(args, k, None)
         if v is not None:
             base[k] = str(v) if k == "params" else v
@@ -131,23 +153,31 @@ def make_step(params_path: str = "") -> StepFn:
     return step
 
 
-def make_io(bus: object, cfg: DaemonConfig) -> object:
-    """The loop's I/O edge with the configured drive backends (mappings validated here)."""
+def cia402_config(cfg: DaemonConfig) -> object:
+    """The CiA 402 backend's settings from the daemon's."""
+    from eha_ctrl.drives import Cia402Config
+
+    return Cia402Config(
+        node_id=cfg.inverter_node_id, eds=cfg.inverter_eds, mode=cfg.inverter_mode,
+        velocity_unit=cfg.inverter_velocity_unit, heartbeat_timeout=cfg.heartbeat_timeout,
+        sync_producer=not cfg.lockstep, dc_current_object=cfg.inverter_dc_current_object)
+
+
+def make_io(bus: object, cfg: DaemonConfig, drive_bus: object | None = None) -> object:
+    """The loop's I/O edge with the configured drive backends (mappings validated here);
+    ``drive_bus``: the drives' own bus (``drive_channel``), if any."""
     from eha_ctrl.loop import BusIO
 
     if cfg.inverter == "own" and cfg.valves == "own":
         return BusIO(bus)  # type: ignore[arg-type]
-    from eha_ctrl.drives import Cia402Config, DriveBusIO, cia402_factory, mapped_factory
+    from eha_ctrl.drives import DriveBusIO, cia402_factory, mapped_factory
 
     kw: dict[str, object] = {}
     if cfg.inverter == "cia402":
-        kw["inverter"] = cia402_factory(Cia402Config(
-            node_id=cfg.inverter_node_id, eds=cfg.inverter_eds, mode=cfg.inverter_mode,
-            velocity_unit=cfg.inverter_velocity_unit, heartbeat_timeout=cfg.heartbeat_timeout,
-            sync_producer=not cfg.lockstep))
+        kw["inverter"] = cia402_factory(cia402_config(cfg))  # type: ignore[arg-type]
     if cfg.valves == "mapped":
         kw["valves"] = mapped_factory(cfg.valve_mapping, period=cfg.period)
-    return DriveBusIO(bus, **kw)  # type: ignore[arg-type]
+    return DriveBusIO(bus, drive_bus=drive_bus, **kw)  # type: ignore[arg-type]
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -163,16 +193,22 @@ def _run(args: argparse.Namespace) -> int:
 
         load_mapping(cfg.valve_mapping, period=cfg.period)
     bus = open_bus(cfg.interface, cfg.channel, fd=True)
+    dbus = None
     early: list[object] = []  # frames read during the drives' start-up
     try:
-        io = make_io(bus, cfg)
+        if cfg.drive_channel:
+            dbus = open_bus(cfg.drive_interface or cfg.interface, cfg.drive_channel, fd=True)
+        io = make_io(bus, cfg, dbus)
         assert isinstance(io, BusIO)
         if isinstance(io, DriveBusIO):
             early = list(start_backends(io, timeout=cfg.startup_timeout,
                                         now=(lambda: 0.0) if cfg.lockstep else time.monotonic))
     except EhaError:
         bus.shutdown()
+        if dbus is not None:
+            dbus.shutdown()
         raise
+
     def _watchdog() -> None:
         sd_notify("WATCHDOG=1")
 
@@ -190,7 +226,9 @@ def _run(args: argparse.Namespace) -> int:
     else:
         for msg in early:  # e.g. the host's first SYNC, sent while the drives started
             loop.on_message_lockstep(msg)  # type: ignore[arg-type]
-    log.info("controller on %s:%s, period %.4f s, %s", cfg.interface, cfg.channel, cfg.period,
+    log.info("controller on %s:%s%s, period %.4f s, %s", cfg.interface, cfg.channel,
+             f", drives on {cfg.drive_interface or cfg.interface}:{cfg.drive_channel}"
+             if cfg.drive_channel else "", cfg.period,
              "lockstep" if cfg.lockstep else "real time")
     sd_notify("READY=1")
     print("controller ready", flush=True)
@@ -204,6 +242,8 @@ def _run(args: argparse.Namespace) -> int:
         io.valves.stop()
         sd_notify("STOPPING=1")
         bus.shutdown()
+        if dbus is not None:
+            dbus.shutdown()
     log.info("stopped after %d steps in %.1f s: overruns=%d drops=%s", stats.steps,
              time.monotonic() - t0, stats.overruns, dict(io.rx.drops))
     if args.stats is not None:
@@ -224,11 +264,9 @@ def _check(args: argparse.Namespace) -> int:
 
         load_mapping(cfg.valve_mapping, period=cfg.period)
     if cfg.inverter == "cia402":
-        from eha_ctrl.drives import Cia402Config
         from eha_ctrl.drives.cia402 import check_eds
 
-        check_eds(Cia402Config(node_id=cfg.inverter_node_id, eds=cfg.inverter_eds,
-                               mode=cfg.inverter_mode))
+        check_eds(cia402_config(cfg))  # type: ignore[arg-type]
     print("ok")
     return 0
 
@@ -241,6 +279,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         p.add_argument("--config", type=Path, help="daemon TOML (see DaemonConfig)")
         p.add_argument("--interface", help="python-can interface (overrides the config)")
         p.add_argument("--channel", help="bus channel (overrides the config)")
+        p.add_argument("--drive-interface", help="the drive bus's interface (default: --interface)")
+        p.add_argument("--drive-channel", help="a separate bus for the cia402 / mapped drives")
         p.add_argument("--params", help="controller parameter file")
         p.add_argument("--period", type=float, help="control period [s]")
         p.add_argument("--lockstep", action="store_true", help="step on SYNC frames")

@@ -177,9 +177,21 @@ class BusIO:
     """Receive store -> controller inputs, controller outputs -> frames."""
 
     def __init__(self, bus: can.BusABC, codec: Codec | None = None, *,
-                 inverter: Any = None, valves: Any = None) -> None:
-        """``inverter``/``valves``: backend factories ``f(io) -> backend`` (default: own DBC)."""
+                 inverter: Any = None, valves: Any = None,
+                 drive_bus: can.BusABC | None = None) -> None:
+        """``inverter``/``valves``: backend factories ``f(io) -> backend`` (default: own DBC).
+
+        ``drive_bus``: a second bus for the drive backends' frames (they send on
+        ``self.drive_bus``, which is ``bus`` without one); the loop then reads both through
+        :class:`eha_ctrl.drives.buses.MergedReader` (``self.reader``).
+        """
         self.bus = bus
+        self.drive_bus = drive_bus if drive_bus is not None else bus
+        self.reader: Any = bus
+        if drive_bus is not None:
+            from eha_ctrl.drives.buses import MergedReader
+
+            self.reader = MergedReader([bus, drive_bus])
         self.codec = codec if codec is not None else Codec()
         self.rx = Receiver(self.codec)
         self.tx = Transmitter(bus, self.codec, self.rx.e2e.e2e)
@@ -330,7 +342,7 @@ class ControlLoop:
         while not self.stop_event.is_set():
             now = self.clock()
             while now < due:
-                msg = self.io.bus.recv(timeout=due - now)
+                msg = self.io.reader.recv(timeout=due - now)
                 if msg is not None:
                     self.io.feed(msg, self.clock())
                 now = self.clock()
@@ -377,7 +389,7 @@ class ControlLoop:
         last = time.monotonic()
         started = False
         while not self.stop_event.is_set():
-            msg = self.io.bus.recv(timeout=0.1)
+            msg = self.io.reader.recv(timeout=0.1)
             if msg is None:
                 if started and time.monotonic() - last > idle_timeout:
                     break

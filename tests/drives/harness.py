@@ -26,6 +26,7 @@ from eha_ctrl.drives.mapped import example_mapping
 from eha_ctrl.io.codec import Codec
 from eha_ctrl.io.tx import Transmitter
 from eha_ctrl.loop import ControlLoop
+from hil.bus_runner import period_frames
 from hil.closed_loop import STATUS_NAMES, Result
 from hil.direct import DirectBus, _Hub
 from hil.plant import Plant
@@ -61,11 +62,8 @@ def backends(inverter: str, valves: str) -> dict[str, Any]:
 
 
 def _host_frames(host: Transmitter, v: float, force: float, k: int, reset: bool) -> None:
-    host.send("HOST_MotionReq", {"MotReq_Mode": 0, "MotReq_Enable": 1,
-                                 "MotReq_ResetHold": int(reset), "MotReq_Velocity": v,
-                                 "MotReq_Position": 0.0})
-    host.send("HOST_RigForceReq", {"RigForce_Enable": 1, "RigForce_Force": force})
-    host.send("HOST_Sync", {"Sync_Counter": k})
+    for name, sig in period_frames(v, math.nan, force, k, reset):
+        host.send(name, sig)
 
 
 class _Recorder:
@@ -194,5 +192,3 @@ def run_virtual(v_of: Callable[[float], float], f_of: Callable[[float], float], 
             b.shutdown()
     return seen, loop
 
-
-del math

@@ -74,8 +74,9 @@ def backends_ready(io: BusIO) -> tuple[bool, str]:
 def start_backends(io: BusIO, *, timeout: float = 5.0,
                    now: Callable[[], float] = time.monotonic,
                    clock: Callable[[], float] = time.monotonic) -> list[can.Message]:
-    """Run the backends' start-up on ``io.bus`` before the loop: read and feed frames until
-    every backend is ready; raise :class:`DriveError` naming the failed step or the timeout.
+    """Run the backends' start-up before the loop: read (``io.reader``: the bus, or the
+    machine and the drive bus) and feed frames until every backend is ready; raise
+    :class:`DriveError` naming the failed step or the timeout.
 
     ``now()`` is the time passed to the backends ([s], the loop's clock: ``time.monotonic``
     in real time, a constant 0 in lockstep); ``clock`` bounds the wait (``timeout`` [s]).
@@ -102,7 +103,7 @@ def start_backends(io: BusIO, *, timeout: float = 5.0,
                        if not getattr(b, "ready", True)]
             raise DriveError(f"drive start-up: expected {waiting} ready within {timeout} s, "
                              f"but got no answer (step: {_step_of(io)})")
-        msg = io.bus.recv(timeout=min(0.05, left))
+        msg = io.reader.recv(timeout=min(0.05, left))
         if msg is not None:
             t = now()
             if not any(b.feed(msg, t) for b in (io.inverter, io.valves)):

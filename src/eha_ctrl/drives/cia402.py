@@ -176,6 +176,9 @@ class Cia402Config:
     profile_acceleration: float = 4e5  #: [rpm/s] PV mode only
     check_identity: bool = True  #: compare 0x1018 vendor ID / product code with the EDS
     tpdo2_every: int = 10  #: TPDO2 (error code, DC voltage) every n-th SYNC
+    #: manufacturer object of the DC link current [10 mA, INTEGER16] mapped into TPDO2
+    #: (0: none; the simulated inverter has it at 0x2010)
+    dc_current_object: int = 0
 
     def validate(self, taken_ids: dict[int, str] | None = None) -> None:
         """Range checks; ``taken_ids`` (frame ID -> name) are IDs other nodes use."""
@@ -195,6 +198,9 @@ class Cia402Config:
                       f"{1.5 * self.heartbeat_period:g} s", self.heartbeat_timeout)
         if not 1 <= self.tpdo2_every <= 240:
             raise bad("tpdo2_every", "1 <= value <= 240", self.tpdo2_every)
+        if self.dc_current_object and not 0x2000 <= self.dc_current_object <= 0x5FFF:
+            raise bad("dc_current_object", "0 or a manufacturer object 0x2000..0x5FFF",
+                      self.dc_current_object)
         for name, cob in cob_ids(self.node_id, self.sync_cob_id).items():
             if taken_ids and cob in taken_ids:
                 raise DriveError(
@@ -229,6 +235,31 @@ REQUIRED_OBJECTS: tuple[tuple[int, int, str], ...] = (
 )
 
 
+def pdo_layout(cfg: Cia402Config) -> dict[str, tuple[int, int, int, int, tuple[int, ...]]]:
+    """The PDOs the backend configures: name -> (COB-ID, communication index, mapping
+    index, transmission type, mapping entries ``index << 16 | sub << 8 | bits``).
+
+    >>> [hex(e) for e in pdo_layout(Cia402Config())["TPDO1"][4]]
+    ['0x60410010', '0x606c0020', '0x60770010']
+    """
+    ids = cob_ids(cfg.node_id, cfg.sync_cob_id)
+    tpdo2 = (0x603F0010, 0x60790020) + (
+        (cfg.dc_current_object << 16 | 0x10,) if cfg.dc_current_object else ())
+    return {
+        "RPDO1": (ids["RPDO1"], 0x1400, 0x1600, 1, (0x60400010, 0x60FF0020, 0x60720010)),
+        "TPDO1": (ids["TPDO1"], 0x1800, 0x1A00, 1, (0x60410010, 0x606C0020, 0x60770010)),
+        "TPDO2": (ids["TPDO2"], 0x1801, 0x1A01, cfg.tpdo2_every, tpdo2),
+    }
+
+
+def feedback_state(ps: PowerState) -> int:
+    """The controller's inverter state for a power state: 1 enabled, 2 quick stop, 3 fault,
+    0 otherwise (a heartbeat loss is 3 as well, see :meth:`Cia402Inverter.feedback`)."""
+    if ps in (PowerState.FAULT, PowerState.FAULT_REACTION_ACTIVE):
+        return 3
+    return {PowerState.OPERATION_ENABLED: 1, PowerState.QUICK_STOP_ACTIVE: 2}.get(ps, 0)
+
+
 def project_ids(sync_cob_id: int = 0x080) -> dict[int, str]:
     """Frame IDs of the project DBC other than HOST_Sync (which doubles as the SYNC)."""
     import can_db
@@ -248,7 +279,8 @@ def check_eds(cfg: Cia402Config, taken_ids: dict[int, str] | None = None) -> Obj
     except (OSError, ValueError, KeyError) as exc:
         raise DriveError(f"cia402 eds: expected a readable EDS file, but got {eds!r}: "
                          f"{exc}") from None
-    for index, sub, what in REQUIRED_OBJECTS:
+    extra = ((cfg.dc_current_object, 0, "DC link current"),) if cfg.dc_current_object else ()
+    for index, sub, what in REQUIRED_OBJECTS + extra:
         obj = od.get(index)
         ok = obj is not None and (isinstance(obj, ODVariable) or sub in obj)
         if not ok:
@@ -311,6 +343,7 @@ class Cia402Inverter:
         self.error_code = 0
         self.emcy: list[tuple[int, int]] = []  #: (error code, error register) received
         self.dc_voltage = math.nan  #: [V]
+        self.dc_current = math.nan  #: [A] (with ``dc_current_object``)
         self.rated_torque = math.nan  #: [N*m], read from 0x6076 at start-up
         self._speed = math.nan
         self._torque = math.nan
@@ -360,7 +393,6 @@ class Cia402Inverter:
         def torque(v: int) -> str | None:
             return None if v > 0 else f"a motor rated torque > 0 mN*m, but got {v}"
 
-        rpdo, tpdo1, tpdo2 = self.ids["RPDO1"], self.ids["TPDO1"], self.ids["TPDO2"]
         steps = [
             Step("nmt", "NMT reset communication", value=0x82),
             Step("bootup", "boot-up message"),
@@ -369,12 +401,7 @@ class Cia402Inverter:
             Step("read", "0x1018:2 product code", 0x1018, 2, check=ident(product, "product code")),
             Step("read", "0x6502 supported drive modes", 0x6502, 0, check=modes),
         ]
-        pdos = (
-            ("RPDO1", 0x1400, 0x1600, rpdo, 1, (0x60400010, 0x60FF0020, 0x60720010)),
-            ("TPDO1", 0x1800, 0x1A00, tpdo1, 1, (0x60410010, 0x606C0020, 0x60770010)),
-            ("TPDO2", 0x1801, 0x1A01, tpdo2, c.tpdo2_every, (0x603F0010, 0x60790020)),
-        )
-        for name, com, mp, cob, ttype, entries in pdos:
+        for name, (cob, com, mp, ttype, entries) in pdo_layout(c).items():
             steps.append(self._w(f"{name} disable", com, 1, cob | 0x80000000))
             steps.append(self._w(f"{name} transmission type", com, 2, ttype))
             steps.append(self._w(f"{name} mapping count 0", mp, 0, 0))
@@ -488,8 +515,8 @@ class Cia402Inverter:
 
     # ---------------------------------------------------------------- backend interface
     def _send(self, can_id: int, data: bytes) -> None:
-        self.io.bus.send(can.Message(arbitration_id=can_id, is_extended_id=False, data=data,
-                                     is_fd=False))
+        self.io.drive_bus.send(can.Message(arbitration_id=can_id, is_extended_id=False,
+                                           data=data, is_fd=False))
 
     def start(self, now: float) -> None:
         """Begin the start-up chain (answers are taken in :meth:`feed`)."""
@@ -512,9 +539,10 @@ class Cia402Inverter:
         cid = msg.arbitration_id
         if msg.is_extended_id or msg.is_error_frame:
             return False
-        if cid == self.ids["RPDO1"] or (cid == self.cfg.sync_cob_id and not msg.data
-                                        and self.cfg.sync_producer):
-            return True  # our own frames, looped back by some buses (udp_multicast)
+        if cid == self.ids["RPDO1"] or (cid == self.cfg.sync_cob_id and not msg.data):
+            # our own frames looped back by some buses (udp_multicast), or another SYNC
+            # producer's (DLC 0: never the 4-byte HOST_Sync)
+            return True
         if cid not in self._mine:
             return False
         data = bytes(msg.data)
@@ -535,10 +563,14 @@ class Cia402Inverter:
             self.counts["tpdo1"] += 1
             return "INV_Status"
         elif cid == self.ids["TPDO2"]:
-            if len(data) == 6:
-                self.error_code, mv = struct.unpack("<HI", data)
+            if len(data) == 6 or (len(data) == 8 and self.cfg.dc_current_object):
+                self.error_code, mv = struct.unpack_from("<HI", data)
                 self.dc_voltage = mv * 1e-3
+                if len(data) == 8:
+                    self.dc_current = struct.unpack_from("<h", data, 6)[0] * 0.01
                 self.counts["tpdo2"] += 1
+            else:
+                self.counts["bad_length"] += 1
         elif cid == self.ids["EMCY"] and len(data) == 8:
             code, reg = struct.unpack_from("<HB", data)
             self.emcy.append((code, reg))
@@ -572,16 +604,7 @@ class Cia402Inverter:
             self._latched = True
         if self._t_tpdo is None:
             return DriveFeedback(state=3 if (self.su.error or self._latched) else 0)
-        ps = self.power_state
-        if ps in (PowerState.FAULT, PowerState.FAULT_REACTION_ACTIVE) or self._latched \
-                or self.su.error:
-            state = 3
-        elif ps == PowerState.OPERATION_ENABLED:
-            state = 1
-        elif ps == PowerState.QUICK_STOP_ACTIVE:
-            state = 2
-        else:
-            state = 0
+        state = 3 if (self._latched or self.su.error) else feedback_state(self.power_state)
         return DriveFeedback(speed=self._speed, torque=self._torque, state=state,
                              age=now - self._t_tpdo)
 

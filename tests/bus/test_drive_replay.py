@@ -1,0 +1,106 @@
+"""Suite cases over SocketCAN with the real-drive protocols on a drive bus of their own.
+
+``replay --bus socketcan:vcan0 --drive-bus socketcan:vcan1 --inverter cia402 --valves
+mapped``: the daemon and the rig as processes, the project's frames on vcan0, the CiA 402
+inverter and the mapped valve driver on vcan1. Compared with the project's own protocol
+in lockstep (``--bus direct``: the frames any bus gives, decoded like a recording):
+the same quadrant sequences and verdicts, metrics within what the drive protocols'
+resolution and timing explain (DC link values every 10th SYNC in TPDO2, 0.1 rpm, 1 mA).
+
+Runs in the vcan VM (scripts/test-vcan tests/bus): two cases with shortened phases, Q1->Q4
+and Q3->Q2 (all four quadrants, two rests).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from hil.suite.cases import SYNTHETIC
+
+CASES = ("vr_F-30kN_v+100", "vr_F+15kN_v-50")
+SHORT_TIMING = {"vr_rest": "0.1", "vr_ramp": "0.15", "vr_hold": "0.25", "vr_reversal": "0.3"}
+#: metric -> largest accepted |drives - own| (absolute; energies: relative to own)
+TOLERANCE = {
+    "peak_velocity_deviation_mm_s": 1.0, "rms_velocity_deviation_mm_s": 0.3,
+    "settling_time_s": 0.003, "rest_s": 0.003, "min_abs_pressure_bar": 0.05,
+    "peak_pressure_bar": 0.5,
+}
+ENERGY_REL = {"energy_electric_J": 0.01, "energy_loss_J": 0.02}
+
+pytestmark = [pytest.mark.vcan,
+              pytest.mark.skipif(not (os.path.exists("/sys/class/net/vcan0")
+                                      and os.path.exists("/sys/class/net/vcan1")),
+                                 reason="no vcan0 + vcan1 here: run scripts/test-vcan")]
+
+
+def short_suite(tmp: Path, names: tuple[str, ...] = CASES) -> Path:
+    """The synthetic suite's file with only ``names`` and shorter phases."""
+    out: list[str] = []
+    blocks: list[list[str]] = []
+    for line in SYNTHETIC.read_text().splitlines():
+        if line.startswith("[[case]]"):
+            blocks.append([line])
+        elif blocks:
+            blocks[-1].append(line)
+        else:
+            key = line.split("=")[0].strip()
+            out.append(f"{key} = {SHORT_TIMING[key]}" if key in SHORT_TIMING else line)
+    kept = [b for b in blocks if any(f'name = "{n}"' in ln for n in names for ln in b)]
+    assert len(kept) == len(names)
+    path = tmp / "short.toml"
+    path.write_text("\n".join(out + [ln for b in kept for ln in b]) + "\n")
+    return path
+
+
+def replay(args: list[str]) -> dict[str, dict]:
+    r = subprocess.run([sys.executable, "-m", "hil", "replay", "--no-progress", *args],
+                       capture_output=True, text=True, timeout=1200)
+    assert r.returncode in (0, 1), r.stderr[-3000:]
+    out = Path(args[args.index("--out") + 1])
+    cases = json.loads((out / "summary.json").read_text())
+    cases = cases if isinstance(cases, list) else cases["cases"]
+    return {c["case"]: c for c in cases}
+
+
+def compare(own: dict, drv: dict) -> list[str]:
+    """What differs beyond the protocols' resolution and timing ([] = nothing)."""
+    bad = []
+    for k in ("sequence", "extra_switches", "passed", "error"):
+        if own[k] != drv[k]:
+            bad.append(f"{k}: own {own[k]!r}, drives {drv[k]!r}")
+    for k, tol in TOLERANCE.items():
+        a, b = own[k], drv[k]
+        if (a is None) != (b is None) or (a is not None and abs(b - a) > tol):
+            bad.append(f"{k}: own {a}, drives {b} (tolerance {tol})")
+    for k, rel in ENERGY_REL.items():
+        a, b = own[k], drv[k]
+        if abs(b - a) > rel * max(abs(a), 1.0):
+            bad.append(f"{k}: own {a}, drives {b} (tolerance {rel:.0%})")
+    return bad
+
+
+def test_drives_on_vcan1_give_the_own_protocols_sequences_and_metrics(tmp_path: Path) -> None:
+    suite = short_suite(tmp_path)
+    own = replay(["--suite", str(suite), "--bus", "direct", "--out", str(tmp_path / "own")])
+    drv = replay(["--suite", str(suite), "--bus", "socketcan:vcan0", "--drive-bus",
+                  "socketcan:vcan1", "--inverter", "cia402", "--valves", "mapped",
+                  "--out", str(tmp_path / "drives")])
+    assert sorted(own) == sorted(drv) == sorted(CASES)
+    for name in CASES:
+        assert own[name]["sequence"] == own[name]["expected_sequence"], name
+        assert compare(own[name], drv[name]) == [], name
+    rec = tmp_path / "drives" / "recordings" / f"{CASES[0]}.blf"
+    from hil.bus_decode import decode_frames
+    from hil.recorder import read_log
+
+    frames = read_log(rec)
+    assert {0x185, 0x205, 0x0CEF8027, 0x0CFF2080} <= {m.arbitration_id for m in frames}
+    ch = decode_frames(frames)
+    # the drive channels come from the TPDOs and the vendor frames
+    assert (ch["u_dc"][10:] > 40.0).all() and (abs(ch["speed"]) > 10.0).any()

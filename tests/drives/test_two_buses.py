@@ -1,0 +1,125 @@
+"""The drives on a bus of their own: machine bus + drive bus, read in kernel order.
+
+Host, controller and rig in lockstep over two python-can ``virtual`` channels (three
+threads): every stream gives the frames of the one-hub direct run, each frame goes on its
+own bus only, and the merged reader keeps causal order. The separate-process variant
+over vcan0 + vcan1 runs in the vcan VM (tests/bus/test_drive_replay.py).
+"""
+
+from __future__ import annotations
+
+import os
+import threading
+
+import can
+import numpy as np
+import pytest
+
+from eha_ctrl.cli import DaemonConfig, make_step
+from eha_ctrl.drives import start_backends
+from eha_ctrl.drives.buses import MergedReader
+from eha_ctrl.errors import ParamError
+from eha_ctrl.io.codec import Codec
+from eha_ctrl.loop import ControlLoop
+from eha_ctrl.paramfile import load
+from hil.bus_runner import BusRunner, HostProfile
+from hil.direct import DriveSetup, run_direct
+from hil.plant import Plant
+from hil.rig_process import RigProcess, make_nodes
+
+N = 150
+DRIVES = DriveSetup(inverter="cia402", valves="mapped")
+
+
+def profile(n: int = N) -> HostProfile:
+    t = np.arange(n) * 1e-3
+    return HostProfile(v=np.where(t > 0.05, 0.03, 0.0), x=np.full(n, np.nan),
+                       force=np.full(n, -20e3))
+
+
+def streams(msgs: list[can.Message]) -> dict[int, list[bytes]]:
+    out: dict[int, list[bytes]] = {}
+    for m in msgs:
+        out.setdefault(m.arbitration_id, []).append(bytes(m.data))
+    return out
+
+
+class _Log(can.Listener):
+    def __init__(self) -> None:
+        self.msgs: list[can.Message] = []
+
+    def on_message_received(self, msg: can.Message) -> None:
+        self.msgs.append(msg)
+
+
+def test_two_virtual_buses_give_the_direct_frames_each_on_its_bus() -> None:
+    ref = run_direct(profile(), Plant(x0=0.1, force0=-20e3), make_step(), drives=DRIVES)
+    own_ids = {m.frame_id for m in Codec().db.messages}
+    tag = os.getpid()
+    mk = [can.Bus(interface="virtual", channel=f"machine-{tag}", fd=True) for _ in range(3)]
+    dk = [can.Bus(interface="virtual", channel=f"drives-{tag}", fd=True) for _ in range(3)]
+    spy_m = can.Bus(interface="virtual", channel=f"machine-{tag}", fd=True)
+    spy_d = can.Bus(interface="virtual", channel=f"drives-{tag}", fd=True)
+    plant = Plant(x0=0.1, force0=-20e3)
+    nodes = make_nodes(mk[0], plant, inverter="cia402", valves=DRIVES.rig_valves,
+                       drive_bus=dk[0])
+    rig = RigProcess(mk[0], plant, nodes, drive_bus=dk[0])
+    io = DRIVES.daemon_io(mk[1], drive_bus=dk[1])
+    loop = ControlLoop(io, make_step())
+    log = _Log()
+    runner = BusRunner(mk[2], drive_bus=dk[2], listeners=[log], answer=DRIVES.answer(Codec()),
+                       answer_timeout=20.0)
+    rt = threading.Thread(target=rig.run_lockstep, kwargs={"idle_timeout": 10})
+    rt.start()
+    lt = None
+    try:
+        early = start_backends(io, timeout=20.0, now=lambda: 0.0)
+        for m in early:
+            loop.on_message_lockstep(m)
+        lt = threading.Thread(target=loop.run_lockstep, kwargs={"idle_timeout": 10})
+        lt.start()
+        assert runner.run(profile()) == N
+    finally:
+        rig.stop_event.set()
+        loop.stop_event.set()
+        rt.join()
+        if lt is not None:
+            lt.join()
+    on_m = [m for m in iter(lambda: spy_m.recv(timeout=0), None)]
+    on_d = [m for m in iter(lambda: spy_d.recv(timeout=0), None)]
+    for b in (*mk, *dk, spy_m, spy_d):
+        b.shutdown()
+    assert on_m and on_d
+    assert all(m.arbitration_id in own_ids and not m.is_extended_id for m in on_m)
+    assert not any(m.arbitration_id in own_ids and not m.is_extended_id for m in on_d)
+    # the host's view of the run equals the direct run's, stream by stream
+    got, want = streams(log.msgs), streams(ref)
+    for fid in (0x185, 0x285, 0x205, 0x300, 0x230, 0x0CEF8027, 0x0CFF2080):
+        assert got[fid] == want[fid], hex(fid)
+
+
+def test_merged_reader_orders_by_receive_time() -> None:
+    tag = os.getpid()
+    a_tx, a_rx = (can.Bus(interface="virtual", channel=f"a-{tag}") for _ in range(2))
+    b_tx, b_rx = (can.Bus(interface="virtual", channel=f"b-{tag}") for _ in range(2))
+    try:
+        for i in range(6):
+            (a_tx if i % 2 else b_tx).send(can.Message(arbitration_id=i, data=b""))
+        rd = MergedReader([a_rx, b_rx])
+        got = [rd.recv(timeout=0.5) for _ in range(6)]
+        assert [m.arbitration_id for m in got if m is not None] == list(range(6))
+        assert rd.recv(timeout=0.01) is None
+    finally:
+        for b in (a_tx, a_rx, b_tx, b_rx):
+            b.shutdown()
+
+
+@pytest.mark.parametrize("keys, needle", [
+    ({"drive_channel": "can1"}, "expected inverter = 'cia402' or valves = 'mapped'"),
+    ({"drive_channel": "can0", "inverter": "cia402"}, "expected a bus other than 'channel'"),
+    ({"drive_interface": "socketcan"}, "expected it only with a drive_channel"),
+])
+def test_bad_drive_bus_settings_name_the_key(keys: dict[str, str], needle: str) -> None:
+    with pytest.raises(ParamError, match="drive_") as exc:
+        load(DaemonConfig, {"channel": "can0", **keys}, source="d.toml")
+    assert needle in str(exc.value)
