@@ -19,7 +19,7 @@ so the same controller runs in-process, on a bus and in replay, bit-identical.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import NamedTuple
 
 from eha_ctrl import position, quadrant, sequencer, speed_sync, supervisor, throttle
 from eha_ctrl.boundaries import v_max_power
@@ -35,9 +35,20 @@ from eha_ctrl.types import (
     Valve,
 )
 
+# enum members as module constants: an attribute lookup on an Enum class is slow
+P_HOLD = Phase.HOLD
+V_CLOSED = Valve.CLOSED
+V_OPEN = Valve.OPEN
+V_METER = Valve.METER
+V_FIELD = Valve.FIELD
+V_PRESET = Valve.PRESET
+Q_NONE = Quadrant.NONE
+Q_Q1 = Quadrant.Q1
+Q_Q3 = Quadrant.Q3
+Q_Q4 = Quadrant.Q4
 
-@dataclass(frozen=True, slots=True)
-class ControllerState:
+
+class ControllerState(NamedTuple):
     sup: supervisor.SupervisorState = supervisor.SupervisorState()
     pos: position.PositionState = position.PositionState()
     quad: quadrant.QuadrantState = quadrant.QuadrantState()
@@ -51,8 +62,7 @@ class ControllerState:
     i_lp_rod: float = 0.0
 
 
-@dataclass(frozen=True, slots=True)
-class ControllerInputs:
+class ControllerInputs(NamedTuple):
     sensors: Sensors
     request: Request
 
@@ -63,21 +73,21 @@ def _valve_current(
 ) -> tuple[float, throttle.ThrottleState, bool]:
     """(current [A], throttle state, throttle engaged) of one LH valve."""
     a = params.actuator
-    if mode == Valve.CLOSED:
+    if mode == V_CLOSED:
         return 0.0, thr_state, False
-    if mode == Valve.OPEN:
+    if mode == V_OPEN:
         return (a.lh_current_peak if peak else a.lh_current_full), thr_state, False
     av = v if v >= 0.0 else -v
     if pist:
-        q, p_ch, p_port, qd = a.area_piston * av, s.p_pist, s.p_a, Quadrant.Q3
+        q, p_ch, p_port, qd = a.area_piston * av, s.p_pist, s.p_a, Q_Q3
     else:
-        q, p_ch, p_port, qd = a.area_annulus * av, s.p_rod, s.p_b, Quadrant.Q1
-    if mode == Valve.FIELD:
+        q, p_ch, p_port, qd = a.area_annulus * av, s.p_rod, s.p_b, Q_Q1
+    if mode == V_FIELD:
         tp = params.throttle
         dp = p_ch - p_port
         return throttle.field_current(a, q, dp if dp > tp.dp_floor else tp.dp_floor), \
             throttle.ThrottleState(), False
-    if mode == Valve.PRESET:  # the target pump quadrant's port will be at the accumulator
+    if mode == V_PRESET:  # the target pump quadrant's port will be at the accumulator
         dp = throttle.dp_setpoint(params, qd, p_load, s.p_acc, s.p_acc)
         return throttle.field_current(a, q, dp), throttle.ThrottleState(), False
     p_in = s.p_rod if pist else s.p_pist
@@ -102,8 +112,8 @@ def step(
     v = 0.0 if sup.hold else supervisor.stroke_limit(v, s.x, params)
     # power limit of the drive at the present pump pressure difference
     live = state.sync.live
-    area = a.area_piston if (live in (Quadrant.Q1, Quadrant.Q4) or
-                             (live == Quadrant.NONE and v >= 0.0)) else a.area_annulus
+    area = a.area_piston if (live in (Q_Q1, Q_Q4) or
+                             (live == Q_NONE and v >= 0.0)) else a.area_annulus
     dp_pump = s.p_a - s.p_b
     v_pow = v_max_power(a, area, dp_pump, params.speed.power_margin, 1 if v >= 0.0 else -1)
     if v > v_pow:
@@ -116,7 +126,7 @@ def step(
         state.sync, sequencer.SyncInputs(requested, v, s, sup.hold, t), params, dt)
     p_load = quad_st.p_load
     # one throttle state, for whichever valve meters
-    metering = (Valve.METER, Valve.FIELD, Valve.PRESET)
+    metering = (V_METER, V_FIELD, V_PRESET)
     which = 1 if so.lhp in metering else (2 if so.lhr in metering else 0)
     thr = state.thr if which == state.thr_valve else throttle.ThrottleState()
     i_p, thr, eng_p = _valve_current(so.lhp, so.peak_pist, True, v, s, p_load, thr, params, dt)
@@ -129,16 +139,16 @@ def step(
     if sy.valve_lead > 0.0:
         g = sy.valve_lead / sy.valve_lead_filter
         i_hi = params.actuator.lh_current_peak
-        if so.lhp in (Valve.FIELD, Valve.PRESET):
+        if so.lhp in (V_FIELD, V_PRESET):
             i_p = min(i_hi, max(0.0, g * i_p + (1.0 - g) * lp_p))
-        if so.lhr in (Valve.FIELD, Valve.PRESET):
+        if so.lhr in (V_FIELD, V_PRESET):
             i_r = min(i_hi, max(0.0, g * i_r + (1.0 - g) * lp_r))
     spd_st, sp, _ = speed_sync.step(
         state.spd,
         speed_sync.SpeedInputs(so.motor, int(so.motor_quadrant), so.v_motor, s.p_a, s.p_b,
                                p_load, so.p_target, so.prepress_port_a),
         params, dt)
-    speed = 0.0 if so.phase == Phase.HOLD else sp.speed  # HOLD: motor to zero speed
+    speed = 0.0 if so.phase == P_HOLD else sp.speed  # HOLD: motor to zero speed
     cmd = Command(speed, True, sp.torque_limit, i_p, i_r, so.diff_pist, so.diff_rod)
     status = Status(so.live, requested, so.phase, sup.faults | sup_st.latched, sup.hold, v,
                     p_load, eng_p or eng_r, sp.limits)

@@ -13,18 +13,16 @@ integrator is cleared.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 from eha_ctrl.params import ControllerParams
 
 
-@dataclass(frozen=True, slots=True)
-class PositionState:
+class PositionState(NamedTuple):
     integ: float = 0.0  # [m/s]
 
 
-@dataclass(frozen=True, slots=True)
-class PositionInputs:
+class PositionInputs(NamedTuple):
     v_ff: float  # [m/s]
     x_ref: float  # [m], NaN = velocity mode
     x: float  # [m]

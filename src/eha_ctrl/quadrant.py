@@ -36,25 +36,30 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from typing import NamedTuple
 
 from eha_ctrl.params import ControllerParams, QuadrantParams
 from eha_ctrl.types import NO_EVENTS, Event, Quadrant
 
 Q = Quadrant
 
+# enum members as module constants: an attribute lookup on an Enum class is slow
+Q_NONE = Quadrant.NONE
+Q_Q1 = Quadrant.Q1
+Q_Q2 = Quadrant.Q2
+Q_Q3 = Quadrant.Q3
+Q_Q4 = Quadrant.Q4
 
-@dataclass(frozen=True, slots=True)
-class QuadrantState:
-    requested: Quadrant = Quadrant.NONE
+
+class QuadrantState(NamedTuple):
+    requested: Quadrant = Q_NONE
     direction: int = 0  # +1 extending, -1 retracting, 0 none
     p_load: float = 0.0  # filtered load pressure [Pa]
     t_dead: float = 0.0  # time in the dead band [s]
     primed: bool = False  # filter initialised
 
 
-@dataclass(frozen=True, slots=True)
-class QuadrantInputs:
+class QuadrantInputs(NamedTuple):
     v_req: float  # [m/s]
     p_pist: float  # [Pa]
     p_rod: float  # [Pa]
@@ -66,32 +71,32 @@ Guard = Callable[[int, float, QuadrantParams], bool]
 
 
 def _ext(d: int, p: float, qp: QuadrantParams) -> Quadrant:
-    return Q.Q2 if p < qp.ext_enter_q2 else Q.Q1
+    return Q_Q2 if p < qp.ext_enter_q2 else Q_Q1
 
 
 def _ret(d: int, p: float, qp: QuadrantParams) -> Quadrant:
-    return Q.Q4 if p > qp.ret_enter_q4 else Q.Q3
+    return Q_Q4 if p > qp.ret_enter_q4 else Q_Q3
 
 
 # (from-set, guard, to-function, cause text); first match wins.
 TRANSITIONS: tuple[tuple[frozenset[Quadrant], Guard, Callable[..., Quadrant], str], ...] = (
-    (frozenset({Q.NONE, Q.Q3, Q.Q4}), lambda d, p, qp: d > 0, _ext, "v_req"),
-    (frozenset({Q.NONE, Q.Q1, Q.Q2}), lambda d, p, qp: d < 0, _ret, "v_req"),
-    (frozenset({Q.Q1}), lambda d, p, qp: p < qp.ext_enter_q2, lambda *a: Q.Q2, "p_load < enter"),
-    (frozenset({Q.Q2}), lambda d, p, qp: p > qp.ext_return_q1, lambda *a: Q.Q1, "p_load > return"),
-    (frozenset({Q.Q3}), lambda d, p, qp: p > qp.ret_enter_q4, lambda *a: Q.Q4, "p_load > enter"),
-    (frozenset({Q.Q4}), lambda d, p, qp: p < qp.ret_return_q3, lambda *a: Q.Q3, "p_load < return"),
+    (frozenset({Q_NONE, Q_Q3, Q_Q4}), lambda d, p, qp: d > 0, _ext, "v_req"),
+    (frozenset({Q_NONE, Q_Q1, Q_Q2}), lambda d, p, qp: d < 0, _ret, "v_req"),
+    (frozenset({Q_Q1}), lambda d, p, qp: p < qp.ext_enter_q2, lambda *a: Q_Q2, "p_load < enter"),
+    (frozenset({Q_Q2}), lambda d, p, qp: p > qp.ext_return_q1, lambda *a: Q_Q1, "p_load > return"),
+    (frozenset({Q_Q3}), lambda d, p, qp: p > qp.ret_enter_q4, lambda *a: Q_Q4, "p_load > enter"),
+    (frozenset({Q_Q4}), lambda d, p, qp: p < qp.ret_return_q3, lambda *a: Q_Q3, "p_load < return"),
 )
 
 
 def _far_beyond(cur: Quadrant, p: float, qp: QuadrantParams) -> bool:
     """p_load beyond the edge that leaves ``cur`` by at least switch_force_margin."""
     m = qp.switch_force_margin
-    if cur == Q.Q1:
+    if cur == Q_Q1:
         return p < qp.ext_enter_q2 - m
-    if cur == Q.Q2:
+    if cur == Q_Q2:
         return p > qp.ext_return_q1 + m
-    if cur == Q.Q3:
+    if cur == Q_Q3:
         return p > qp.ret_enter_q4 + m
     return p < qp.ret_return_q3 - m
 
@@ -129,13 +134,13 @@ def step(
     cause = ""
     slow = abs(v) < qp.switch_min_velocity
     if d == 0:
-        new, cause = Q.NONE, "standstill"
+        new, cause = Q_NONE, "standstill"
     else:
         for src, guard, to, why in TRANSITIONS:
             if cur in src and guard(d, pl, qp):
                 # a direction guard only fires on a real direction change
                 if why == "v_req":
-                    if (d > 0 and cur in (Q.Q1, Q.Q2)) or (d < 0 and cur in (Q.Q3, Q.Q4)):
+                    if (d > 0 and cur in (Q_Q1, Q_Q2)) or (d < 0 and cur in (Q_Q3, Q_Q4)):
                         continue
                 elif slow and not _far_beyond(cur, pl, qp):
                     continue  # stopping or starting: a load-driven switch is not worth it
@@ -150,8 +155,8 @@ def step(
             detail += f"|v_req| <= {db} m/s for {qp.standstill_time} s"
         else:
             edge = {
-                (Q.Q1, Q.Q2): qp.ext_enter_q2, (Q.Q2, Q.Q1): qp.ext_return_q1,
-                (Q.Q3, Q.Q4): qp.ret_enter_q4, (Q.Q4, Q.Q3): qp.ret_return_q3,
+                (Q_Q1, Q_Q2): qp.ext_enter_q2, (Q_Q2, Q_Q1): qp.ext_return_q1,
+                (Q_Q3, Q_Q4): qp.ret_enter_q4, (Q_Q4, Q_Q3): qp.ret_return_q3,
             }[(cur, new)]
             op = "<" if cause.startswith("p_load <") else ">"
             detail += f"p_load {pl / 1e5:+.2f} bar {op} {edge / 1e5:+.2f} bar"

@@ -40,7 +40,7 @@ match wins.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from typing import Any, NamedTuple
 
 from eha_ctrl.params import ControllerParams
 from eha_ctrl.types import NO_EVENTS, Event, Fault, Motor, Phase, Quadrant, Sensors, Valve
@@ -48,9 +48,30 @@ from eha_ctrl.types import NO_EVENTS, Event, Fault, Motor, Phase, Quadrant, Sens
 Q = Quadrant
 C, O, M = Valve.CLOSED, Valve.OPEN, Valve.METER
 
+# enum members as module constants: an attribute lookup on an Enum class is slow
+P_IDLE = Phase.IDLE
+P_LIVE = Phase.LIVE
+P_PRESET = Phase.PRESET
+P_BREAK = Phase.BREAK
+P_MAKE = Phase.MAKE
+P_PREPRESS = Phase.PREPRESS
+P_OPENING = Phase.OPENING
+P_CLOSING = Phase.CLOSING
+P_HOLD = Phase.HOLD
+M_ZERO = Motor.ZERO
+M_FOLLOW = Motor.FOLLOW
+M_PREPRESS = Motor.PREPRESS
+V_CLOSED = Valve.CLOSED
+V_FIELD = Valve.FIELD
+V_PRESET = Valve.PRESET
+Q_NONE = Quadrant.NONE
+Q_Q1 = Quadrant.Q1
+Q_Q2 = Quadrant.Q2
+Q_Q3 = Quadrant.Q3
+Q_Q4 = Quadrant.Q4
 
-@dataclass(frozen=True, slots=True)
-class ValveSet:
+
+class ValveSet(NamedTuple):
     lh_pist: Valve
     lh_rod: Valve
     diff_pist: bool
@@ -58,21 +79,21 @@ class ValveSet:
 
 
 TABLE: dict[Quadrant, ValveSet] = {
-    Q.NONE: ValveSet(C, C, False, False),
-    Q.Q1: ValveSet(C, M, False, True),
-    Q.Q2: ValveSet(O, O, True, False),
-    Q.Q3: ValveSet(M, C, True, False),
-    Q.Q4: ValveSet(O, O, False, True),
+    Q_NONE: ValveSet(C, C, False, False),
+    Q_Q1: ValveSet(C, M, False, True),
+    Q_Q2: ValveSet(O, O, True, False),
+    Q_Q3: ValveSet(M, C, True, False),
+    Q_Q4: ValveSet(O, O, False, True),
 }
 
 
 def direction(q: Quadrant) -> int:
     """+1 extending (Q1, Q2), -1 retracting (Q3, Q4), 0 NONE."""
-    return 0 if q == Q.NONE else (1 if q in (Q.Q1, Q.Q2) else -1)
+    return 0 if q == Q_NONE else (1 if q in (Q_Q1, Q_Q2) else -1)
 
 
 def is_pump(q: Quadrant) -> bool:
-    return q in (Q.Q1, Q.Q3)
+    return q in (Q_Q1, Q_Q3)
 
 
 class Kind:
@@ -85,15 +106,14 @@ class Kind:
     STOP = 4
 
 
-@dataclass(frozen=True, slots=True)
-class SyncState:
-    phase: Phase = Phase.IDLE
-    live: Quadrant = Quadrant.NONE  # in force
-    target: Quadrant = Quadrant.NONE  # being entered (== live when settled)
+class SyncState(NamedTuple):
+    phase: Phase = P_IDLE
+    live: Quadrant = Q_NONE  # in force
+    target: Quadrant = Q_NONE  # being entered (== live when settled)
     kind: int = Kind.REST
     t_phase: float = 0.0  # [s]
-    lhp: Valve = Valve.CLOSED  # commanded modes
-    lhr: Valve = Valve.CLOSED
+    lhp: Valve = V_CLOSED  # commanded modes
+    lhr: Valve = V_CLOSED
     diff_pist: bool = False
     diff_rod: bool = False
     t_lhp: float = 1e9  # time since LH_pist was commanded open from closed [s]
@@ -102,8 +122,7 @@ class SyncState:
     held: bool = False  # in HOLD, the supervisor's hold has been seen (leave when it clears)
 
 
-@dataclass(frozen=True, slots=True)
-class SyncInputs:
+class SyncInputs(NamedTuple):
     requested: Quadrant
     v_req: float  # [m/s]
     sensors: Sensors
@@ -111,8 +130,7 @@ class SyncInputs:
     t: float  # [s]
 
 
-@dataclass(frozen=True, slots=True)
-class SyncOutputs:
+class SyncOutputs(NamedTuple):
     live: Quadrant
     phase: Phase
     lhp: Valve
@@ -150,7 +168,7 @@ def may_open(s: Sensors, pist: bool, params: ControllerParams) -> bool:
 
 
 def kind_of(a: Quadrant, b: Quadrant, params: ControllerParams) -> int:
-    if b == Q.NONE:
+    if b == Q_NONE:
         return Kind.STOP
     if params.sync.rests(a, b):
         return Kind.REST
@@ -188,7 +206,7 @@ def _diff_made(st: SyncState, i: SyncInputs, p: ControllerParams) -> bool:
 
 def _opened(st: SyncState, i: SyncInputs, p: ControllerParams) -> bool:
     done = st.t_phase >= p.sync.peak_time + p.sync.open_time
-    if st.kind == Kind.REST and st.live != Q.NONE:  # reversal: rest at least rest_time
+    if st.kind == Kind.REST and st.live != Q_NONE:  # reversal: rest at least rest_time
         return done and st.t_switch >= p.sync.rest_time
     return done
 
@@ -199,61 +217,59 @@ def _diff_changes(st: SyncState) -> bool:
 
 
 def _rest_after_break(st: SyncState, i: SyncInputs, p: ControllerParams) -> Phase:
-    return Phase.PREPRESS if _needs_prepress(st, i.sensors, p) else Phase.OPENING
+    return P_PREPRESS if _needs_prepress(st, i.sensors, p) else P_OPENING
 
 
 def _after_opening(st: SyncState) -> Phase:
     if st.kind == Kind.REST and _diff_changes(st):
-        return Phase.MAKE
-    return Phase.LIVE
+        return P_MAKE
+    return P_LIVE
 
 
 # (phase, guard, next phase or a function of the state); first match wins.
 NEXT: tuple[tuple[Phase, Guard, Callable[..., Phase]], ...] = (
-    (Phase.PRESET, lambda st, i, p: st.t_phase >= p.sync.preset_time,
-     lambda st, i, p: Phase.BREAK if _diff_changes(st) else Phase.LIVE),
-    (Phase.BREAK, _diff_closed,
-     lambda st, i, p: _rest_after_break(st, i, p) if st.kind == Kind.REST else Phase.MAKE),
-    (Phase.PREPRESS, lambda st, i, p: _needs_prepress(st, i.sensors, p) == 0,
-     lambda st, i, p: Phase.OPENING),
-    (Phase.OPENING, _opened, lambda st, i, p: _after_opening(st)),
-    (Phase.MAKE, _diff_made,
-     lambda st, i, p: Phase.OPENING if st.kind == Kind.TO_MOTOR else Phase.LIVE),
-    (Phase.CLOSING, lambda st, i, p: st.t_phase >= p.sync.close_time,
-     lambda st, i, p: Phase.IDLE),
+    (P_PRESET, lambda st, i, p: st.t_phase >= p.sync.preset_time,
+     lambda st, i, p: P_BREAK if _diff_changes(st) else P_LIVE),
+    (P_BREAK, _diff_closed,
+     lambda st, i, p: _rest_after_break(st, i, p) if st.kind == Kind.REST else P_MAKE),
+    (P_PREPRESS, lambda st, i, p: _needs_prepress(st, i.sensors, p) == 0,
+     lambda st, i, p: P_OPENING),
+    (P_OPENING, _opened, lambda st, i, p: _after_opening(st)),
+    (P_MAKE, _diff_made,
+     lambda st, i, p: P_OPENING if st.kind == Kind.TO_MOTOR else P_LIVE),
+    (P_CLOSING, lambda st, i, p: st.t_phase >= p.sync.close_time,
+     lambda st, i, p: P_IDLE),
 )
 
-TRANSIENT = frozenset({Phase.PRESET, Phase.BREAK, Phase.PREPRESS, Phase.OPENING, Phase.MAKE})
+TRANSIENT = frozenset({P_PRESET, P_BREAK, P_PREPRESS, P_OPENING, P_MAKE})
 
 
 def _begin(st: SyncState, target: Quadrant, i: SyncInputs, p: ControllerParams) -> SyncState:
     """Start a switch from st.live to target: the first phase of its chain."""
     k = kind_of(st.live, target, p)
     if k == Kind.STOP:
-        return _replace(st, phase=Phase.CLOSING, target=Q.NONE, kind=k, t_phase=0.0)
+        return _replace(st, phase=P_CLOSING, target=Q_NONE, kind=k, t_phase=0.0)
     st = _replace(st, target=target, kind=k, t_phase=0.0, t_switch=0.0)
     if k == Kind.SMOOTH and _needs_prepress(st, i.sensors, p):
         st = _replace(st, kind=Kind.REST)  # a loaded valve must open: rest, for safety
         k = Kind.REST
     if k == Kind.TO_PUMP:
-        first = Phase.PRESET
+        first = P_PRESET
     elif _diff_changes(st) and (st.diff_pist or st.diff_rod):
-        first = Phase.BREAK
+        first = P_BREAK
     elif k == Kind.REST:
         first = _rest_after_break(st, i, p)
     elif k == Kind.TO_MOTOR:
-        first = Phase.MAKE if _diff_changes(st) else Phase.OPENING
+        first = P_MAKE if _diff_changes(st) else P_OPENING
     else:
-        first = Phase.MAKE if _diff_changes(st) else Phase.LIVE
-    if first == Phase.LIVE:
+        first = P_MAKE if _diff_changes(st) else P_LIVE
+    if first == P_LIVE:
         return _replace(st, phase=first, live=target)
     return _replace(st, phase=first)
 
 
-def _replace(st: SyncState, **kw: object) -> SyncState:
-    d = {f: getattr(st, f) for f in SyncState.__slots__}
-    d.update(kw)
-    return SyncState(**d)
+def _replace(st: SyncState, **kw: Any) -> SyncState:
+    return st._replace(**kw)
 
 
 # ---------------------------------------------------------------- valve commands
@@ -261,29 +277,29 @@ def _lh_modes(st: SyncState, i: SyncInputs, p: ControllerParams) -> tuple[Valve,
     """Commanded LH modes for the state's phase (before the opening interlock)."""
     ph = st.phase
     s = i.sensors
-    if ph in (Phase.IDLE, Phase.HOLD, Phase.CLOSING):
+    if ph in (P_IDLE, P_HOLD, P_CLOSING):
         return C, C
-    if ph == Phase.LIVE:
+    if ph == P_LIVE:
         row = TABLE[st.live]
         lhp, lhr = row.lh_pist, row.lh_rod
         if abs(i.v_req) < p.sync.anticipate_velocity:
-            if st.live == Q.Q1 and not loaded(s, True, p):
+            if st.live == Q_Q1 and not loaded(s, True, p):
                 lhp = O
-            elif st.live == Q.Q3 and not loaded(s, False, p):
+            elif st.live == Q_Q3 and not loaded(s, False, p):
                 lhr = O
         return lhp, lhr
     fr, to = TABLE[st.live], TABLE[st.target]
     out_pist = direction(st.target) < 0  # outflow valve is LH_pist when retracting
     if st.kind == Kind.TO_PUMP:
         if out_pist:
-            return Valve.PRESET, fr.lh_rod
-        return fr.lh_pist, Valve.PRESET
+            return V_PRESET, fr.lh_rod
+        return fr.lh_pist, V_PRESET
     if st.kind == Kind.TO_MOTOR:
-        if ph == Phase.OPENING:
+        if ph == P_OPENING:
             return to.lh_pist, to.lh_rod
         if out_pist:
-            return Valve.FIELD, to.lh_rod
-        return to.lh_pist, Valve.FIELD
+            return V_FIELD, to.lh_rod
+        return to.lh_pist, V_FIELD
     # rest / smooth reversal: every valve goes to its new mode at once; the opening
     # interlock in step() holds a closed valve on a loaded chamber until pre-pressurised
     return to.lh_pist, to.lh_rod
@@ -291,19 +307,19 @@ def _lh_modes(st: SyncState, i: SyncInputs, p: ControllerParams) -> tuple[Valve,
 
 def _diffs(st: SyncState) -> tuple[bool, bool]:
     ph = st.phase
-    if ph in (Phase.IDLE, Phase.HOLD, Phase.CLOSING):
+    if ph in (P_IDLE, P_HOLD, P_CLOSING):
         return False, False
-    if ph == Phase.LIVE:
+    if ph == P_LIVE:
         row = TABLE[st.live]
         return row.diff_pist, row.diff_rod
-    if ph == Phase.PRESET:
+    if ph == P_PRESET:
         return st.diff_pist, st.diff_rod
-    if ph == Phase.MAKE:
+    if ph == P_MAKE:
         to = TABLE[st.target]
         return to.diff_pist, to.diff_rod
-    if ph in (Phase.PREPRESS, Phase.OPENING) and st.kind == Kind.REST:
+    if ph in (P_PREPRESS, P_OPENING) and st.kind == Kind.REST:
         return st.diff_pist, st.diff_rod  # the new one opens in MAKE, after the LH valves
-    if ph == Phase.OPENING:
+    if ph == P_OPENING:
         to = TABLE[st.target]
         return to.diff_pist, to.diff_rod
     return False, False  # BREAK
@@ -313,38 +329,38 @@ def _motor(st: SyncState, i: SyncInputs, p: ControllerParams,
            ) -> tuple[Motor, Quadrant, float, bool, float]:
     """(mode, area quadrant, velocity, prepress port A, prepress target)."""
     ph, s = st.phase, i.sensors
-    if ph in (Phase.IDLE, Phase.HOLD, Phase.CLOSING):
-        return Motor.ZERO, Q.NONE, 0.0, True, 0.0
-    if ph == Phase.LIVE:
-        return Motor.FOLLOW, st.live, i.v_req, True, 0.0
+    if ph in (P_IDLE, P_HOLD, P_CLOSING):
+        return M_ZERO, Q_NONE, 0.0, True, 0.0
+    if ph == P_LIVE:
+        return M_FOLLOW, st.live, i.v_req, True, 0.0
     if st.kind == Kind.REST:
         to = TABLE[st.target]
         # pre-pressurise the port whose LH valve must open on a loaded chamber (either side:
         # a chamber can hold trapped pressure against the direction of the new motion)
-        need = _needs_prepress(st, s, p) if ph == Phase.PREPRESS else 0
+        need = _needs_prepress(st, s, p) if ph == P_PREPRESS else 0
         if need == 1:
-            return Motor.PREPRESS, Q.NONE, 0.0, True, s.p_pist
+            return M_PREPRESS, Q_NONE, 0.0, True, s.p_pist
         if need == 2:
-            return Motor.PREPRESS, Q.NONE, 0.0, False, s.p_rod
+            return M_PREPRESS, Q_NONE, 0.0, False, s.p_rod
         # hold the port of the loaded chamber whose valve opens, once it is isolated
         if to.lh_pist == O and direction(st.target) < 0 and not st.diff_pist:
-            return Motor.PREPRESS, Q.NONE, 0.0, True, s.p_pist
+            return M_PREPRESS, Q_NONE, 0.0, True, s.p_pist
         if to.lh_rod == O and direction(st.target) > 0 and not st.diff_rod:
-            return Motor.PREPRESS, Q.NONE, 0.0, False, s.p_rod
-        return Motor.ZERO, Q.NONE, 0.0, True, 0.0
+            return M_PREPRESS, Q_NONE, 0.0, False, s.p_rod
+        return M_ZERO, Q_NONE, 0.0, True, 0.0
     if st.kind == Kind.SMOOTH:
-        return Motor.FOLLOW, st.target, i.v_req, True, 0.0
+        return M_FOLLOW, st.target, i.v_req, True, 0.0
     # force switches: the pump speed changes where the differential flow has a way out.
     # In the ``speed_early`` switches (default Q1->Q2: the speed falls, the piston side's
     # shortage comes in through the accumulator's check valve) at once; otherwise the
     # surplus needs the new Diff valve and the speed changes ``speed_lead`` before it opens.
     switch_early = (st.live, st.target) in _early(p)
-    lead_ok = ph == Phase.BREAK and st.t_phase >= (
+    lead_ok = ph == P_BREAK and st.t_phase >= (
         p.actuator.diff_switch_time + p.sync.diff_margin - p.sync.speed_lead)
-    if (ph == Phase.PRESET and not switch_early) or (
-            ph == Phase.BREAK and not switch_early and not lead_ok):
-        return Motor.FOLLOW, st.live, i.v_req, True, 0.0
-    return Motor.FOLLOW, st.target, i.v_req, True, 0.0
+    if (ph == P_PRESET and not switch_early) or (
+            ph == P_BREAK and not switch_early and not lead_ok):
+        return M_FOLLOW, st.live, i.v_req, True, 0.0
+    return M_FOLLOW, st.target, i.v_req, True, 0.0
 
 
 _EARLY_CACHE: dict[tuple[str, ...], frozenset[tuple[Quadrant, Quadrant]]] = {}
@@ -371,26 +387,26 @@ def step(
     fault = 0
     ph0, live0 = st.phase, st.live
     if inp.hold:
-        if st.phase != Phase.HOLD or not st.held:
-            st = _replace(st, phase=Phase.HOLD, live=Q.NONE, target=Q.NONE, t_phase=0.0,
+        if st.phase != P_HOLD or not st.held:
+            st = _replace(st, phase=P_HOLD, live=Q_NONE, target=Q_NONE, t_phase=0.0,
                           held=True)
-    elif st.phase == Phase.HOLD:
+    elif st.phase == P_HOLD:
         if st.held:  # the supervisor held and has released (reset): start again at rest
-            st = _replace(st, phase=Phase.IDLE, t_phase=0.0, held=False)
-    elif st.phase == Phase.IDLE:
-        if inp.requested != Q.NONE:
+            st = _replace(st, phase=P_IDLE, t_phase=0.0, held=False)
+    elif st.phase == P_IDLE:
+        if inp.requested != Q_NONE:
             st = _begin(st, inp.requested, inp, params)
-    elif st.phase == Phase.LIVE:
+    elif st.phase == P_LIVE:
         if inp.requested != st.live:
             st = _begin(st, inp.requested, inp, params)
     else:
         for ph, guard, nxt in NEXT:
             if st.phase == ph and guard(st, inp, params):
                 new = nxt(st, inp, params)
-                if new == Phase.LIVE:
-                    st = _replace(st, phase=Phase.LIVE, live=st.target, t_phase=0.0)
-                elif new == Phase.IDLE:
-                    st = _replace(st, phase=Phase.IDLE, live=Q.NONE, t_phase=0.0)
+                if new == P_LIVE:
+                    st = _replace(st, phase=P_LIVE, live=st.target, t_phase=0.0)
+                elif new == P_IDLE:
+                    st = _replace(st, phase=P_IDLE, live=Q_NONE, t_phase=0.0)
                 else:
                     st = _replace(st, phase=new, t_phase=0.0)
                 break
@@ -400,12 +416,12 @@ def step(
                 events = (Event(inp.t, "sync_timeout",
                                 f"{st.phase.name} of {st.live.name} -> {st.target.name} "
                                 f"not done after {params.sync.prepress_timeout} s"),)
-                st = _replace(st, phase=Phase.HOLD, live=Q.NONE, target=Q.NONE, t_phase=0.0,
+                st = _replace(st, phase=P_HOLD, live=Q_NONE, target=Q_NONE, t_phase=0.0,
                               held=False)
-    if st.live != live0 and st.phase == Phase.LIVE:
+    if st.live != live0 and st.phase == P_LIVE:
         events = events + (Event(inp.t, "quadrant_live",
                                  f"{live0.name} -> {st.live.name} live"),)
-    elif st.phase != ph0 and st.phase == Phase.IDLE:
+    elif st.phase != ph0 and st.phase == P_IDLE:
         events = events + (Event(inp.t, "quadrant_live", f"{live0.name} -> NONE"),)
     lhp, lhr = _lh_modes(st, inp, params)
     s = inp.sensors

@@ -25,7 +25,7 @@ reserve, never more than the torque at ``p_max``).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import NamedTuple
 
 from eha_ctrl.boundaries import compression, pump_torque, speed_max_power
 from eha_ctrl.params import ControllerParams
@@ -35,9 +35,12 @@ LIMIT_SPEED = 1
 LIMIT_POWER = 2
 PREPRESS_MAX_SPEED = 150.0  # [rad/s] pre-pressurisation moves tiny volumes
 
+# enum members as module constants: an attribute lookup on an Enum class is slow
+M_FOLLOW = Motor.FOLLOW
+M_PREPRESS = Motor.PREPRESS
 
-@dataclass(frozen=True, slots=True)
-class SpeedState:
+
+class SpeedState(NamedTuple):
     p_lp: float = 0.0  # low-passed p_load [Pa] (the high-pass is p_load - p_lp)
     primed: bool = False
     pp_integ: float = 0.0  # pre-pressurisation integrator [rad/s]
@@ -45,8 +48,7 @@ class SpeedState:
     w_lp: float = 0.0  # low-passed speed command of the drive-lag lead [rad/s]
 
 
-@dataclass(frozen=True, slots=True)
-class SpeedInputs:
+class SpeedInputs(NamedTuple):
     mode: Motor
     quadrant: int  # 1..4: which chamber area carries the pump flow
     v: float  # velocity to realise [m/s]
@@ -57,8 +59,7 @@ class SpeedInputs:
     port_a: bool = True  # PREPRESS: True = pressurise port A, False = port B
 
 
-@dataclass(frozen=True, slots=True)
-class SpeedOutputs:
+class SpeedOutputs(NamedTuple):
     speed: float  # [rad/s]
     torque_limit: float  # [N*m]
     limits: int
@@ -84,7 +85,7 @@ def step(
     leak = a.pump_leakage * dp
     pp_integ = 0.0
     v_cmd = 0.0
-    if inp.mode == Motor.FOLLOW:
+    if inp.mode == M_FOLLOW:
         # after a rest the request is caught up with a bounded acceleration
         dv = sp.accel_limit * dt
         v_cmd = min(state.v_cmd + dv, max(state.v_cmd - dv, inp.v))
@@ -93,7 +94,7 @@ def step(
         if q * dp > 0.0:  # pump mode: the delivered oil is compressed by dp on its way
             q /= compression(a, dp)
         w = (q + leak) / d
-    elif inp.mode == Motor.PREPRESS:  # PI on the port pressure, leakage made up
+    elif inp.mode == M_PREPRESS:  # PI on the port pressure, leakage made up
         sy = params.sync
         e = inp.p_target - inp.p_a if inp.port_a else -(inp.p_target - inp.p_b)
         w_pi = sy.prepress_gain * e + state.pp_integ
@@ -115,7 +116,7 @@ def step(
     # lead (1 + tau_d s)/(1 + tau_f s) on the speed command: the drive's lag is compensated,
     # so a mode switch's speed step (area ratio 1/alpha) arrives in a few ms, not ~40 ms
     w_lp = state.w_lp + dt / (sp.lead_filter + dt) * (w - state.w_lp)
-    if sp.lead_time > 0.0 and inp.mode == Motor.FOLLOW:
+    if sp.lead_time > 0.0 and inp.mode == M_FOLLOW:
         w = w_lp + sp.lead_time / sp.lead_filter * (w - w_lp)
     limits = 0
     t_dp = pump_torque(a, dp)

@@ -40,10 +40,13 @@ True
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 from eha_ctrl.params import Actuator, ControllerParams
 from eha_ctrl.types import Quadrant
+
+# enum members as module constants: an attribute lookup on an Enum class is slow
+Q_Q1 = Quadrant.Q1
 
 
 def field_opening(a: Actuator, q: float, dp: float) -> float:
@@ -62,8 +65,7 @@ def field_current(a: Actuator, q: float, dp: float) -> float:
     return a.lh_current_crack + s * (a.lh_current_full - a.lh_current_crack)
 
 
-@dataclass(frozen=True, slots=True)
-class ThrottleState:
+class ThrottleState(NamedTuple):
     integ: float = 0.0  # PI integrator [A] (subtracted from the field current)
     engaged: bool = False
     p_load: float = 0.0  # slowly filtered load pressure of the set-point [Pa]
@@ -71,8 +73,7 @@ class ThrottleState:
     t_low: float = 0.0  # time the drop command has stayed at dp_min while engaged [s]
 
 
-@dataclass(frozen=True, slots=True)
-class ThrottleInputs:
+class ThrottleInputs(NamedTuple):
     quadrant: Quadrant  # Q1 or Q3 (the quadrant being metered)
     q_out: float  # flow through the outflow valve [m^3/s] (>= 0)
     p_load: float  # filtered load pressure [Pa]
@@ -81,8 +82,7 @@ class ThrottleInputs:
     p_port: float  # pump port of the outflow valve [Pa]
 
 
-@dataclass(frozen=True, slots=True)
-class ThrottleOutputs:
+class ThrottleOutputs(NamedTuple):
     current: float  # [A]
     dp_set: float  # [Pa]
     engaged: bool
@@ -93,7 +93,7 @@ def dp_setpoint(params: ControllerParams, q: Quadrant, p_load: float, p_acc: flo
     """Throttle drop set-point [Pa] for quadrant q (Q1 or Q3), clamped."""
     tp, a = params.throttle, params.actuator
     p_in = p_acc + tp.inflow_margin
-    if q == Quadrant.Q1:
+    if q == Q_Q1:
         dp = (p_in - p_load) / a.alpha - p_port
     else:
         dp = p_load + a.alpha * p_in - p_port
@@ -114,7 +114,7 @@ def step(
     # error in outflow-chamber pressure units, so the loop gain is kp in Q1 and Q3 alike:
     # the outflow chamber moves the inflow one by alpha (Q1) or 1/alpha (Q3) in steady state
     e = inp.p_acc + tp.inflow_margin - inp.p_inflow  # > 0: inflow chamber too low -> close
-    e = e / a.alpha if inp.quadrant == Quadrant.Q1 else e * a.alpha
+    e = e / a.alpha if inp.quadrant == Q_Q1 else e * a.alpha
     # gain schedule: at small flows the valve works near its cracking point, where the
     # rig's force loop and the spool lag make the full gain ring; scale down to one half
     g = inp.q_out / tp.flow_ref

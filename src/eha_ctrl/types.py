@@ -13,6 +13,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from enum import IntEnum, IntFlag
+from typing import NamedTuple
 
 
 class Quadrant(IntEnum):
@@ -113,8 +114,7 @@ class Request:
     age: float = 0.0
 
 
-@dataclass(frozen=True, slots=True)
-class Command:
+class Command(NamedTuple):
     """Motor and valve commands of one period (to the inverter and valve driver)."""
 
     speed: float = 0.0  # [rad/s], + = pump B -> A (extending)
@@ -126,8 +126,7 @@ class Command:
     diff_rod: bool = False
 
 
-@dataclass(frozen=True, slots=True)
-class Status:
+class Status(NamedTuple):
     """Status record of one period (bus and logs)."""
 
     live: Quadrant = Quadrant.NONE
