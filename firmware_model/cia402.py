@@ -345,10 +345,16 @@ class DriveRigNodes(RigNodes):
         self._replaced = {self.codec.message(n).frame_id for n, d in
                           (("INV_Status", inverter), ("VALVE_Status", valves)) if d is not None}
         self._own_ids = {(m.frame_id, m.is_extended_frame) for m in self.codec.db.messages}
+        self._valve_ids = set() if valves is None else {
+            (m.frame_id, m.is_extended) for m in valves.map.messages.values()}
 
-    def is_drive_frame(self, msg: can.Message) -> bool:
-        """A frame of a swapped device (not of the project DBC): it goes on the drive bus."""
-        return (msg.arbitration_id, msg.is_extended_id) not in self._own_ids
+    def device_of(self, msg: can.Message) -> str | None:
+        """"VALVE" for the valve driver's frames, "INV" for any other frame not of the
+        project DBC, None for the project's."""
+        key = (msg.arbitration_id, msg.is_extended_id)
+        if key in self._own_ids:
+            return None
+        return "VALVE" if key in self._valve_ids else "INV"
 
     def on_frame(self, msg: can.Message) -> str | None:
         for d in self.devices:

@@ -103,9 +103,10 @@ class RigNodes:
         self.cmd[L.C_VALID_VALVES] = 0.0
         return c
 
-    def is_drive_frame(self, msg: can.Message) -> bool:
-        """Whether ``msg`` belongs on a separate drive bus (never, with the own protocol)."""
-        return False
+    def device_of(self, msg: can.Message) -> str | None:
+        """The swapped device ("INV", "VALVE") whose frame ``msg`` is, to be sent on that
+        device's bus; None: a frame of the project DBC (always, with the own protocol)."""
+        return None
 
     # ------------------------------------------------------------------ transmit
     def frames(self, meas: np.ndarray, sim_time: float) -> list[can.Message]:

@@ -100,9 +100,11 @@ class BusRunner:
     def __init__(self, bus: can.BusABC, *, codec: Codec | None = None,
                  listeners: Sequence[can.Listener] = (), answer_timeout: float = 5.0,
                  answer: Mapping[int, str] | None = None,
-                 drive_bus: can.BusABC | None = None) -> None:
+                 drive_bus: can.BusABC | None = None,
+                 valve_bus: can.BusABC | None = None) -> None:
         """``answer``: frame ID -> name of the controller's frames of one period (default:
-        the own protocol's, :data:`COMMAND_FRAMES`); ``drive_bus``: read it as well."""
+        the own protocol's, :data:`COMMAND_FRAMES`); ``drive_bus``, ``valve_bus``: read
+        them as well."""
         self.bus = bus
         self.codec = codec if codec is not None else Codec()
         self.tx = Transmitter(bus, self.codec)
@@ -111,10 +113,11 @@ class BusRunner:
         self._ids = dict(answer) if answer is not None else {
             self.codec.message(n).frame_id: n for n in COMMAND_FRAMES}
         self.reader: Any = bus
-        if drive_bus is not None:
+        buses = [bus] + [b for b in (drive_bus, valve_bus) if b is not None]
+        if len(buses) > 1:
             from eha_ctrl.drives.buses import MergedReader
 
-            self.reader = MergedReader([bus, drive_bus])
+            self.reader = MergedReader(buses)
         ch = getattr(bus, "channel", None)  # socketcan: the interface name
         self._channel: Any = ch if isinstance(ch, str | int) else None
         self.frames = 0

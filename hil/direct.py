@@ -80,15 +80,16 @@ class DriveSetup:
         return answer_frames(codec, inverter=self.inverter, valves=self.rig_valves,
                              node_id=self.node_id, period=period)
 
-    def daemon_io(self, bus: Any, period: float = 1e-3, drive_bus: Any = None) -> BusIO:
+    def daemon_io(self, bus: Any, period: float = 1e-3, drive_bus: Any = None,
+                  valve_bus: Any = None) -> BusIO:
         """The daemon's I/O edge for these drives (``eha_ctrl.cli.make_io``), on ``bus``
-        (and ``drive_bus``)."""
+        (and ``drive_bus``, ``valve_bus``)."""
         from eha_ctrl.cli import DaemonConfig, make_io
         from eha_ctrl.paramfile import load
 
         cfg = load(DaemonConfig, {**self.daemon_settings(), "lockstep": True,
                                   "period": period}, source="<DriveSetup>")
-        io = make_io(bus, cfg, drive_bus)
+        io = make_io(bus, cfg, drive_bus, valve_bus)
         assert isinstance(io, BusIO)
         return io
 

@@ -11,8 +11,9 @@ Two clocks:
 Run it with ``python -m hil rig --interface socketcan --channel vcan0 [--lockstep]``.
 
 With a drive bus (``--drive-channel vcan1``) the swapped devices (a CiA 402 inverter, a
-mapped valve driver) talk on that bus and the sensors and the rig node on the first one;
-both are read in kernel order (:class:`eha_ctrl.drives.buses.MergedReader`). In lockstep
+mapped valve driver) talk on that bus and the sensors and the rig node on the first one
+(``--valve-channel vcan2``: the valve driver on a bus of its own); all are read in
+kernel order (:class:`eha_ctrl.drives.buses.MergedReader`). In lockstep
 the devices take ``HOST_Sync`` from the machine bus as their period's SYNC (the rig is one
 process); in real time the CiA 402 drive acts on the DLC-0 SYNC the controller produces
 on the drive bus.
@@ -53,17 +54,21 @@ class RigProcess:
     """Plant and firmware models bridged to a python-can bus."""
 
     def __init__(self, bus: can.BusABC, plant: Plant, nodes: RigNodes | None = None, *,
-                 drive_bus: can.BusABC | None = None) -> None:
+                 drive_bus: can.BusABC | None = None,
+                 valve_bus: can.BusABC | None = None) -> None:
         """``nodes``: the rig's bus nodes (default: the project's own protocol; see
         :func:`make_nodes` for a CiA 402 inverter or a DBC-mapped valve driver);
-        ``drive_bus``: the swapped devices' bus (see module doc)."""
+        ``drive_bus``: the swapped devices' bus, ``valve_bus`` the valve driver's if apart
+        (see module doc)."""
         self.bus = bus
-        self.drive_bus = drive_bus
+        self.drive_bus = drive_bus if drive_bus is not None else bus
+        self.valve_bus = valve_bus if valve_bus is not None else self.drive_bus
         self.reader: Any = bus
-        if drive_bus is not None:
+        buses = [bus] + [b for b in (drive_bus, valve_bus) if b is not None]
+        if len(buses) > 1:
             from eha_ctrl.drives.buses import MergedReader
 
-            self.reader = MergedReader([bus, drive_bus])
+            self.reader = MergedReader(buses)
         self.plant = plant
         self.nodes = nodes if nodes is not None else RigNodes(bus, force0=plant.initial.force0)
         self.stats = RigStats()
@@ -72,10 +77,9 @@ class RigProcess:
     def _step_and_publish(self) -> None:
         meas = self.plant.step(self.nodes.command())
         for frame in self.nodes.frames(meas, self.plant.time):
-            if self.drive_bus is not None and self.nodes.is_drive_frame(frame):
-                self.drive_bus.send(frame)
-            else:
-                self.bus.send(frame)
+            dev = self.nodes.device_of(frame)
+            (self.bus if dev is None else self.valve_bus if dev == "VALVE"
+             else self.drive_bus).send(frame)
         self.stats.periods += 1
 
     def on_message(self, msg: can.Message) -> bool:
@@ -169,6 +173,8 @@ def main(argv: list[str]) -> int:
     ap.add_argument("--channel", default="vcan0")
     ap.add_argument("--drive-interface", help="the drive bus's interface (default: --interface)")
     ap.add_argument("--drive-channel", help="a separate bus for the CiA 402 / mapped devices")
+    ap.add_argument("--valve-interface", help="the valve bus's interface")
+    ap.add_argument("--valve-channel", help="a bus of its own for the mapped valve driver")
     ap.add_argument("--rig", type=Path, help="rig parameter file (default: the reference rig)")
     ap.add_argument("--lockstep", action="store_true", help="advance on SYNC frames")
     ap.add_argument("--duration", type=float, help="real time: stop after this many seconds")
@@ -189,20 +195,28 @@ def main(argv: list[str]) -> int:
     if args.drive_channel and args.inverter == "own" and args.valves == "own":
         raise EhaError("--drive-channel: expected --inverter cia402 or --valves mapped:PATH "
                        "(the own protocol stays on --channel), but got neither")
+    if args.valve_channel and not args.valves.startswith("mapped:"):
+        raise EhaError(f"--valve-channel: expected --valves mapped:PATH, but got "
+                       f"{args.valves!r}")
     bus = open_bus(args.interface, args.channel, fd=True)
-    dbus = None
+    extra: list[can.BusABC] = []
+    dbus = vbus = None
     try:
         if args.drive_channel:
             dbus = open_bus(args.drive_interface or args.interface, args.drive_channel, fd=True)
+            extra.append(dbus)
+        if args.valve_channel:
+            vbus = open_bus(args.valve_interface or args.drive_interface or args.interface,
+                            args.valve_channel, fd=True)
+            extra.append(vbus)
         nodes = make_nodes(bus, plant, inverter=args.inverter,
                            inverter_node_id=args.inverter_node_id, valves=args.valves,
                            lockstep=args.lockstep, drive_bus=dbus)
     except EhaError:
-        bus.shutdown()
-        if dbus is not None:
-            dbus.shutdown()
+        for b in (bus, *extra):
+            b.shutdown()
         raise
-    proc = RigProcess(bus, plant, nodes, drive_bus=dbus)
+    proc = RigProcess(bus, plant, nodes, drive_bus=dbus, valve_bus=vbus)
 
     def _stop(signum: int, frame: object) -> None:
         proc.stop_event.set()
@@ -218,9 +232,8 @@ def main(argv: list[str]) -> int:
     except EhaError:
         raise
     finally:
-        bus.shutdown()
-        if dbus is not None:
-            dbus.shutdown()
+        for b in (bus, *extra):
+            b.shutdown()
     log.info("periods=%d overruns=%d drops=%s", stats.periods, stats.overruns, stats.drops)
     if args.stats:
         from eha_ctrl.paramfile import write_atomic

@@ -3,7 +3,7 @@
     replay --suite synthetic --out DIR [--workers 2] [--cases SUBSTRING]
     replay --suite synthetic --bus socketcan:vcan0 --out DIR
     replay --suite synthetic --bus socketcan:vcan0 --drive-bus socketcan:vcan1 \
-           --inverter cia402 --valves mapped --out DIR
+           [--valve-bus socketcan:vcan2] --inverter cia402 --valves mapped --out DIR
     replay --suite synthetic --bus direct [--inverter cia402 --valves mapped] --out DIR
 
 With ``--bus INTERFACE:CHANNEL`` every case runs in lockstep over that bus, the rig
@@ -11,7 +11,8 @@ and the controller daemon as separate processes; the recordings (BLF) stay in
 ``DIR/recordings`` and the metrics come from them. ``--inverter cia402`` and
 ``--valves mapped`` give both the daemon and the rig the real-drive protocols (the
 simulated CiA 402 inverter at node 5, the valve driver of ``--valve-mapping``, default
-the shipped example), on the drive bus ``--drive-bus`` if given. ``--bus direct`` runs
+the shipped example), on the drive bus ``--drive-bus`` if given (``--valve-bus``: the
+valve driver on a bus of its own). ``--bus direct`` runs
 the same lockstep with direct calls in this process and decodes its frames like a
 recording: the result any bus gives in lockstep. Exit status: 0 all cases pass, 1 some
 fail, 2 usage error.
@@ -42,6 +43,8 @@ def _parser() -> argparse.ArgumentParser:
                    help="replay over this bus (e.g. socketcan:vcan0) instead of in-process")
     p.add_argument("--drive-bus", default=None, metavar="INTERFACE:CHANNEL",
                    help="with --bus: a separate bus for the cia402 / mapped drives")
+    p.add_argument("--valve-bus", default=None, metavar="INTERFACE:CHANNEL",
+                   help="with --bus and --valves mapped: the valve driver's own bus")
     p.add_argument("--inverter", default="own", choices=("own", "cia402"),
                    help="with --bus: the inverter protocol")
     p.add_argument("--valves", default="own", choices=("own", "mapped"),
@@ -61,13 +64,18 @@ def replay_main(argv: list[str] | None = None) -> int:
         from hil.direct import DriveSetup
 
         try:
-            for b in (args.bus, args.drive_bus):
+            for b in (args.bus, args.drive_bus, args.valve_bus):
                 if b is not None and b != "direct":
                     parse_bus(b)
-            if args.drive_bus is not None and (args.bus == "direct" or args.drive_bus == "direct"
-                                               or args.drive_bus == args.bus):
-                raise EhaError(f"--drive-bus {args.drive_bus!r}: expected a second bus beside "
-                               f"--bus {args.bus!r}")
+            seen = [args.bus]
+            for opt, b in (("--drive-bus", args.drive_bus), ("--valve-bus", args.valve_bus)):
+                if b is not None and ("direct" in (args.bus, b) or b in seen):
+                    raise EhaError(f"{opt} {b!r}: expected a bus of its own beside "
+                                   f"{', '.join(x for x in seen if x)}, but got it again")
+                seen.append(b)
+            if args.valve_bus is not None and args.valves != "mapped":
+                raise EhaError("--valve-bus: expected --valves mapped, but got "
+                               f"--valves {args.valves}")
             if args.drive_bus is not None and args.inverter == "own" and args.valves == "own":
                 raise EhaError("--drive-bus: expected --inverter cia402 or --valves mapped "
                                "(the own protocol stays on --bus), but got neither")
@@ -80,7 +88,8 @@ def replay_main(argv: list[str] | None = None) -> int:
         except EhaError as exc:
             print(f"replay: {exc}", file=sys.stderr)
             return 2
-    elif args.drive_bus is not None or args.inverter != "own" or args.valves != "own":
+    elif (args.drive_bus is not None or args.valve_bus is not None or args.inverter != "own"
+          or args.valves != "own"):
         print("replay: expected --bus with --drive-bus, --inverter or --valves, but got none",
               file=sys.stderr)
         return 2
@@ -103,7 +112,8 @@ def replay_main(argv: list[str] | None = None) -> int:
         try:
             results = run_cases_over_bus(cases, args.bus, args.out,
                                          progress=not args.no_progress, drives=drives,
-                                         drive_bus=args.drive_bus)
+                                         drive_bus=args.drive_bus,
+                                         valve_bus=args.valve_bus)
         except EhaError as exc:
             print(f"replay: {exc}", file=sys.stderr)
             return 2

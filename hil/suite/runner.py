@@ -115,11 +115,12 @@ def _ready(proc: subprocess.Popen[str], word: str, what: str) -> None:
 
 
 def run_case_over_buses(case: Case, bus: str, workdir: Path, drives: Any,
-                        drive_bus: str | None = None, period: float = 1e-3) -> Any:
-    """``case`` in lockstep over ``bus`` (and the drives on ``drive_bus``, both
-    INTERFACE:CHANNEL), the rig and the daemon as processes with the drive protocols of
-    ``drives`` (:class:`hil.direct.DriveSetup`); the recording (both buses) stays in
-    workdir."""
+                        drive_bus: str | None = None, valve_bus: str | None = None,
+                        period: float = 1e-3) -> Any:
+    """``case`` in lockstep over ``bus`` (the drives on ``drive_bus``, the valve driver on
+    ``valve_bus`` if given; all INTERFACE:CHANNEL), the rig and the daemon as processes
+    with the drive protocols of ``drives`` (:class:`hil.direct.DriveSetup`); the
+    recording (every bus) stays in workdir."""
     from eha_ctrl.io.bus import open_bus
     from eha_ctrl.io.codec import Codec
     from hil.bus_replay import parse_bus, result_from_recording
@@ -129,6 +130,7 @@ def run_case_over_buses(case: Case, bus: str, workdir: Path, drives: Any,
 
     iface, channel = parse_bus(bus)
     d_iface, d_channel = parse_bus(drive_bus) if drive_bus else ("", "")
+    v_iface, v_channel = parse_bus(valve_bus) if valve_bus else ("", "")
     prof = host_profile(case, period)
     n = len(prof)
     rec_path = workdir / "recordings" / f"{case.name}.blf"
@@ -139,6 +141,9 @@ def run_case_over_buses(case: Case, bus: str, workdir: Path, drives: Any,
     if drive_bus:
         settings.update(drive_interface=d_iface, drive_channel=d_channel)
         rig_bus += ["--drive-interface", d_iface, "--drive-channel", d_channel]
+    if valve_bus:
+        settings.update(valve_interface=v_iface, valve_channel=v_channel)
+        rig_bus += ["--valve-interface", v_iface, "--valve-channel", v_channel]
     cfg = workdir / "daemon.toml"
     cfg.write_text(daemon_toml(settings))
     # the daemon first: its CiA 402 start-up waits for the drive's boot-up at power-on
@@ -151,15 +156,16 @@ def run_case_over_buses(case: Case, bus: str, workdir: Path, drives: Any,
         _ready(ctl, "controller ready", "controller daemon")
         hbus = open_bus(iface, channel, fd=True)
         dbus = open_bus(d_iface, d_channel, fd=True) if drive_bus else None
+        vbus = open_bus(v_iface, v_channel, fd=True) if valve_bus else None
         rec = Recorder(rec_path)
         try:
             BusRunner(hbus, listeners=[rec], answer_timeout=60.0, drive_bus=dbus,
-                      answer=drives.answer(Codec(), period)).run(prof)
+                      valve_bus=vbus, answer=drives.answer(Codec(), period)).run(prof)
         finally:
             rec.stop()
-            hbus.shutdown()
-            if dbus is not None:
-                dbus.shutdown()
+            for b in (hbus, dbus, vbus):
+                if b is not None:
+                    b.shutdown()
         for p, what in ((rig, "rig process"), (ctl, "controller daemon")):
             rc = p.wait(timeout=120)
             if rc != 0:
@@ -173,12 +179,13 @@ def run_case_over_buses(case: Case, bus: str, workdir: Path, drives: Any,
 
 def run_cases_over_bus(
     cases: Iterable[Case], bus: str, workdir: Any, *, progress: bool = True,
-    drives: Any = None, drive_bus: str | None = None,
+    drives: Any = None, drive_bus: str | None = None, valve_bus: str | None = None,
 ) -> list[tuple[dict[str, Any], dict[str, np.ndarray]]]:
     """Run cases one after the other over ``bus`` (INTERFACE:CHANNEL, or ``direct``: direct
     calls) in lockstep, the rig and the controller daemon as separate processes; every
     case's recording stays in workdir. ``drives``: the drive protocols
-    (:class:`hil.direct.DriveSetup`, default the own), on ``drive_bus`` if given."""
+    (:class:`hil.direct.DriveSetup`, default the own), on ``drive_bus`` / ``valve_bus``
+    if given."""
     from hil.bus_replay import parse_bus, run_case_over_bus
     from hil.direct import DriveSetup
 
@@ -188,10 +195,10 @@ def run_cases_over_bus(
     for c in tqdm(list(cases), desc=f"cases over {bus}", disable=not progress):
         if bus == DIRECT:
             res = run_case_direct(c, workdir, drives)
-        elif drives.own and not drive_bus:
+        elif drives.own and not drive_bus and not valve_bus:
             iface, channel = parse_bus(bus)
             res = run_case_over_bus(c, iface, channel, workdir)
         else:
-            res = run_case_over_buses(c, bus, workdir, drives, drive_bus)
+            res = run_case_over_buses(c, bus, workdir, drives, drive_bus, valve_bus)
         out.append(summarise(c, res))
     return out

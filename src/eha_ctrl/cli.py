@@ -12,8 +12,9 @@ Drives: ``inverter = "own" | "cia402"`` and ``valves = "own" | "mapped"`` select
 backends (docs/drives.md). Before "controller ready" the daemon runs their start-up (CiA
 402: NMT, SDO configuration and checks, OPERATIONAL) and exits with status 2 naming the
 failed step if a drive does not come up within ``startup_timeout``. ``drive_channel``
-gives the drives a classic CAN bus of their own beside the machine bus (``channel``);
-the daemon reads both in kernel order.
+gives the drives a classic CAN bus of their own beside the machine bus (``channel``),
+``valve_channel`` the valve driver one apart from the inverter's; the daemon reads them
+all in kernel order.
 
 SIGTERM and SIGINT take the actuator to HOLD, then the daemon exits with 0. Under
 systemd (``Type=notify``) it reports READY=1 once the bus is open and WATCHDOG=1
@@ -50,6 +51,10 @@ class DaemonConfig:
                                  default="")
     drive_channel: str = param("-", doc="a separate bus for the cia402 / mapped drives, e.g. "
                                "can1 ('' = the drives share channel)", default="")
+    valve_interface: str = param("-", doc="the valve bus's interface ('' = drive_interface)",
+                                 default="")
+    valve_channel: str = param("-", doc="a bus of its own for the mapped valve driver, e.g. "
+                               "can2 ('' = with the inverter)", default="")
     period: float = param("s", 1e-4, 0.1, doc="control period", default=1e-3)
     lockstep: bool = param("-", doc="step on SYNC frames instead of the clock", default=False)
     params: str = param("-", doc="controller parameter file ('' = shipped reference)", default="")
@@ -102,6 +107,23 @@ class DaemonConfig:
         elif self.drive_interface:
             raise ParamError(f"key 'drive_interface' [-]: expected it only with a "
                              f"drive_channel, but got {self.drive_interface!r} without one")
+        if self.valve_channel:
+            if self.valves != "mapped":
+                raise ParamError(f"key 'valve_channel' [-]: expected valves = 'mapped', but "
+                                 f"got valve_channel = {self.valve_channel!r} with valves = "
+                                 f"{self.valves!r}")
+            vbus = (self.valve_interface or self.drive_interface or self.interface,
+                    self.valve_channel)
+            others = {(self.interface, self.channel)}
+            if self.drive_channel:
+                others.add((self.drive_interface or self.interface, self.drive_channel))
+            if vbus in others:
+                raise ParamError(f"key 'valve_channel' [-]: expected a bus other than "
+                                 f"'channel' and 'drive_channel', but got "
+                                 f"{self.valve_channel!r} again")
+        elif self.valve_interface:
+            raise ParamError(f"key 'valve_interface' [-]: expected it only with a "
+                             f"valve_channel, but got {self.valve_interface!r} without one")
 
 
 class _JsonFormatter(logging.Formatter):
@@ -123,7 +145,8 @@ def _config(args: argparse.Namespace) -> DaemonConfig:
         cfg = load_toml(DaemonConfig, args.config)
         base = {k: getattr(cfg, k) for k in DaemonConfig.__dataclass_fields__}
     for k in ("interface", "channel", "params", "period", "inverter", "inverter_node_id",
-              "valves", "valve_mapping", "drive_interface", "drive_channel"):
+              "valves", "valve_mapping", "drive_interface", "drive_channel",
+              "valve_interface", "valve_channel"):
         v = getattr(args, k, None)
         if v is not None:
             base[k] = str(v) if k == "params" else v
@@ -163,9 +186,11 @@ def cia402_config(cfg: DaemonConfig) -> object:
         sync_producer=not cfg.lockstep, dc_current_object=cfg.inverter_dc_current_object)
 
 
-def make_io(bus: object, cfg: DaemonConfig, drive_bus: object | None = None) -> object:
+def make_io(bus: object, cfg: DaemonConfig, drive_bus: object | None = None,
+            valve_bus: object | None = None) -> object:
     """The loop's I/O edge with the configured drive backends (mappings validated here);
-    ``drive_bus``: the drives' own bus (``drive_channel``), if any."""
+    ``drive_bus``: the drives' own bus (``drive_channel``), ``valve_bus`` the valve
+    driver's (``valve_channel``), if any."""
     from eha_ctrl.loop import BusIO
 
     if cfg.inverter == "own" and cfg.valves == "own":
@@ -177,7 +202,8 @@ def make_io(bus: object, cfg: DaemonConfig, drive_bus: object | None = None) -> 
         kw["inverter"] = cia402_factory(cia402_config(cfg))  # type: ignore[arg-type]
     if cfg.valves == "mapped":
         kw["valves"] = mapped_factory(cfg.valve_mapping, period=cfg.period)
-    return DriveBusIO(bus, drive_bus=drive_bus, **kw)  # type: ignore[arg-type]
+    kw.update(drive_bus=drive_bus, valve_bus=valve_bus)
+    return DriveBusIO(bus, **kw)  # type: ignore[arg-type]
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -193,20 +219,25 @@ def _run(args: argparse.Namespace) -> int:
 
         load_mapping(cfg.valve_mapping, period=cfg.period)
     bus = open_bus(cfg.interface, cfg.channel, fd=True)
-    dbus = None
+    extra: list[object] = []  # the drive and valve buses opened
+    dbus = vbus = None
     early: list[object] = []  # frames read during the drives' start-up
     try:
         if cfg.drive_channel:
             dbus = open_bus(cfg.drive_interface or cfg.interface, cfg.drive_channel, fd=True)
-        io = make_io(bus, cfg, dbus)
+            extra.append(dbus)
+        if cfg.valve_channel:
+            vbus = open_bus(cfg.valve_interface or cfg.drive_interface or cfg.interface,
+                            cfg.valve_channel, fd=True)
+            extra.append(vbus)
+        io = make_io(bus, cfg, dbus, vbus)
         assert isinstance(io, BusIO)
         if isinstance(io, DriveBusIO):
             early = list(start_backends(io, timeout=cfg.startup_timeout,
                                         now=(lambda: 0.0) if cfg.lockstep else time.monotonic))
     except EhaError:
-        bus.shutdown()
-        if dbus is not None:
-            dbus.shutdown()
+        for b in (bus, *extra):
+            b.shutdown()  # type: ignore[attr-defined]
         raise
 
     def _watchdog() -> None:
@@ -227,8 +258,9 @@ def _run(args: argparse.Namespace) -> int:
         for msg in early:  # e.g. the host's first SYNC, sent while the drives started
             loop.on_message_lockstep(msg)  # type: ignore[arg-type]
     log.info("controller on %s:%s%s, period %.4f s, %s", cfg.interface, cfg.channel,
-             f", drives on {cfg.drive_interface or cfg.interface}:{cfg.drive_channel}"
-             if cfg.drive_channel else "", cfg.period,
+             (f", drives on {cfg.drive_interface or cfg.interface}:{cfg.drive_channel}"
+              if cfg.drive_channel else "") + (f", valve driver on {cfg.valve_channel}"
+                                               if cfg.valve_channel else ""), cfg.period,
              "lockstep" if cfg.lockstep else "real time")
     sd_notify("READY=1")
     print("controller ready", flush=True)
@@ -241,9 +273,8 @@ def _run(args: argparse.Namespace) -> int:
         io.inverter.stop()
         io.valves.stop()
         sd_notify("STOPPING=1")
-        bus.shutdown()
-        if dbus is not None:
-            dbus.shutdown()
+        for b in (bus, *extra):
+            b.shutdown()  # type: ignore[attr-defined]
     log.info("stopped after %d steps in %.1f s: overruns=%d drops=%s", stats.steps,
              time.monotonic() - t0, stats.overruns, dict(io.rx.drops))
     if args.stats is not None:
@@ -281,6 +312,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         p.add_argument("--channel", help="bus channel (overrides the config)")
         p.add_argument("--drive-interface", help="the drive bus's interface (default: --interface)")
         p.add_argument("--drive-channel", help="a separate bus for the cia402 / mapped drives")
+        p.add_argument("--valve-interface", help="the valve bus's interface")
+        p.add_argument("--valve-channel", help="a bus of its own for the mapped valve driver")
         p.add_argument("--params", help="controller parameter file")
         p.add_argument("--period", type=float, help="control period [s]")
         p.add_argument("--lockstep", action="store_true", help="step on SYNC frames")

@@ -178,20 +178,25 @@ class BusIO:
 
     def __init__(self, bus: can.BusABC, codec: Codec | None = None, *,
                  inverter: Any = None, valves: Any = None,
-                 drive_bus: can.BusABC | None = None) -> None:
+                 drive_bus: can.BusABC | None = None,
+                 valve_bus: can.BusABC | None = None) -> None:
         """``inverter``/``valves``: backend factories ``f(io) -> backend`` (default: own DBC).
 
-        ``drive_bus``: a second bus for the drive backends' frames (they send on
-        ``self.drive_bus``, which is ``bus`` without one); the loop then reads both through
+        ``drive_bus``: a bus of their own for the drive backends' frames (the inverter
+        sends on ``self.drive_bus``, the valve driver on ``self.valve_bus``; both are
+        ``bus`` if not given); ``valve_bus``: the valve driver's, if apart from the
+        inverter's. The loop then reads every bus through
         :class:`eha_ctrl.drives.buses.MergedReader` (``self.reader``).
         """
         self.bus = bus
         self.drive_bus = drive_bus if drive_bus is not None else bus
+        self.valve_bus = valve_bus if valve_bus is not None else self.drive_bus
         self.reader: Any = bus
-        if drive_bus is not None:
+        buses = [bus] + [b for b in (drive_bus, valve_bus) if b is not None and b is not bus]
+        if len(buses) > 1:
             from eha_ctrl.drives.buses import MergedReader
 
-            self.reader = MergedReader([bus, drive_bus])
+            self.reader = MergedReader(buses)
         self.codec = codec if codec is not None else Codec()
         self.rx = Receiver(self.codec)
         self.tx = Transmitter(bus, self.codec, self.rx.e2e.e2e)

@@ -1,11 +1,12 @@
-"""Suite cases over SocketCAN with the real-drive protocols on a drive bus of their own.
+"""Suite cases over SocketCAN with the real-drive protocols on drive buses of their own.
 
-``replay --bus socketcan:vcan0 --drive-bus socketcan:vcan1 --inverter cia402 --valves
-mapped``: the daemon and the rig as processes, the project's frames on vcan0, the CiA 402
-inverter and the mapped valve driver on vcan1. Compared with the project's own protocol
-in lockstep (``--bus direct``: the frames any bus gives, decoded like a recording):
-the same quadrant sequences and verdicts, metrics within what the drive protocols'
-resolution and timing explain (DC link values every 10th SYNC in TPDO2, 0.1 rpm, 1 mA).
+``replay --bus socketcan:vcan0 --drive-bus socketcan:vcan1 --valve-bus socketcan:vcan2
+--inverter cia402 --valves mapped``: the daemon and the rig as processes, the project's
+frames on vcan0, the CiA 402 inverter on vcan1, the mapped valve driver on vcan2.
+Compared with the project's own protocol in lockstep (``--bus direct``: the frames any
+bus gives, decoded like a recording): the same quadrant sequences and verdicts, metrics
+within what the drive protocols' resolution and timing explain (DC link values every
+10th SYNC in TPDO2, 0.1 rpm, 1 mA).
 
 Runs in the vcan VM (scripts/test-vcan tests/bus): two cases with shortened phases, Q1->Q4
 and Q3->Q2 (all four quadrants, two rests).
@@ -34,9 +35,9 @@ TOLERANCE = {
 ENERGY_REL = {"energy_electric_J": 0.01, "energy_loss_J": 0.02}
 
 pytestmark = [pytest.mark.vcan,
-              pytest.mark.skipif(not (os.path.exists("/sys/class/net/vcan0")
-                                      and os.path.exists("/sys/class/net/vcan1")),
-                                 reason="no vcan0 + vcan1 here: run scripts/test-vcan")]
+              pytest.mark.skipif(not all(os.path.exists(f"/sys/class/net/vcan{i}")
+                                         for i in range(3)),
+                                 reason="no vcan0..vcan2 here: run scripts/test-vcan")]
 
 
 def short_suite(tmp: Path, names: tuple[str, ...] = CASES) -> Path:
@@ -85,12 +86,13 @@ def compare(own: dict, drv: dict) -> list[str]:
     return bad
 
 
-def test_drives_on_vcan1_give_the_own_protocols_sequences_and_metrics(tmp_path: Path) -> None:
+def test_drives_on_their_buses_give_the_own_protocols_sequences_and_metrics(
+        tmp_path: Path) -> None:
     suite = short_suite(tmp_path)
     own = replay(["--suite", str(suite), "--bus", "direct", "--out", str(tmp_path / "own")])
     drv = replay(["--suite", str(suite), "--bus", "socketcan:vcan0", "--drive-bus",
-                  "socketcan:vcan1", "--inverter", "cia402", "--valves", "mapped",
-                  "--out", str(tmp_path / "drives")])
+                  "socketcan:vcan1", "--valve-bus", "socketcan:vcan2", "--inverter", "cia402",
+                  "--valves", "mapped", "--out", str(tmp_path / "drives")])
     assert sorted(own) == sorted(drv) == sorted(CASES)
     for name in CASES:
         assert own[name]["sequence"] == own[name]["expected_sequence"], name
@@ -101,6 +103,9 @@ def test_drives_on_vcan1_give_the_own_protocols_sequences_and_metrics(tmp_path: 
 
     frames = read_log(rec)
     assert {0x185, 0x205, 0x0CEF8027, 0x0CFF2080} <= {m.arbitration_id for m in frames}
+    # each on its bus: vcan0 the project's, vcan1 the inverter's, vcan2 the valve driver's
+    chan = {m.arbitration_id: m.channel for m in frames}
+    assert (chan[0x230], chan[0x185], chan[0x205], chan[0x0CEF8027]) == (0, 1, 1, 2)
     ch = decode_frames(frames)
     # the drive channels come from the TPDOs and the vendor frames
     assert (ch["u_dc"][10:] > 40.0).all() and (abs(ch["speed"]) > 10.0).any()

@@ -7,6 +7,14 @@
 For every case: own inverter + own valve driver (reference) against the CiA 402 inverter +
 the DBC-mapped example valve driver, both over the same lockstep path (direct calls).
 Prints the quadrant sequences, pass/fail and the differences of the numeric metrics.
+
+Over buses, metrics from the recordings (``replay --bus``), one JSON line per case as it
+finishes (a run cut short keeps what it did):
+
+    compare.py --run direct --jsonl own.jsonl                          # own protocol
+    compare.py --run socketcan:vcan0 --drive-bus socketcan:vcan1 --valve-bus \
+        socketcan:vcan2 --drives --jsonl drives.jsonl --out DIR         # in the vcan VM
+    compare.py --against own.jsonl drives.jsonl                        # the comparison
 """
 
 from __future__ import annotations
@@ -48,12 +56,87 @@ def compare_case(name: str) -> dict[str, Any]:
             "drives_metrics": {k: new[k] for k in METRICS}}
 
 
+def run_jsonl(args: argparse.Namespace) -> int:
+    """Run the cases over ``args.run`` one by one, appending a JSON line per case."""
+    import time
+
+    from hil.direct import DriveSetup
+    from hil.suite.cases import load_suite
+    from hil.suite.runner import run_cases_over_bus
+
+    drives = DriveSetup("cia402", "mapped") if args.drives else DriveSetup()
+    done = set()
+    if args.jsonl.exists():
+        done = {json.loads(ln)["case"] for ln in args.jsonl.read_text().splitlines() if ln}
+    cases = [c for c in load_suite().cases if c.name not in done
+             and (not args.cases or c.name in args.cases.split(","))]
+    out = args.out or args.jsonl.with_suffix("")
+    for c in cases:
+        t0 = time.monotonic()
+        (m, _), = run_cases_over_bus([c], args.run, out, progress=False, drives=drives,
+                                     drive_bus=args.drive_bus, valve_bus=args.valve_bus)
+        m = {**m, "wall_s": round(time.monotonic() - t0, 1)}
+        with args.jsonl.open("a") as f:
+            f.write(json.dumps(m, default=float) + "\n")
+        print(f"{c.name}: {'-'.join(m['sequence'])} passed {m['passed']} "
+              f"({m['wall_s']} s)", flush=True)
+    return 0
+
+
+def against(a_path: Path, b_path: Path) -> int:
+    """Compare two JSON-lines files of per-case metrics (reference first)."""
+    def rows(p: Path) -> dict[str, dict[str, Any]]:
+        return {r["case"]: r for r in map(json.loads, p.read_text().splitlines()) if r}
+
+    a, b = rows(a_path), rows(b_path)
+    names = [n for n in a if n in b]
+    same = [n for n in names if a[n]["sequence"] == b[n]["sequence"]]
+    verdict = [n for n in names if a[n]["passed"] == b[n]["passed"]]
+    worst: dict[str, tuple[float, str]] = {}
+    for k in METRICS:
+        for n in names:
+            x, y = a[n][k], b[n][k]
+            if x is None or y is None:
+                continue
+            d = abs(y - x)
+            if k not in worst or d > worst[k][0]:
+                worst[k] = (round(d, 4), n)
+    rel_el = max((abs(b[n]["energy_electric_J"] - a[n]["energy_electric_J"])
+                  / max(1.0, abs(a[n]["energy_electric_J"])) for n in names), default=0.0)
+    summary = {"cases": len(names), "same_sequence": len(same), "same_verdict": len(verdict),
+               "passed_ref": sum(a[n]["passed"] for n in names),
+               "passed_other": sum(b[n]["passed"] for n in names),
+               "worst": {k: {"diff": v[0], "case": v[1]} for k, v in worst.items()},
+               "worst_energy_electric_rel": round(rel_el, 4),
+               "wall_s_other": round(sum(b[n].get("wall_s", 0.0) for n in names), 1)}
+    for n in names:
+        if n not in same or n not in verdict:
+            print(f"{n}: {a[n]['sequence']} / {b[n]['sequence']}, passed "
+                  f"{a[n]['passed']} / {b[n]['passed']}")
+    print(json.dumps(summary))
+    return 0 if len(same) == len(verdict) == len(names) else 1
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--all", action="store_true", help="every case of the synthetic suite")
     ap.add_argument("-j", type=int, default=1, help="worker processes")
     ap.add_argument("--json", type=Path, help="write the comparison here")
+    ap.add_argument("--run", metavar="BUS", help="run over BUS (or 'direct'), see module doc")
+    ap.add_argument("--drive-bus")
+    ap.add_argument("--valve-bus")
+    ap.add_argument("--drives", action="store_true", help="--run: CiA 402 + mapped valves")
+    ap.add_argument("--cases", default="", help="--run: only these (comma-separated)")
+    ap.add_argument("--jsonl", type=Path, help="--run: append the per-case metrics here")
+    ap.add_argument("--out", type=Path, help="--run: recordings folder")
+    ap.add_argument("--against", nargs=2, type=Path, metavar=("REF", "OTHER"))
     args = ap.parse_args(argv)
+    if args.against:
+        return against(*args.against)
+    if args.run:
+        if args.jsonl is None:
+            ap.error("--run needs --jsonl")
+        return run_jsonl(args)
     from hil.suite.cases import load_suite
 
     names = [c.name for c in load_suite().cases] if args.all else list(SUBSET)

@@ -1,9 +1,10 @@
-"""The drives on a bus of their own: machine bus + drive bus, read in kernel order.
+"""The drives on buses of their own: machine bus + drive bus (+ valve bus), read in
+kernel order.
 
-Host, controller and rig in lockstep over two python-can ``virtual`` channels (three
-threads): every stream gives the frames of the one-hub direct run, each frame goes on its
-own bus only, and the merged reader keeps causal order. The separate-process variant
-over vcan0 + vcan1 runs in the vcan VM (tests/bus/test_drive_replay.py).
+Host, controller and rig in lockstep over python-can ``virtual`` channels (three threads):
+every stream gives the frames of the one-hub direct run, each frame goes on its own bus
+only, and the merged reader keeps causal order. The separate-process variant over vcan0,
+vcan1 and vcan2 runs in the vcan VM (tests/bus/test_drive_replay.py).
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ import numpy as np
 import pytest
 
 from eha_ctrl.cli import DaemonConfig, make_step
-from eha_ctrl.drives import start_backends
+from eha_ctrl.drives import load_mapping, start_backends
 from eha_ctrl.drives.buses import MergedReader
 from eha_ctrl.errors import ParamError
 from eha_ctrl.io.codec import Codec
@@ -52,23 +53,28 @@ class _Log(can.Listener):
         self.msgs.append(msg)
 
 
-def test_two_virtual_buses_give_the_direct_frames_each_on_its_bus() -> None:
+@pytest.mark.parametrize("valve_bus", [False, True], ids=["2 buses", "3 buses"])
+def test_virtual_buses_give_the_direct_frames_each_on_its_bus(valve_bus: bool) -> None:
     ref = run_direct(profile(), Plant(x0=0.1, force0=-20e3), make_step(), drives=DRIVES)
     own_ids = {m.frame_id for m in Codec().db.messages}
-    tag = os.getpid()
-    mk = [can.Bus(interface="virtual", channel=f"machine-{tag}", fd=True) for _ in range(3)]
-    dk = [can.Bus(interface="virtual", channel=f"drives-{tag}", fd=True) for _ in range(3)]
-    spy_m = can.Bus(interface="virtual", channel=f"machine-{tag}", fd=True)
-    spy_d = can.Bus(interface="virtual", channel=f"drives-{tag}", fd=True)
+    valve_ids = set(load_mapping(DRIVES.mapping_path).frame_ids())
+    tag = f"{os.getpid()}-{valve_bus}"
+
+    def buses(name: str) -> list[can.BusABC]:
+        return [can.Bus(interface="virtual", channel=f"{name}-{tag}", fd=True)
+                for _ in range(4)]  # rig, controller, host, spy
+
+    mk, dk = buses("machine"), buses("drives")
+    vk = buses("valves") if valve_bus else [None] * 4
     plant = Plant(x0=0.1, force0=-20e3)
     nodes = make_nodes(mk[0], plant, inverter="cia402", valves=DRIVES.rig_valves,
                        drive_bus=dk[0])
-    rig = RigProcess(mk[0], plant, nodes, drive_bus=dk[0])
-    io = DRIVES.daemon_io(mk[1], drive_bus=dk[1])
+    rig = RigProcess(mk[0], plant, nodes, drive_bus=dk[0], valve_bus=vk[0])
+    io = DRIVES.daemon_io(mk[1], drive_bus=dk[1], valve_bus=vk[1])
     loop = ControlLoop(io, make_step())
     log = _Log()
-    runner = BusRunner(mk[2], drive_bus=dk[2], listeners=[log], answer=DRIVES.answer(Codec()),
-                       answer_timeout=20.0)
+    runner = BusRunner(mk[2], drive_bus=dk[2], valve_bus=vk[2], listeners=[log],
+                       answer=DRIVES.answer(Codec()), answer_timeout=20.0)
     rt = threading.Thread(target=rig.run_lockstep, kwargs={"idle_timeout": 10})
     rt.start()
     lt = None
@@ -85,13 +91,20 @@ def test_two_virtual_buses_give_the_direct_frames_each_on_its_bus() -> None:
         rt.join()
         if lt is not None:
             lt.join()
-    on_m = [m for m in iter(lambda: spy_m.recv(timeout=0), None)]
-    on_d = [m for m in iter(lambda: spy_d.recv(timeout=0), None)]
-    for b in (*mk, *dk, spy_m, spy_d):
-        b.shutdown()
-    assert on_m and on_d
-    assert all(m.arbitration_id in own_ids and not m.is_extended_id for m in on_m)
-    assert not any(m.arbitration_id in own_ids and not m.is_extended_id for m in on_d)
+    on = {name: list(iter(lambda b=k[3]: b.recv(timeout=0), None)) if k[3] else []
+          for name, k in (("machine", mk), ("drives", dk), ("valves", vk))}
+    for b in (*mk, *dk, *vk):
+        if b is not None:
+            b.shutdown()
+    assert all(m.arbitration_id in own_ids and not m.is_extended_id for m in on["machine"])
+    inverter = [m for m in on["drives"] if m.arbitration_id not in valve_ids]
+    assert inverter and not any(m.arbitration_id in own_ids and not m.is_extended_id
+                                for m in on["drives"])
+    valves = on["valves"] if valve_bus else on["drives"]
+    assert {m.arbitration_id for m in valves} >= {0x0CEF8027, 0x0CFF2080}
+    if valve_bus:
+        assert all(m.arbitration_id in valve_ids for m in on["valves"])
+        assert not any(m.arbitration_id in valve_ids for m in on["drives"])
     # the host's view of the run equals the direct run's, stream by stream
     got, want = streams(log.msgs), streams(ref)
     for fid in (0x185, 0x285, 0x205, 0x300, 0x230, 0x0CEF8027, 0x0CFF2080):
@@ -118,8 +131,11 @@ def test_merged_reader_orders_by_receive_time() -> None:
     ({"drive_channel": "can1"}, "expected inverter = 'cia402' or valves = 'mapped'"),
     ({"drive_channel": "can0", "inverter": "cia402"}, "expected a bus other than 'channel'"),
     ({"drive_interface": "socketcan"}, "expected it only with a drive_channel"),
+    ({"valve_channel": "can2", "inverter": "cia402"}, "expected valves = 'mapped'"),
+    ({"valve_channel": "can1", "drive_channel": "can1", "inverter": "cia402",
+      "valves": "mapped", "valve_mapping": "m.toml"}, "expected a bus other than"),
 ])
 def test_bad_drive_bus_settings_name_the_key(keys: dict[str, str], needle: str) -> None:
-    with pytest.raises(ParamError, match="drive_") as exc:
+    with pytest.raises(ParamError, match="drive_|valve_") as exc:
         load(DaemonConfig, {"channel": "can0", **keys}, source="d.toml")
     assert needle in str(exc.value)

@@ -155,7 +155,7 @@ class MappedValves:
 
     def send(self, cmd: Command, now: float) -> None:
         for f in self.frames(cmd):
-            self.io.drive_bus.send(f)
+            self.io.valve_bus.send(f)
 
     def start(self, now: float) -> None:
         self._steps = 0
