@@ -150,7 +150,13 @@ class SyncParams:
     diff_margin: float = param("s", 0.0, 0.5, doc="added to the Diff switch time")
     close_time: float = param("s", 0.0, 2.0, doc="LH valves closing before IDLE")
     anticipate_velocity: float = param("m/s", 0.0, 1.0, doc="pre-open unloaded inflow valve below")
-    speed_lead: float = param("s", 0.0, 0.2, doc="speed change this early before a Diff make")
+    lead_velocities: tuple[float, float, float] = param(
+        "m/s", 0.0, 1.0, doc="|v| of the speed-lead tables (increasing)")
+    speed_lead_q1_q2: tuple[float, float, float] = param(
+        "s", 0.0, 0.2, doc="Q1>Q2: speed change this early before the Diff make, per |v|")
+    speed_lead_q2_q1: tuple[float, float, float] = param("s", 0.0, 0.2, doc="Q2>Q1: same")
+    speed_lead_q3_q4: tuple[float, float, float] = param("s", 0.0, 0.2, doc="Q3>Q4: same")
+    speed_lead_q4_q3: tuple[float, float, float] = param("s", 0.0, 0.2, doc="Q4>Q3: same")
     valve_lead: float = param("s", 0.0, 0.2, doc="spool-lag lead on FIELD/PRESET moves (0: off)")
     valve_lead_filter: float = param("s", 1e-4, 0.2, doc="its filter time constant")
     speed_early: tuple[str, ...] = param(
@@ -161,6 +167,12 @@ class SyncParams:
         return a == Quadrant.NONE or f"Q{int(a)}>Q{int(b)}" in self.rest_transitions
 
     def validate(self) -> None:
+        v = self.lead_velocities
+        if not v[0] < v[1] < v[2]:
+            raise ParamError(
+                "key 'sync.lead_velocities' [m/s]: expected increasing values, but got "
+                f"{list(v)}"
+            )
         for key in ("rest_transitions", "speed_early"):
             for t in getattr(self, key):
                 if t not in TRANSITIONS:

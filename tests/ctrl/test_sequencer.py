@@ -137,3 +137,46 @@ def test_hold_everything_closed_motor_zero() -> None:
     assert out.phase == Phase.HOLD
     assert (out.lhp, out.lhr, out.diff_pist, out.diff_rod) == (C, C, False, False)
     assert out.motor == Motor.ZERO
+
+
+def test_speed_lead_table_interpolates_per_switch_and_is_bounded() -> None:
+    sy = P.sync
+    vs = sy.lead_velocities
+    tabs = {(Q.Q1, Q.Q2): sy.speed_lead_q1_q2, (Q.Q2, Q.Q1): sy.speed_lead_q2_q1,
+            (Q.Q3, Q.Q4): sy.speed_lead_q3_q4, (Q.Q4, Q.Q3): sy.speed_lead_q4_q3}
+    hi = P.actuator.diff_switch_time + sy.diff_margin
+    for (a, b), tab in tabs.items():
+        sign = 1.0 if a in (Q.Q1, Q.Q2) else -1.0
+        for v, lead in zip(vs, tab, strict=True):
+            assert sq.speed_lead_for(a, b, sign * v, P) == pytest.approx(min(hi, lead))
+        mid = 0.5 * (vs[1] + vs[2])
+        assert sq.speed_lead_for(a, b, sign * mid, P) == pytest.approx(
+            min(hi, 0.5 * (tab[1] + tab[2])))
+        assert sq.speed_lead_for(a, b, 0.0, P) == pytest.approx(min(hi, tab[0]))
+        assert sq.speed_lead_for(a, b, sign * 1.0, P) == pytest.approx(min(hi, tab[2]))
+        for v in (0.0, 0.03, 0.07, 0.12, 0.2):
+            assert 0.0 <= sq.speed_lead_for(a, b, sign * v, P) <= hi
+
+
+@pytest.mark.parametrize(("a", "b", "v"), [(Q.Q1, Q.Q2, 0.15), (Q.Q2, Q.Q1, 0.15),
+                                           (Q.Q3, Q.Q4, -0.15), (Q.Q4, Q.Q3, -0.1)])
+def test_force_switch_changes_the_speed_its_lead_before_the_diff_make(
+        a: Q, b: Q, v: float) -> None:
+    """The motor takes the target's area formula speed_lead_for before MAKE begins, and
+    both Diff valves are never commanded open together."""
+    st, trace = run(live(a), b, v, _fb(a), 300)
+    outs = [out for _, out, _ in trace]
+    k_make = next(i for i, o in enumerate(outs) if o.phase == Phase.MAKE)
+    k_speed = next(i for i, o in enumerate(outs) if o.motor_quadrant == b)
+    lead = sq.speed_lead_for(a, b, v, P)
+    assert (k_make - k_speed) * DT == pytest.approx(lead, abs=1.5 * DT)
+    assert all(o.motor_quadrant == b for o in outs[k_speed:])
+    assert not any(o.diff_pist and o.diff_rod for o in outs)
+
+
+def test_lead_velocities_must_increase() -> None:
+    from eha_ctrl.errors import ParamError
+    from eha_ctrl.paramfile import replace as preplace
+
+    with pytest.raises(ParamError, match="lead_velocities"):
+        preplace(P, {"sync.lead_velocities": [0.1, 0.05, 0.15]})
