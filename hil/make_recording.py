@@ -56,7 +56,8 @@ def truth_rig(
     from hil.diagnose.model import supports
     from hil.diagnose.rig import load_rig_model
 
-    model = load_rig_model(rig_path)
+    # the commanded replay has every rig slot, the drives' own effects included
+    model = load_rig_model(rig_path, drives="commanded")
     for eid in effects:
         eff = REGISTRY.get(eid)
         if not supports(model, eff):

@@ -204,6 +204,12 @@ class Rig:
     fc_kd: float = param("s/N", 0.0, 1.0)
     fc_derivative_tau: float = param("s", 1e-5, 1.0)
     fc_feedforward: float = param("-", 0.0, 2.0, doc="gain on the predicted-velocity feed-forward")
+    compliance: float = param(
+        "m/N", 0.0, 1e-5, default=0.0,
+        doc="coupling between EHA rod and crossbeam (load cell, clevis), quasi-static: the "
+        "position sensor on the crossbeam reads the rod position + compliance * load-cell "
+        "force (0 = rigid)",
+    )
 
     @property
     def area_piston(self) -> float:

@@ -1,4 +1,5 @@
-"""``diagnose RECORDING [--model emps|rig|PATH] [--json OUT.json] [--report DIR] [--calibrate]``.
+"""``diagnose RECORDING [--model emps|rig|PATH] [--drives measured|commanded] [--json OUT.json]
+[--report DIR] [--calibrate]``.
 
 Exit status: 0 on success, 2 with a one-line error on stderr for bad input.
 ``--model PATH`` loads a model file: an EMPS model file has an ``[axis]`` table.
@@ -37,17 +38,20 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--calibrate", action="store_true",
                    help="fit the model's nominal parameters on the training part first")
     p.add_argument("--workers", type=int, default=None, help="parallel fits (default: 2)")
+    p.add_argument("--drives", choices=("measured", "commanded"), default="measured",
+                   help="rig models: replay the measured drive outputs (motor speed, coil "
+                   "currents) or simulate the drives from the recorded commands (cmd_*)")
     return p
 
 
-def resolve_model(spec: str) -> Model:
-    """The model named by ``--model``."""
+def resolve_model(spec: str, drives: str = "measured") -> Model:
+    """The model named by ``--model`` (``drives``: see ``hil.diagnose.rig``)."""
     if spec == "emps":
         return emps.load_model()
     if spec == "rig":
         from hil.diagnose.rig import load_rig_model
 
-        return load_rig_model()
+        return load_rig_model(drives=drives)
     path = Path(spec)
     if not path.is_file():
         raise _Usage(f"--model: expected emps, rig or a model file, but got {spec!r}")
@@ -59,7 +63,7 @@ def resolve_model(spec: str) -> Model:
         return emps.load_model(path)
     from hil.diagnose.rig import load_rig_model
 
-    return load_rig_model(path)
+    return load_rig_model(path, drives=drives)
 
 
 def diagnose_main(argv: list[str]) -> int:
@@ -69,7 +73,7 @@ def diagnose_main(argv: list[str]) -> int:
 
     try:
         args = _parser().parse_args(argv)
-        model = resolve_model(args.model)
+        model = resolve_model(args.model, args.drives)
         rec = load(args.recording)
         d = diagnose(model, rec, holdout=args.holdout, workers=args.workers,
                      calibrate=args.calibrate)

@@ -157,8 +157,12 @@ REGISTRY.register(Effect(
     signature=Signature("high flow (speed)", "q^1.75, q^2"), main="c2",
 ))
 _simple("accumulator_precharge", "accumulator precharge error", "acc_precharge", "dp0", "Pa",
-        -1e6, 1e6, "precharge pressure p0 + dp0", "low pressure level", "p_acc")
+        -1e6, 1e6, "precharge pressure p0 + dp0", "low pressure level", "p_acc",
+        doc="precharge change (at the precharge temperature)", scale=1e4)
 _simple("accumulator_polytropic", "accumulator polytropic exponent error", "acc_polytropic",
-        "dn", "-", -0.4, 0.4, "gas p*V^(n+dn) = const", "fast volume change", "dV/dt")
+        "dn", "-", -0.4, 0.4, "gas p*V^(n+dn) = const", "fast volume change", "dV/dt",
+        doc="polytropic exponent change", scale=0.02)
 _simple("rig_compliance", "compliance between rig and rod", "rig_compliance", "c", "m/N",
-        0.0, 1e-5, "rod and rig joined by a spring of 1/c", "force transients", "dF/dt")
+        0.0, 1e-5, "rod and crossbeam joined by a spring of 1/c (quasi-static): the position "
+        "sensed on the crossbeam is c*F further out", "high load force, force transients",
+        "F (dF/dt in the velocity)", doc="coupling compliance", scale=1e-8)

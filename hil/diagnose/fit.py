@@ -31,7 +31,7 @@ from __future__ import annotations
 import multiprocessing
 import os
 import sys
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field, replace
 
@@ -39,7 +39,7 @@ import numpy as np
 from scipy.optimize import least_squares
 from tqdm import tqdm
 
-from eha_ctrl.errors import ParamError
+from eha_ctrl.errors import ParamError, RecordingError
 from hil.diagnose.effects import REGISTRY
 from hil.diagnose.model import Effect, Model, Param, compose, full_vector, supports
 from hil.recordings import Recording
@@ -122,6 +122,10 @@ def make_problem(model: Model, rec: Recording, holdout: float = HOLDOUT_FRACTION
     train[:cut] = True
     base = full_vector(model)
     sim = model.simulate(base, rec)
+    bad = [c for c in channels if not np.isfinite(sim[c]).all()]
+    if bad:
+        raise RecordingError(f"{rec.source}: expected model '{model.name}' to replay the "
+                             f"recording, but its prediction of {bad} is not finite")
     weights = {}
     for c in channels:
         rms = float(np.sqrt(np.mean((sim[c][train] - rec[c][train]) ** 2)))
@@ -222,11 +226,13 @@ def fit_candidate(prob: Problem, ids: Sequence[str],
     inset = np.minimum(START_INSET * sc, 0.25 * (hi - lo))
     best = None
     nfev = 0
+    fd_step = getattr(prob.model, "fd_step", None)
     for x0 in starts:
         x0 = np.clip(x0, lo + inset, hi - inset)
-        r = least_squares(lambda u: resid(u * sc), x0 / sc, bounds=(lo / sc, hi / sc),
+        fun, jac = _scaled(resid, sc, hi / sc, fd_step)
+        r = least_squares(fun, x0 / sc, jac=jac, bounds=(lo / sc, hi / sc),
                           x_scale="jac", method="trf", ftol=FIT_TOL, xtol=FIT_TOL,
-                          max_nfev=MAX_NFEV, diff_step=getattr(prob.model, "fd_step", None))
+                          max_nfev=MAX_NFEV)
         nfev += r.nfev
         if best is None or r.cost < best.cost:
             best = r
@@ -244,6 +250,42 @@ def fit_candidate(prob: Problem, ids: Sequence[str],
     return CandidateFit(tuple(ids), _values(layout, x_best), _values(layout, se),
                         float(np.sqrt(rss / m)), float(np.sqrt(np.mean(ho**2))), bic, aic, k,
                         nfev, bool(best.success), str(best.message))
+
+
+def _scaled(resid: Callable[[np.ndarray], np.ndarray], sc: np.ndarray, u_hi: np.ndarray,
+            fd_step: float | None) -> tuple[Callable[[np.ndarray], np.ndarray],
+                                            Callable[[np.ndarray], np.ndarray] | str]:
+    """Residuals of the scaled parameters u = x / sc and their Jacobian.
+
+    Without ``fd_step`` the Jacobian is scipy's 2-point estimate. With it, each column is
+    a forward difference of step ``fd_step * max(|u|, 1)`` (backward at the upper
+    bound): a model whose outputs are smooth in its parameters only above a tolerance
+    needs a step that does not shrink to round-off where a parameter starts at 0.
+    """
+    last: dict[str, np.ndarray] = {}
+
+    def fun(u: np.ndarray) -> np.ndarray:
+        r = resid(u * sc)
+        last["u"], last["r"] = u.copy(), r
+        return r
+
+    if fd_step is None:
+        return fun, "2-point"
+    step = float(fd_step)
+
+    def jac(u: np.ndarray) -> np.ndarray:
+        r0 = last["r"] if "u" in last and np.array_equal(last["u"], u) else resid(u * sc)
+        out = np.empty((r0.size, u.size))
+        for j in range(u.size):
+            h = step * max(abs(float(u[j])), 1.0)
+            if u[j] + h > u_hi[j]:
+                h = -h
+            up = u.copy()
+            up[j] += h
+            out[:, j] = (resid(up * sc) - r0) / h
+        return out
+
+    return fun, jac
 
 
 def nominal_fit(prob: Problem) -> CandidateFit:

@@ -1,17 +1,35 @@
-"""The simulated EHA rig (:class:`hil.plant.Plant`) as a diagnosable model, in replay mode.
+"""The simulated EHA rig (:class:`hil.plant.Plant`) as a diagnosable model.
 
-Inputs (recording channels, names as in ``hil.plant.layout.MEAS_NAMES``): measured motor
-speed ``speed`` [rad/s], coil currents ``i_lh_pist``/``i_lh_rod`` [A], Diff valve states
+Two ways to replay a recording (``RigModel.drives``):
+
+``"measured"`` (plant mode ``replay``): inputs are the measured motor speed ``speed``
+[rad/s], coil currents ``i_lh_pist``/``i_lh_rod`` [A], Diff valve states
 ``diff_pist``/``diff_rod`` [-] and load-cell force ``f_lc`` [N]. Outputs: pressures
-``p_pist``, ``p_rod``, ``p_A``, ``p_B``, ``p_acc`` [Pa] and rod position ``x`` [m].
+``p_pist``, ``p_rod``, ``p_A``, ``p_B``, ``p_acc`` [Pa] and rod position ``x`` [m]. The
+drives' own dynamics are in the measured inputs already, so the motor speed-loop lag
+(``motor_lag``) and the valve driver's latency (``valve_dead_time``, command to coil)
+do not apply.
+
+``"commanded"`` (plant mode ``drives``): inputs are the controller's commands
+``cmd_speed`` [rad/s], ``cmd_i_lh_pist``/``cmd_i_lh_rod`` [A], ``cmd_diff_pist``/
+``cmd_diff_rod`` [-] (names as in ``hil.bus_decode.CHANNELS``) and the load-cell force;
+the inverter's speed loop, the valve driver, coils and spools are simulated, and the
+measured motor speed ``speed`` is an output too. ``motor_lag`` (a first-order lag on the
+speed request, ``inverter.speed_lag``) and ``valve_dead_time`` (``lh_valve.dead_time``)
+apply. The dead time is applied here, as a delay of the valve commands interpolated
+between samples, so that the prediction is continuous in it (the plant itself delays
+by whole periods).
 
 Effects enter as changes of rig parameters (``SLOT_KEYS``: slot -> dotted key of
 ``hil/data/rig.toml``; the slot value is added to the rig's value, except
 ``stribeck_vs`` which replaces the Stribeck velocity when non-zero) or, for the position
 sensor, as a correction of the predicted ``x`` (offset, gain error, first-order lag).
-The motor speed loop is not modelled in replay (the speed is an input), so ``motor_lag``
-does not apply; ``rig_compliance`` has no rig parameter yet and does not apply either.
-The run starts at rest at the recording's first position, force and accumulator pressure.
+``rig_compliance`` (``rig.compliance``) is the coupling between the EHA rod and the
+crossbeam, where the position is sensed: the prediction of ``x`` gains compliance times
+the measured load-cell force.
+The run starts at rest at the rod position the first measured one implies (the sensor
+correction and the coupling's deflection taken out), the first force and the initial
+accumulator pressure.
 """
 
 from __future__ import annotations
@@ -26,7 +44,7 @@ from scipy.ndimage import binary_dilation
 from scipy.signal import lfilter
 
 from eha_ctrl import paramfile
-from eha_ctrl.errors import ParamError, RecordingError
+from eha_ctrl.errors import ParamError, RecordingError, SimulationError
 from hil.diagnose.model import Param, check_vector
 from hil.diagnose.regimes import MotionThresholds, motion_regimes
 from hil.params import RigParams, load_rig
@@ -43,7 +61,6 @@ SLOT_KEYS: dict[str, str] = {
     "mass": "cylinder.piston_mass",
     "force_offset": "cylinder.force_offset",
     "valve_tau": "lh_valve.time_constant",
-    "valve_dead_time": "lh_valve.dead_time",
     "pump_leak": "pump.leakage",
     "cyl_leak": "cylinder.leakage",
     "air_fraction": "oil.air_fraction",
@@ -52,13 +69,26 @@ SLOT_KEYS: dict[str, str] = {
     "pipe_c2": "cylinder.hose_c2",
     "acc_precharge": "accumulator.precharge",
     "acc_polytropic": "accumulator.polytropic",
+    "rig_compliance": "rig.compliance",
+}
+#: slots only the commanded replay has (the drive dynamics it simulates)
+DRIVE_SLOT_KEYS: dict[str, str] = {
+    "valve_dead_time": "lh_valve.dead_time",
+    "motor_tau": "inverter.speed_lag",
 }
 SENSOR_SLOTS = ("sensor_offset", "sensor_gain", "sensor_tau")
 INPUTS = {"speed": "rad/s", "i_lh_pist": "A", "i_lh_rod": "A", "diff_pist": "-",
           "diff_rod": "-", "f_lc": "N"}
+COMMANDED_INPUTS = {"cmd_speed": "rad/s", "cmd_i_lh_pist": "A", "cmd_i_lh_rod": "A",
+                    "cmd_diff_pist": "-", "cmd_diff_rod": "-", "f_lc": "N"}
 OUTPUTS = {"p_pist": "Pa", "p_rod": "Pa", "p_A": "Pa", "p_B": "Pa", "p_acc": "Pa", "x": "m"}
+DRIVES = ("measured", "commanded")
+# the prediction is the sensors' expected reading: no noise and no quantisation (a
+# quantised prediction is a staircase in the effect parameters, which the fit cannot use)
 _NOISELESS = {"sensors.pressure_noise": 0.0, "sensors.position_noise": 0.0,
-              "sensors.force_noise": 0.0}
+              "sensors.force_noise": 0.0, "sensors.pressure_resolution": 0.0,
+              "sensors.position_resolution": 0.0, "sensors.force_resolution": 0.0,
+              "sensors.speed_resolution": 0.0}
 
 
 @dataclass(frozen=True)
@@ -99,28 +129,47 @@ def rig_regimes(rec: Recording, th: RigRegimeThresholds) -> dict[str, np.ndarray
 
 @dataclass(frozen=True)
 class RigModel:
-    """The rig in replay mode; ``sensor`` = (offset [m], gain error [-], lag [s]) of x."""
+    """The rig replayed; ``sensor`` = (offset [m], gain error [-], lag [s]) of x.
+
+    ``drives`` is ``"measured"`` or ``"commanded"`` (see the module docstring).
+    """
 
     rig: RigParams
     sensor: tuple[float, float, float] = (0.0, 0.0, 0.0)
     thresholds: RigRegimeThresholds = field(default_factory=RigRegimeThresholds)
     name: str = "rig"
     nominal_slots: frozenset[str] = frozenset()
-    #: relative finite-difference step of the fits: the adaptive stiff integrator makes
-    #: the outputs smooth in the parameters only above its tolerance [-]
+    #: finite-difference step of the fits, relative to the parameter or to its typical
+    #: magnitude where it is smaller: the adaptive stiff integrator makes the outputs
+    #: smooth in the parameters only above its tolerance [-]
     fd_step: float = 0.02
     #: the initial accumulator pressure is the intercept at t0 of a straight line fitted
     #: to the recorded p_acc over this first part of the recording [s] (one noisy sample
     #: would offset the whole predicted p_acc; the accumulator changes slowly)
     init_window: float = 0.05
+    drives: str = "measured"
+
+    def __post_init__(self) -> None:
+        if self.drives not in DRIVES:
+            raise ParamError(f"rig model drives: expected one of {list(DRIVES)}, but got "
+                             f"{self.drives!r}")
+
+    @property
+    def commanded(self) -> bool:
+        return self.drives == "commanded"
+
+    @property
+    def slot_keys(self) -> dict[str, str]:
+        """Slot -> dotted rig key of this replay."""
+        return {**SLOT_KEYS, **DRIVE_SLOT_KEYS} if self.commanded else dict(SLOT_KEYS)
 
     @property
     def inputs(self) -> dict[str, str]:
-        return dict(INPUTS)
+        return dict(COMMANDED_INPUTS if self.commanded else INPUTS)
 
     @property
     def outputs(self) -> dict[str, str]:
-        return dict(OUTPUTS)
+        return {**OUTPUTS, "speed": "rad/s"} if self.commanded else dict(OUTPUTS)
 
     @property
     def params(self) -> tuple[Param, ...]:
@@ -128,7 +177,7 @@ class RigModel:
 
     @property
     def slots(self) -> dict[str, float]:
-        out = {k: 0.0 for k in SLOT_KEYS}
+        out = {k: 0.0 for k in self.slot_keys}
         out.update(zip(SENSOR_SLOTS, self.sensor, strict=True))
         return out
 
@@ -138,39 +187,57 @@ class RigModel:
     def _rig_with(self, vec: Mapping[str, float]) -> RigParams:
         flat = paramfile.flatten(self.rig)
         changes: dict[str, float] = dict(_NOISELESS)
-        for slot, key in SLOT_KEYS.items():
+        for slot, key in self.slot_keys.items():
             d = float(vec[slot])
             if d != 0.0:
                 changes[key] = d if slot == "stribeck_vs" else flat[key] + d
         return paramfile.replace(self.rig, changes, source="<rig effects>")
 
     def simulate(self, params: Mapping[str, float], recording: Recording) -> dict[str, np.ndarray]:
-        """Replay run: predicted pressures [Pa] and position [m], one value per sample."""
+        """Replay run: predicted outputs (pressures [Pa], position [m], in the commanded
+        replay the motor speed [rad/s]), one value per sample."""
         check_vector(self, params)
         rec = recording
-        rec.require({**INPUTS, "x": "m", "p_acc": "Pa"})
+        rec.require({**self.inputs, "x": "m", "p_acc": "Pa"})
         if not rec.is_regular():
             raise RecordingError(f"{rec.source}: expected a regular time base, but got jitter")
+        outputs = self.outputs
         try:
             rig = self._rig_with(params)
         except ParamError:
-            return {c: np.full(rec.n, np.nan) for c in OUTPUTS}
+            return {c: np.full(rec.n, np.nan) for c in outputs}
         cmds = np.zeros((rec.n, L.NC))
-        cmds[:, L.C_SPEED] = rec["speed"]
-        cmds[:, L.C_I_LHP] = rec["i_lh_pist"]
-        cmds[:, L.C_I_LHR] = rec["i_lh_rod"]
-        cmds[:, L.C_DIFF_PIST] = rec["diff_pist"]
-        cmds[:, L.C_DIFF_ROD] = rec["diff_rod"]
+        if self.commanded:
+            delay = rig.lh_valve.dead_time
+            rig = paramfile.replace(rig, {"lh_valve.dead_time": 0.0}, source="<rig effects>")
+            cmds[:, L.C_SPEED] = rec["cmd_speed"]
+            for col, name in ((L.C_I_LHP, "cmd_i_lh_pist"), (L.C_I_LHR, "cmd_i_lh_rod"),
+                              (L.C_DIFF_PIST, "cmd_diff_pist"), (L.C_DIFF_ROD, "cmd_diff_rod")):
+                cmds[:, col] = delayed(rec[name], delay / rec.dt)
+            mode = "drives"
+        else:
+            cmds[:, L.C_SPEED] = rec["speed"]
+            cmds[:, L.C_I_LHP] = rec["i_lh_pist"]
+            cmds[:, L.C_I_LHR] = rec["i_lh_rod"]
+            cmds[:, L.C_DIFF_PIST] = rec["diff_pist"]
+            cmds[:, L.C_DIFF_ROD] = rec["diff_rod"]
+            mode = "replay"
         cmds[:, L.C_FORCE] = rec["f_lc"]
         cmds[:, L.C_ENABLE] = 1.0
         cmds[:, L.C_VALID] = 1.0
         cmds[:, L.C_VALID_VALVES] = 1.0
         cmds[:, L.C_TORQUE_LIMIT] = rig.inverter.peak_torque
-        plant = Plant(rig, period=rec.dt, mode="replay", x0=float(rec["x"][0]),
-                      force0=float(rec["f_lc"][0]), p_acc0=self.initial_p_acc(rec))
-        trace = plant.run(cmds)
-        out = {c: trace.channel(c).copy() for c in OUTPUTS}
         off, gain, tau = (float(params[s]) for s in SENSOR_SLOTS)
+        f0 = float(rec["f_lc"][0])
+        x0 = (float(rec["x"][0]) - off) / (1.0 + gain) - rig.rig.compliance * f0
+        x0 = min(max(x0, 0.0), rig.cylinder.stroke)
+        plant = Plant(rig, period=rec.dt, mode=mode, x0=x0, force0=f0,
+                      p_acc0=self.initial_p_acc(rec))
+        try:
+            trace = plant.run(cmds)
+        except SimulationError:
+            return {c: np.full(rec.n, np.nan) for c in outputs}
+        out = {c: trace.channel(c).copy() for c in outputs}
         x = out["x"]
         if tau > 0.0:
             a = np.exp(-rec.dt / tau)
@@ -213,10 +280,20 @@ class RigModel:
         return paramfile.dumps(self.rig, head)
 
 
-def load_rig_model(path: str | os.PathLike[str] | None = None) -> RigModel:
+def load_rig_model(path: str | os.PathLike[str] | None = None, *,
+                   drives: str = "measured") -> RigModel:
     """The rig model from a rig TOML (the reference rig if ``path`` is None)."""
     rig = load_rig() if path is None else load_rig(Path(path))
-    return RigModel(rig)
+    return RigModel(rig, drives=drives)
+
+
+def delayed(u: np.ndarray, periods: float) -> np.ndarray:
+    """``u`` delayed by ``periods`` samples (fractional: linear interpolation; the first
+    value is held before the start)."""
+    if periods <= 0.0:
+        return np.asarray(u, dtype=float).copy()
+    k = np.arange(u.size, dtype=float)
+    return np.interp(k - periods, k, u)
 
 
 def recording_from_trace(trace: object, source: str) -> Recording:

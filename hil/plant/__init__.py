@@ -18,7 +18,7 @@ from eha_ctrl.errors import ParamError, SimulationError
 from hil.params import RigParams, load_rig
 from hil.plant import layout as L
 from hil.plant.core import NAUX_ALL, advance, run_profile, stored_energy
-from hil.plant.pack import MODE_REPLAY, MODE_RIG, pack
+from hil.plant.pack import MODE_DRIVES, MODE_REPLAY, MODE_RIG, pack
 
 __all__ = ["Command", "InitialConditions", "Plant", "Trace", "L"]
 
@@ -167,7 +167,11 @@ class Plant:
         ``"replay"`` takes measured inputs instead (the columns of the command
         array then hold: C_SPEED measured motor speed [rad/s], C_I_LHP/C_I_LHR
         measured coil currents [A], C_DIFF_* valve states, C_FORCE measured
-        load-cell force [N]) and predicts pressures, position and velocity.
+        load-cell force [N]) and predicts pressures, position and velocity;
+        ``"drives"`` simulates the drives (inverter speed loop, valve driver, coils and
+        spools) from their commands, as ``"rig"`` does, but takes the measured load-cell
+        force [N] in C_FORCE instead of simulating the load rig (it predicts the motor
+        speed too).
     """
 
     def __init__(
@@ -190,7 +194,7 @@ class Plant:
             raise TypeError(f"unexpected keyword arguments {sorted(unknown)}")
         self.initial = initial if initial is not None else InitialConditions(**ic)
         self.period = float(period)
-        modes = {"rig": MODE_RIG, "replay": MODE_REPLAY}
+        modes = {"rig": MODE_RIG, "replay": MODE_REPLAY, "drives": MODE_DRIVES}
         if mode not in modes:
             raise ParamError(f"mode: expected one of {sorted(modes)}, but got {mode!r}")
         self.mode = mode

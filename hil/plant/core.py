@@ -47,6 +47,7 @@ from hil.plant.pack import (
     K_ALP,
     K_AP,
     K_B,
+    K_COMP,
     K_CSTOP,
     K_CVCR,
     K_CVFULL,
@@ -270,7 +271,7 @@ def rhs(
     elif x < 0.0:
         f_stop = -p[K_KSTOP] * x - p[K_CSTOP] * v
         p_stop = p[K_CSTOP] * v * v
-    replay = p[K_MODE] > 0.5
+    replay = p[K_MODE] > 0.5  # replay or drives mode
     if replay:
         # load-cell force prescribed: only the EHA piston + rod move under it
         f_lc = ub[U_F0] + (ub[U_F1] - ub[U_F0]) * th
@@ -291,7 +292,7 @@ def rhs(
     sgw = math.tanh(w / 1.0)
     t_fric = p[K_TC] * sgw + p[K_TV] * w + p[K_TP] * math.sqrt(dpp * dpp + 1e8) * sgw
     t_pump = p[K_DISP] * dpp + t_fric
-    if replay:
+    if replay and p[K_MODE] < 1.5:
         # measured speed prescribed: a stiff first-order follower, torque implied
         w_in = ub[U_W0] + (ub[U_W1] - ub[U_W0]) * th
         dy[L.OMEGA] = (w_in - w) / TAU_REPLAY
@@ -667,7 +668,9 @@ def measure(y: np.ndarray, aux: np.ndarray, alg: np.ndarray, p: np.ndarray, rng:
     meas[L.M_P_A] = _sense(alg[L.A_P_A], pn, pq, 0.0, pr_, rng)
     meas[L.M_P_B] = _sense(alg[L.A_P_B], pn, pq, 0.0, pr_, rng)
     meas[L.M_P_ACC] = _sense(alg[L.A_P_LP], pn, pq, 0.0, pr_, rng)
-    meas[L.M_X] = _sense(y[L.X], p[K_SXN], p[K_SXQ], 0.0, p[K_SXR], rng)
+    # the position sensor sits on the crossbeam: the coupling's deflection adds to x
+    x_beam = y[L.X] + p[K_COMP] * alg[L.A_F_LC] if p[K_COMP] > 0.0 else y[L.X]
+    meas[L.M_X] = _sense(x_beam, p[K_SXN], p[K_SXQ], 0.0, p[K_SXR], rng)
     fr = p[K_SFR]
     meas[L.M_F_LC] = _sense(alg[L.A_F_LC], p[K_SFN], p[K_SFQ], -fr, fr, rng)
     meas[L.M_SPEED] = _sense(y[L.OMEGA], 0.0, p[K_SWQ], -1e5, 1e5, rng)
@@ -770,7 +773,10 @@ def begin_period(aux: np.ndarray, cmd: np.ndarray, y: np.ndarray, p: np.ndarray,
         dev[D_DR] = 0.0
         aux[HELD0 + L.C_DIFF_ROD] = 0.0
     dev[D_FSET] = cmd[L.C_FORCE]  # the rig's own set-point, not a drive command
-    if p[K_MODE] > 0.5:
+    if p[K_MODE] > 1.5:
+        # drives: the drives run from their commands; the force is the measured one
+        aux[L.REPLAY_SLOT] = 0.0
+    elif p[K_MODE] > 0.5:
         # replay: inputs are measurements, always applied; keep last period's for interpolation
         aux[L.CMD_AGE] = 0.0
         aux[L.CMD_AGE_VALVES] = 0.0
@@ -824,7 +830,7 @@ def devices(aux: np.ndarray, y: np.ndarray, dev: np.ndarray, p: np.ndarray, hs: 
 
     Fills ``ub`` with the inputs the implicit states see over the slot.
     """
-    if p[K_MODE] > 0.5:
+    if p[K_MODE] > 0.5 and p[K_MODE] < 1.5:
         _replay_devices(aux, dev, p, hs, ub)
         return
     enable = dev[D_ENABLE] > 0.5
@@ -857,7 +863,20 @@ def devices(aux: np.ndarray, y: np.ndarray, dev: np.ndarray, p: np.ndarray, hs: 
     ub[U_TM] = tm_new
     ub[U_EN] = aux[L.EN]
     ub[U_LPLEAK] = LP_LEAK if int(aux[HELD0 + L.C_FAULT]) & L.FAULT_LP_LEAK else 0.0
-    ub[U_USV] = _rig_force_control(aux, dev[D_FSET], alg, y, p, hs)
+    if p[K_MODE] > 1.5:
+        # drives: the measured load-cell force, interpolated over the period, replaces the
+        # load rig (its servovalve and controller are not simulated)
+        a = aux[L.REPLAY_SLOT]
+        b = a + 1.0 / p[K_NSLOT]
+        f_prev, f_now = aux[L.REPLAY_F_PREV], dev[D_FSET]
+        ub[U_F0] = f_prev + (f_now - f_prev) * a
+        ub[U_F1] = f_prev + (f_now - f_prev) * b
+        ub[U_W0] = 0.0
+        ub[U_W1] = 0.0
+        ub[U_USV] = 0.0
+        aux[L.REPLAY_SLOT] = b
+    else:
+        ub[U_USV] = _rig_force_control(aux, dev[D_FSET], alg, y, p, hs)
     aux[L.U_SV] = ub[U_USV]
 
 

@@ -24,7 +24,7 @@ MRIG ALP ALA LSTROKE VL0 FCL FVL PS PT KSV WSV ZSV KSVL
 FKP FKI FKD FTAU FFF
 SPR SPN SPQ SXR SXN SXQ SFR SFN SFQ SWQ STQ
 NSUB NSLOT NTOL NMAX MODE JREUSE
-F0 HC1 HC2 VDEAD WLAG
+F0 HC1 HC2 VDEAD WLAG COMP
 """.split()
 
 #: name -> index into the packed parameter array
@@ -135,19 +135,22 @@ K_HC1 = 98
 K_HC2 = 99
 K_VDEAD = 100
 K_WLAG = 101
+K_COMP = 102
 
 assert all(globals()[f"K_{n}"] == i for n, i in IDX.items())
 
 
 MODE_RIG = 0.0
 MODE_REPLAY = 1.0
+MODE_DRIVES = 2.0
 
 
 def pack(rig: RigParams, mode: float = MODE_RIG) -> np.ndarray:
     """The flat parameter array for the compiled core (SI units).
 
     ``mode``: MODE_RIG simulates drives and the load rig; MODE_REPLAY takes the
-    motor speed, valve currents and load-cell force as prescribed inputs.
+    motor speed, valve currents and load-cell force as prescribed inputs; MODE_DRIVES
+    simulates the drives from their commands and takes the load-cell force as input.
     """
     c, fr, pu, inv = rig.cylinder, rig.friction, rig.pump, rig.inverter
     lh, dv, cv, pcv = rig.lh_valve, rig.diff_valve, rig.check_valve, rig.pump_check_valve
@@ -257,6 +260,7 @@ def pack(rig: RigParams, mode: float = MODE_RIG) -> np.ndarray:
         "HC2": c.hose_c2,
         "VDEAD": lh.dead_time,
         "WLAG": inv.speed_lag,
+        "COMP": r.compliance,
     }
     missing = set(_NAMES) - set(values)
     if missing:  # pragma: no cover - a programming error

@@ -16,8 +16,8 @@ CANDIDATES = ["coulomb_friction", "force_offset", "cylinder_leakage"]
 def test_rig_supports_hydraulic_effects_and_not_emps_only_ones() -> None:
     ids = {e.id for e in REGISTRY.for_model(load_rig_model())}
     assert {"pump_leakage", "cylinder_leakage", "entrained_air", "pipe_loss",
-            "check_valve_cracking", "accumulator_precharge", "valve_lag"} <= ids
-    assert "motor_lag" not in ids and "rig_compliance" not in ids
+            "check_valve_cracking", "accumulator_precharge", "valve_lag", "rig_compliance"} <= ids
+    assert not {"motor_lag", "valve_dead_time"} & ids
 
 
 def test_replay_reproduces_a_reference_rig_recording() -> None:

@@ -132,6 +132,29 @@ def test_replay_mode_reproduces_the_rig() -> None:
         assert np.sqrt(np.mean((a - b) ** 2)) / (a.max() - a.min()) < 0.02
 
 
+def test_drives_mode_reproduces_the_rig_from_commands_and_measured_force() -> None:
+    """Drives mode: the commands drive the simulated drives as in rig mode, the measured
+    load-cell force replaces the load rig; pressures, position and speed follow the rig,
+    and a drive effect (a speed-request lag) acts in this mode as it does on the rig."""
+    cmds, ic = bench_profile(RIG, 4.0)
+    lag = replace(RIG, {"inverter.speed_lag": 0.03})
+    for rig in (RIG, lag):
+        tr = Plant(rig, initial=ic, seed=3).run(cmds)
+        r = cmds.copy()
+        r[:, L.C_FORCE] = tr.meas[:, L.M_F_LC]
+        dr = Plant(rig, initial=ic, mode="drives").run(r)
+        for i in (L.M_P_PIST, L.M_P_ROD, L.M_X, L.M_SPEED):
+            a, b = tr.meas[:, i], dr.meas[:, i]
+            assert np.sqrt(np.mean((a - b) ** 2)) / (a.max() - a.min()) < 0.02, (rig, i)
+    # the lag shows in drives mode: without it the speed misses the lagged rig's
+    truth = Plant(lag, initial=ic, seed=3).run(cmds)
+    r = cmds.copy()
+    r[:, L.C_FORCE] = truth.meas[:, L.M_F_LC]
+    err = [np.sqrt(np.mean((Plant(rig, initial=ic, mode="drives").run(r).y[:, L.OMEGA]
+                            - truth.y[:, L.OMEGA]) ** 2)) for rig in (RIG, lag)]
+    assert err[0] > 5.0 * err[1]
+
+
 def test_drives_time_out_and_hold_the_load() -> None:
     """No valid command for longer than the drives' timeout: motor stops, valves close."""
     cmds, ic = bench_profile(RIG, 1.0)
@@ -224,6 +247,20 @@ def test_hose_pipe_loss_adds_the_pressure_drop() -> None:
     d0 = (base.alg[k, L.A_P_A] - base.alg[k, L.A_P_PIST]).mean()
     d1 = (with_pipe.alg[k, L.A_P_A] - with_pipe.alg[k, L.A_P_PIST]).mean()
     assert d1 - d0 == pytest.approx(c2 * q * q, rel=0.05)
+
+
+def test_rig_compliance_deflects_the_sensed_position_by_the_load() -> None:
+    """The position is sensed on the crossbeam: a coupling compliance c adds c*F_lc to
+    the reading; the rod itself (and the hydraulics) do not move; c = 0 is rigid."""
+    quiet = {"sensors.position_noise": 0.0, "sensors.position_resolution": 0.0}
+    rigid = replace(RIG, quiet)
+    soft = replace(RIG, {**quiet, "rig.compliance": 2e-8})
+    a = Plant(rigid, x0=0.2, force0=-20e3).run(hold(-20e3, 300))
+    b = Plant(soft, x0=0.2, force0=-20e3).run(hold(-20e3, 300))
+    assert np.array_equal(a.y, b.y)
+    dx = b.channel("x") - a.channel("x")
+    assert dx == pytest.approx(2e-8 * b.alg[:, L.A_F_LC], rel=1e-9, abs=1e-12)
+    assert dx.mean() == pytest.approx(-4e-4, rel=1e-3)
 
 
 def test_force_offset_shifts_the_static_balance() -> None:

@@ -1,0 +1,71 @@
+"""Concealed effects on the simulated rig that need their own profile or replay.
+
+Each recording comes from the truth rig (rig mode, sensor noise and quantisation on)
+with one effect hidden: small per sample or present in one regime only. The tool must
+name it, recover its main parameter within 15 % and improve the fit. Candidate lists are
+short (the effect and its closest rivals) to keep the tests fast.
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from hil.diagnose.diagnosis import Diagnosis, diagnose
+from hil.diagnose.effects import REGISTRY
+from hil.diagnose.model import full_vector
+from hil.diagnose.rig import load_rig_model, synthesise_rig
+
+
+def _named_and_recovered(d: Diagnosis, effect_id: str, truth: float,
+                         channels: tuple[str, ...] = ("p_pist", "p_rod", "x")) -> None:
+    chosen = d.selection.chosen
+    assert chosen.ids == (effect_id,), f"named {chosen.ids}"
+    main = REGISTRY.get(effect_id).main
+    assert chosen.values[effect_id][main] == pytest.approx(truth, rel=0.15)
+    assert chosen.heldout_gain_pct >= 2.0
+    for c in channels:
+        assert d.after.errors[c] < d.before.errors[c], c
+
+
+def test_commanded_replay_has_the_drive_effects_and_the_measured_one_not() -> None:
+    measured = {e.id for e in REGISTRY.for_model(load_rig_model())}
+    commanded = {e.id for e in REGISTRY.for_model(load_rig_model(drives="commanded"))}
+    # the measured speed and coil currents already carry the drives' lag and latency
+    assert not {"motor_lag", "valve_dead_time"} & measured
+    assert {"motor_lag", "valve_dead_time"} <= commanded
+    assert commanded - measured == {"motor_lag", "valve_dead_time"}
+    model = load_rig_model(drives="commanded")
+    assert "speed" in model.outputs and "cmd_speed" in model.inputs
+
+
+@pytest.mark.slow
+def test_clean_recording_names_nothing_in_the_commanded_replay() -> None:
+    model = load_rig_model(drives="commanded")
+    rec = synthesise_rig({}, duration=2.0, seed=8, valve_period=1.0)
+    out = model.simulate(full_vector(model), rec)
+    assert abs(out["speed"] - rec["speed"]).max() < 0.01 * abs(rec["speed"]).max()
+    d = diagnose(model, rec, candidates=["motor_lag", "valve_dead_time"], max_effects=1)
+    assert d.selection.nothing_missing, f"named {d.selection.chosen.ids}"
+
+
+@pytest.mark.slow
+def test_hidden_valve_dead_time_is_found_from_the_commands() -> None:
+    # the valve driver acts 15 ms late; the tool sees the controller's valve commands, and
+    # the mismatch is around valve switching only
+    model = load_rig_model(drives="commanded")
+    rec = synthesise_rig({"lh_valve.dead_time": 0.015}, duration=3.0, seed=4, valve_period=1.0)
+    d = diagnose(model, rec, candidates=["valve_dead_time", "valve_lag", "cylinder_leakage"],
+                 max_effects=1)
+    _named_and_recovered(d, "valve_dead_time", 0.015)
+    assert d.updated.rig.lh_valve.dead_time == pytest.approx(0.015, rel=0.15)  # type: ignore[attr-defined]
+
+
+@pytest.mark.slow
+def test_hidden_motor_speed_lag_is_found_from_the_speed_request() -> None:
+    # a 5 ms filter on the speed request: about 1.5 % NRMSE on pressures and speed before
+    model = load_rig_model(drives="commanded")
+    rec = synthesise_rig({"inverter.speed_lag": 0.005}, duration=3.0, seed=4)
+    d = diagnose(model, rec, candidates=["motor_lag", "valve_lag", "cylinder_leakage"],
+                 max_effects=1)
+    _named_and_recovered(d, "motor_lag", 0.005)
+    assert d.after.errors["speed"] < 0.2 * d.before.errors["speed"]
