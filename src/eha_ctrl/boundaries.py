@@ -105,11 +105,13 @@ def pump_torque(a: Actuator, dp: float, w: float = 0.0) -> float:
             + a.pump_viscous_torque * abs(w))
 
 
-def speed_max_power(a: Actuator, dp: float, margin: float) -> float:
+def speed_max_power(a: Actuator, dp: float, margin: float, t0: float = -1.0) -> float:
     """Largest |omega| [rad/s] whose shaft power T(omega, dp)*omega stays within
-    ``margin`` of the drive's power limit (and within its speed limit)."""
+    ``margin`` of the drive's power limit (and within its speed limit); ``t0`` is
+    pump_torque(a, dp) if the caller has it (negative: computed here)."""
     p = margin * a.power_limit
-    t0 = a.disp_rad * abs(dp) + a.pump_friction_torque + a.pump_pressure_torque * abs(dp)
+    if t0 < 0.0:
+        t0 = pump_torque(a, dp)
     tv = a.pump_viscous_torque
     if tv > 0.0:  # tv*w^2 + t0*w = p
         w = 2.0 * p / (t0 + math.sqrt(t0 * t0 + 4.0 * tv * p))

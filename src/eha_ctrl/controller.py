@@ -46,6 +46,7 @@ Q_NONE = Quadrant.NONE
 Q_Q1 = Quadrant.Q1
 Q_Q3 = Quadrant.Q3
 Q_Q4 = Quadrant.Q4
+_METERING = (V_METER, V_FIELD, V_PRESET)
 
 
 class ControllerState(NamedTuple):
@@ -114,23 +115,38 @@ def step(
     live = state.sync.live
     area = a.area_piston if (live in (Q_Q1, Q_Q4) or
                              (live == Q_NONE and v >= 0.0)) else a.area_annulus
-    dp_pump = s.p_a - s.p_b
-    v_pow = v_max_power(a, area, dp_pump, params.speed.power_margin, 1 if v >= 0.0 else -1)
-    if v > v_pow:
-        v = v_pow
-    elif v < -v_pow:
-        v = -v_pow
+    if v != 0.0:
+        v_pow = v_max_power(a, area, s.p_a - s.p_b, params.speed.power_margin,
+                            1 if v > 0.0 else -1)
+        if v > v_pow:
+            v = v_pow
+        elif v < -v_pow:
+            v = -v_pow
     quad_st, requested, ev_q = quadrant.step(
         state.quad, quadrant.QuadrantInputs(v, s.p_pist, s.p_rod, t), params, dt)
     sync_st, so, ev_s = sequencer.step(
         state.sync, sequencer.SyncInputs(requested, v, s, sup.hold, t), params, dt)
     p_load = quad_st.p_load
     # one throttle state, for whichever valve meters
-    metering = (V_METER, V_FIELD, V_PRESET)
-    which = 1 if so.lhp in metering else (2 if so.lhr in metering else 0)
+    which = 1 if so.lhp in _METERING else (2 if so.lhr in _METERING else 0)
     thr = state.thr if which == state.thr_valve else throttle.ThrottleState()
-    i_p, thr, eng_p = _valve_current(so.lhp, so.peak_pist, True, v, s, p_load, thr, params, dt)
-    i_r, thr, eng_r = _valve_current(so.lhr, so.peak_rod, False, v, s, p_load, thr, params, dt)
+    # closed and open valves inline (most periods); metering ones through _valve_current
+    mode = so.lhp
+    if mode == V_CLOSED:
+        i_p, eng_p = 0.0, False
+    elif mode == V_OPEN:
+        i_p, eng_p = (a.lh_current_peak if so.peak_pist else a.lh_current_full), False
+    else:
+        i_p, thr, eng_p = _valve_current(mode, so.peak_pist, True, v, s, p_load, thr, params,
+                                         dt)
+    mode = so.lhr
+    if mode == V_CLOSED:
+        i_r, eng_r = 0.0, False
+    elif mode == V_OPEN:
+        i_r, eng_r = (a.lh_current_peak if so.peak_rod else a.lh_current_full), False
+    else:
+        i_r, thr, eng_r = _valve_current(mode, so.peak_rod, False, v, s, p_load, thr, params,
+                                         dt)
     # lead on the open-loop valve moves of a switch (FIELD, PRESET): (1 + tau_v s)/(1 + tau_f s)
     sy = params.sync
     a_f = dt / (sy.valve_lead_filter + dt)

@@ -266,6 +266,14 @@ class ControllerParams:
     position: PositionParams = param("-")
     supervisor: SupervisorParams = param("-")
 
+    @cached_property
+    def torque_cap(self) -> float:
+        """Highest torque limit the speed sync gives the drive [N*m]: the pump torque at
+        speed.p_max plus the reserve, never above the drive's peak torque."""
+        a, sp = self.actuator, self.speed
+        t_pmax = a.disp_rad * sp.p_max + a.pump_friction_torque + a.pump_pressure_torque * sp.p_max
+        return min(a.peak_torque, t_pmax + sp.torque_reserve)
+
 
 def default_params_path() -> Path:
     """The reference controller parameters shipped with the package."""

@@ -35,7 +35,8 @@ def step(
     pp = params.position
     lo, hi = -pp.v_max_retract, pp.v_max_extend
     if not math.isfinite(inp.x_ref):
-        return PositionState(0.0), min(hi, max(lo, inp.v_ff)), ()
+        return (state if state.integ == 0.0 else PositionState(0.0)), \
+            min(hi, max(lo, inp.v_ff)), ()
     e = inp.x_ref - inp.x
     integ = state.integ + pp.ki * e * dt
     v = inp.v_ff + pp.kp * e + integ

@@ -136,7 +136,18 @@ def step(
     if d == 0:
         new, cause = Q_NONE, "standstill"
     else:
-        for src, guard, to, why in TRANSITIONS:
+        # cheap pre-check: can any row of the table fire from cur? (the table decides)
+        if cur == Q_Q1:
+            fire = d < 0 or pl < qp.ext_enter_q2
+        elif cur == Q_Q2:
+            fire = d < 0 or pl > qp.ext_return_q1
+        elif cur == Q_Q3:
+            fire = d > 0 or pl > qp.ret_enter_q4
+        elif cur == Q_Q4:
+            fire = d > 0 or pl < qp.ret_return_q3
+        else:
+            fire = True
+        for src, guard, to, why in (TRANSITIONS if fire else ()):
             if cur in src and guard(d, pl, qp):
                 # a direction guard only fires on a real direction change
                 if why == "v_req":

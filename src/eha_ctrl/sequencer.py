@@ -415,13 +415,21 @@ def step(
 ) -> tuple[SyncState, SyncOutputs, tuple[Event, ...]]:
     """One period of the synchroniser."""
     s0 = state
-    st = SyncState(s0.phase, s0.live, s0.target, s0.kind, s0.t_phase + dt, s0.lhp, s0.lhr,
-                   s0.diff_pist, s0.diff_rod, s0.t_lhp + dt, s0.t_lhr + dt, s0.t_switch + dt,
-                   s0.held)
     events: tuple[Event, ...] = NO_EVENTS
     fault = 0
-    ph0, live0 = st.phase, st.live
-    if inp.hold:
+    ph0, live0 = s0.phase, s0.live
+    # steady in a live quadrant (the common period): no phase logic, no timer-advanced copy
+    steady = ph0 == P_LIVE and not inp.hold and inp.requested == live0
+    tick = dt if steady else 0.0  # timers still to advance when the state is rebuilt
+    if steady:
+        st = s0
+    else:
+        st = SyncState(s0.phase, s0.live, s0.target, s0.kind, s0.t_phase + dt, s0.lhp, s0.lhr,
+                       s0.diff_pist, s0.diff_rod, s0.t_lhp + dt, s0.t_lhr + dt,
+                       s0.t_switch + dt, s0.held)
+    if steady:
+        pass
+    elif inp.hold:
         if st.phase != P_HOLD or not st.held:
             st = _replace(st, phase=P_HOLD, live=Q_NONE, target=Q_NONE, t_phase=0.0,
                           held=True)
@@ -465,8 +473,8 @@ def step(
         lhp = C
     if st.lhr == C and lhr != C and not may_open(s, False, params):
         lhr = C
-    t_lhp = 0.0 if (st.lhp == C and lhp != C) else st.t_lhp
-    t_lhr = 0.0 if (st.lhr == C and lhr != C) else st.t_lhr
+    t_lhp = 0.0 if (st.lhp == C and lhp != C) else st.t_lhp + tick
+    t_lhr = 0.0 if (st.lhr == C and lhr != C) else st.t_lhr + tick
     dp, dr = _diffs(st)
     if dp and dr:  # never both; keep the one that was already open
         dp, dr = st.diff_pist and not st.diff_rod, st.diff_rod
@@ -474,8 +482,8 @@ def step(
         dp, dr = False, False  # break before make
     mode, mq, v_m, port_a, p_t = _motor(st, inp, params)
     meter_q = st.target if st.phase in TRANSIENT else st.live
-    st = SyncState(st.phase, st.live, st.target, st.kind, st.t_phase, lhp, lhr, dp, dr,
-                   t_lhp, t_lhr, st.t_switch, st.held)
+    st = SyncState(st.phase, st.live, st.target, st.kind, st.t_phase + tick, lhp, lhr, dp, dr,
+                   t_lhp, t_lhr, st.t_switch + tick, st.held)
     pt = params.sync.peak_time
     out = SyncOutputs(
         st.live, st.phase, lhp, lhr, lhp == O and t_lhp < pt, lhr == O and t_lhr < pt,

@@ -89,7 +89,7 @@ def step(
         # after a rest the request is caught up with a bounded acceleration
         dv = sp.accel_limit * dt
         v_cmd = min(state.v_cmd + dv, max(state.v_cmd - dv, inp.v))
-        q = high_area(params, inp.quadrant) * v_cmd
+        q = (a.area_piston if inp.quadrant in (1, 4) else a.area_annulus) * v_cmd
         q -= sp.pressure_feedback * (inp.p_load - p_lp)
         if q * dp > 0.0:  # pump mode: the delivered oil is compressed by dp on its way
             q /= compression(a, dp)
@@ -121,7 +121,7 @@ def step(
     limits = 0
     t_dp = pump_torque(a, dp)
     w_max = a.max_speed_rad
-    w_pow = speed_max_power(a, dp, sp.power_margin)
+    w_pow = speed_max_power(a, dp, sp.power_margin, t_dp)
     if w_pow < w_max:
         w_max = w_pow
         if abs(w) > w_max:
@@ -132,9 +132,10 @@ def step(
         w = w_max
     elif w < -w_max:
         w = -w_max
-    t_cap = a.peak_torque
-    t_pmax = a.disp_rad * sp.p_max + a.pump_friction_torque + a.pump_pressure_torque * sp.p_max
-    if t_pmax + sp.torque_reserve < t_cap:
-        t_cap = t_pmax + sp.torque_reserve
-    t_lim = min(t_cap, max(sp.torque_min, t_dp + sp.torque_reserve))
+    t_cap = params.torque_cap
+    t_lim = t_dp + sp.torque_reserve
+    if t_lim < sp.torque_min:
+        t_lim = sp.torque_min
+    if t_lim > t_cap:
+        t_lim = t_cap
     return SpeedState(p_lp, True, pp_integ, v_cmd, w_lp), SpeedOutputs(w, t_lim, limits), ()
