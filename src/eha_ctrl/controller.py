@@ -101,7 +101,12 @@ def step(
     state: ControllerState, inp: ControllerInputs, params: ControllerParams, dt: float
 ) -> tuple[ControllerState, Command, Status, tuple[Event, ...]]:
     """One control period: (state, command, status, events)."""
-    s, r = inp.sensors, inp.request
+    return _step(state, inp.sensors, inp.request, params, dt)
+
+
+def _step(
+    state: ControllerState, s: Sensors, r: Request, params: ControllerParams, dt: float
+) -> tuple[ControllerState, Command, Status, tuple[Event, ...]]:
     t = state.t + dt
     a = params.actuator
     sup_st, sup, ev_sup = supervisor.step(
@@ -189,5 +194,5 @@ class Controller:
         dt: float | None = None,
     ) -> tuple[ControllerState, Command, Status, tuple[Event, ...]]:
         """One period (dt defaults to the parameter ``period``)."""
-        return step(state, ControllerInputs(sensors, request), self.params,
-                    self.params.period if dt is None else dt)
+        return _step(state, sensors, request, self.params,
+                     self.params.period if dt is None else dt)
