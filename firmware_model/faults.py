@@ -37,7 +37,7 @@ True
 from __future__ import annotations
 
 import math
-from collections import Counter, deque
+from collections import Counter
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
@@ -46,8 +46,11 @@ import numpy as np
 
 from eha_ctrl.io.codec import Codec
 from eha_ctrl.io.e2e import COUNTER_MODULO, Verdict
+from eha_ctrl.io.guard import GuardParams, SourceGuard
 from firmware_model.nodes import INVERTER_CMD, VALVE_CMD, RigNodes
 from hil.plant import layout as L
+
+__all__ = ["FaultyRigNodes", "GuardParams", "GuardedRigNodes", "Injection", "SourceGuard"]
 
 KINDS = ("timeout", "stuck", "value", "raw", "repeat", "jump", "crc", "busoff", "device",
          "force")
@@ -202,83 +205,7 @@ class FaultyRigNodes(RigNodes):
 
 
 # ---------------------------------------------------------------------- spoofing guard
-@dataclass(frozen=True)
-class GuardParams:
-    """Thresholds of :class:`SourceGuard`."""
-
-    window: int = 20  # [periods] sliding window of E2E anomalies
-    trip_anomalies: int = 3  # [-] anomalies within the window that trip
-    clear_periods: int = 100  # [periods] clean periods before a trip clears
-
-
-class SourceGuard:
-    """Per-period E2E decisions for a set of protected messages (see module doc).
-
-    Feed every received frame's verdict with :meth:`saw`; call :meth:`end_period` once per
-    period: it returns the messages whose single frame of the period may be used.
-    Holds no clock: a period is whatever the caller says it is.
-    """
-
-    def __init__(self, names: Iterable[str], params: GuardParams | None = None) -> None:
-        self.names = tuple(names)
-        self.p = params if params is not None else GuardParams()
-        self.rejected: Counter[str] = Counter()  # reasons: crc, repeat, jump, length, sources
-        self.accepted: Counter[str] = Counter()
-        self.trips = 0
-        self.tripped = False
-        self.log: list[str] = []
-        self._seen: Counter[str] = Counter()
-        self._ok: dict[str, bool] = {}
-        self._anom: deque[int] = deque()
-        self._period = 0
-        self._clean = 0
-
-    def saw(self, name: str, verdict: Verdict) -> None:
-        """One received frame of ``name`` with its E2E verdict."""
-        if verdict == Verdict.CRC or verdict == Verdict.LENGTH:
-            self.rejected[verdict.value] += 1
-            self._anomaly()
-            return
-        self._seen[name] += 1  # well-formed: it came from a node that knows the data ID
-        if verdict == Verdict.OK:
-            self._ok[name] = True
-        else:
-            self.rejected[verdict.value] += 1
-            self._anomaly()
-
-    def _anomaly(self) -> None:
-        self._anom.append(self._period)
-
-    def end_period(self) -> set[str]:
-        """Close the period: the messages whose frame may be used (at most one each)."""
-        use = set()
-        for n in self.names:
-            k = self._seen[n]
-            if k > 1:  # two senders of one ID in one period
-                self.rejected["sources"] += k
-                self._anomaly()
-            elif k == 1 and self._ok.get(n) and not self.tripped:
-                use.add(n)
-                self.accepted[n] += 1
-        self._seen.clear()
-        self._ok.clear()
-        while self._anom and self._anom[0] <= self._period - self.p.window:
-            self._anom.popleft()
-        n_anom = len(self._anom)
-        if not self.tripped and n_anom >= self.p.trip_anomalies:
-            self.tripped = True
-            self.trips += 1
-            self._clean = 0
-            self.log.append(f"period {self._period}: E2E attack: {n_anom} anomalies in "
-                            f"{self.p.window} periods ({dict(self.rejected)}): tripped")
-        elif self.tripped:
-            self._clean = 0 if n_anom else self._clean + 1
-            if self._clean >= self.p.clear_periods:
-                self.tripped = False
-                self.log.append(f"period {self._period}: {self.p.clear_periods} clean periods: "
-                                "trip cleared")
-        self._period += 1
-        return use
+# the guard itself is the controller I/O edge's (eha_ctrl.io.guard); the drives use it too
 
 
 class GuardedRigNodes(FaultyRigNodes):

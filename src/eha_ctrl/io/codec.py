@@ -15,7 +15,6 @@ or dimensionless ("-").
 from __future__ import annotations
 
 import functools
-
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass

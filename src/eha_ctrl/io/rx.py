@@ -14,6 +14,7 @@ import can
 from eha_ctrl.errors import ProtocolError
 from eha_ctrl.io.codec import Codec
 from eha_ctrl.io.e2e import E2E, E2EReceiver, Verdict
+from eha_ctrl.io.guard import RequestGuard
 from eha_ctrl.io.store import RxStore
 
 
@@ -23,6 +24,11 @@ class Receiver:
     ``drops`` counts reasons over all frames: the :class:`Verdict` values ``crc``, ``repeat``,
     ``jump``, ``length``, plus ``unknown_id`` (not in the DBC), ``error_frame``, ``remote``
     and ``range`` (signals outside the DBC range, made absent; counted per signal).
+
+    ``guard``: a :class:`~eha_ctrl.io.guard.RequestGuard`; its messages are then held until
+    :meth:`end_period` (call it once per control period, before reading the store) and used
+    only if the period had one valid frame of each; frames with the controller's own IDs
+    are counted as ``impersonation`` and dropped.
     """
 
     def __init__(
@@ -30,10 +36,12 @@ class Receiver:
         codec: Codec | None = None,
         e2e: E2E | None = None,
         store: RxStore | None = None,
+        guard: RequestGuard | None = None,
     ) -> None:
         self.codec = codec if codec is not None else Codec()
         self.e2e = E2EReceiver(e2e if e2e is not None else E2E(self.codec))
         self.store = store if store is not None else RxStore()
+        self.guard = guard
         self.drops: Counter[str] = Counter()
         self.accepted: Counter[str] = Counter()
 
@@ -50,10 +58,35 @@ class Receiver:
         except ProtocolError:
             self.drops["unknown_id"] += 1
             return None
+        g = self.guard
+        if g is not None and msg.arbitration_id in g.own:
+            self.drops["impersonation"] += 1
+            g.impersonation()
+            return None
         verdict = self.e2e.accept(msg.arbitration_id, msg.data)
+        if g is not None and msg.arbitration_id in g.ids:
+            name = g.ids[msg.arbitration_id]
+            g.saw(name, msg, t_rx, verdict)
+            if verdict != Verdict.OK:
+                self.drops[verdict.value] += 1
+                return None
+            return name
         if verdict not in (Verdict.OK, Verdict.UNPROTECTED):
             self.drops[verdict.value] += 1
             return None
+        return self._store(msg, t_rx)
+
+    def end_period(self) -> None:
+        """Close the control period for the guard (nothing to do without one)."""
+        if self.guard is None:
+            return
+        frames, absent = self.guard.end_period()
+        for msg, t_rx in frames.values():
+            self._store(msg, t_rx)
+        if absent:
+            self.store.invalidate(absent)
+
+    def _store(self, msg: can.Message, t_rx: float) -> str | None:
         try:
             name, values = self.codec.decode(msg.arbitration_id, msg.data)
         except ProtocolError:
