@@ -106,7 +106,13 @@ def _spawn(args: list[str], ready: str, err: int | IO[str] = subprocess.DEVNULL
     line = p.stdout.readline()
     if ready not in line:
         p.kill()
-        raise RuntimeError(f"{args[:3]}: expected {ready!r} on stdout, but got {line!r}")
+        p.wait(timeout=10)
+        tail = ""
+        if not isinstance(err, int):
+            err.seek(0)
+            tail = " | ".join(ln.rstrip() for ln in err.readlines()[-5:])
+        raise RuntimeError(f"{args[:3]}: expected {ready!r} on stdout, but got {line!r} "
+                           f"(exit status {p.returncode}; stderr: {tail or '-'})")
     return p
 
 
