@@ -13,7 +13,7 @@ import pytest
 from hil.diagnose.diagnosis import Diagnosis, diagnose
 from hil.diagnose.effects import REGISTRY
 from hil.diagnose.model import full_vector
-from hil.diagnose.rig import load_rig_model, synthesise_rig
+from hil.diagnose.rig import RigProfile, load_rig_model, synthesise_rig
 
 
 def _named_and_recovered(d: Diagnosis, effect_id: str, truth: float,
@@ -25,6 +25,34 @@ def _named_and_recovered(d: Diagnosis, effect_id: str, truth: float,
     assert chosen.heldout_gain_pct >= 2.0
     for c in channels:
         assert d.after.errors[c] < d.before.errors[c], c
+
+
+# Diff_rod open under a pushing force: the differential flow (A_pist - A_ann)*v goes in
+# and out of the accumulator; 0.2 m of stroke from 5 bar swings it by about a fifth of its
+# gas volume, without emptying it
+ACCUMULATOR = RigProfile(diff_rod=True, speed=450.0, speed_frequency=0.2, force=-6000.0,
+                         force_amplitude=3000.0, x0=0.05, p_acc0=5e5)
+# effect id -> (rig key, truth value, truth of the main parameter)
+ACCUMULATOR_CASES = {
+    "accumulator_precharge": ("accumulator.precharge", 2.5e5, 0.5e5),
+    "accumulator_polytropic": ("accumulator.polytropic", 1.2, -0.2),
+}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("effect_id", sorted(ACCUMULATOR_CASES))
+def test_hidden_accumulator_effect_is_found(effect_id: str) -> None:
+    # a precharge error and an exponent error both change the gas spring's stiffness;
+    # over this swing the held-out part supports both about equally, the curvature of
+    # p(V) (training BIC) tells them apart
+    key, value, truth = ACCUMULATOR_CASES[effect_id]
+    rec = synthesise_rig({key: value}, duration=5.0, seed=4, profile=ACCUMULATOR)
+    d = diagnose(load_rig_model(), rec, candidates=[*sorted(ACCUMULATOR_CASES), "entrained_air"],
+                 max_effects=1)
+    _named_and_recovered(d, effect_id, truth, ("p_rod", "p_B", "p_acc"))
+    twin = next(i for i in ACCUMULATOR_CASES if i != effect_id)
+    other = next(f for f in d.selection.singles if f.ids == (twin,))
+    assert other.bic > d.selection.chosen.bic + 10.0
 
 
 def test_commanded_replay_has_the_drive_effects_and_the_measured_one_not() -> None:
