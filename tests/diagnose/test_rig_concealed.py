@@ -30,8 +30,8 @@ def _named_and_recovered(d: Diagnosis, effect_id: str, truth: float,
 # Diff_rod open under a pushing force: the differential flow (A_pist - A_ann)*v goes in
 # and out of the accumulator; 0.2 m of stroke from 5 bar swings it by about a fifth of its
 # gas volume, without emptying it
-ACCUMULATOR = RigProfile(diff_rod=True, speed=450.0, speed_frequency=0.2, force=-6000.0,
-                         force_amplitude=3000.0, x0=0.05, p_acc0=5e5)
+DIFF_ROD = RigProfile(diff_rod=True, speed=450.0, speed_frequency=0.2, force=-6000.0,
+                      force_amplitude=3000.0, x0=0.05, p_acc0=5e5)
 # effect id -> (rig key, truth value, truth of the main parameter)
 ACCUMULATOR_CASES = {
     "accumulator_precharge": ("accumulator.precharge", 2.5e5, 0.5e5),
@@ -46,7 +46,7 @@ def test_hidden_accumulator_effect_is_found(effect_id: str) -> None:
     # over this swing the held-out part supports both about equally, the curvature of
     # p(V) (training BIC) tells them apart
     key, value, truth = ACCUMULATOR_CASES[effect_id]
-    rec = synthesise_rig({key: value}, duration=5.0, seed=4, profile=ACCUMULATOR)
+    rec = synthesise_rig({key: value}, duration=5.0, seed=4, profile=DIFF_ROD)
     d = diagnose(load_rig_model(), rec, candidates=[*sorted(ACCUMULATOR_CASES), "entrained_air"],
                  max_effects=1)
     _named_and_recovered(d, effect_id, truth, ("p_rod", "p_B", "p_acc"))
@@ -97,3 +97,30 @@ def test_hidden_motor_speed_lag_is_found_from_the_speed_request() -> None:
                  max_effects=1)
     _named_and_recovered(d, "motor_lag", 0.005)
     assert d.after.errors["speed"] < 0.2 * d.before.errors["speed"]
+
+
+@pytest.mark.slow
+def test_hidden_check_valve_cracking_is_found_at_high_inflow() -> None:
+    # beside each LH valve a check valve lets oil into the chamber above its cracking
+    # pressure; at high inflow it takes part of the flow, so a doubled cracking pressure
+    # (0.3 -> 0.6 bar) shows in the valve-block pressure drop at high speed only
+    rec = synthesise_rig({"check_valve.cracking": 0.6e5}, duration=5.0, seed=4,
+                         profile=DIFF_ROD)
+    d = diagnose(load_rig_model(), rec,
+                 candidates=["check_valve_cracking", "pipe_loss", "cylinder_leakage"],
+                 max_effects=1)
+    _named_and_recovered(d, "check_valve_cracking", 0.3e5, ("p_pist", "p_rod", "p_A"))
+
+
+@pytest.mark.slow
+def test_hidden_rig_compliance_is_found_in_the_sensed_position() -> None:
+    # a 33 N/um coupling between rod and crossbeam: the crossbeam, where the position is
+    # sensed, stands 0.05 to 0.35 mm off the rod as the load varies (0.15 % NRMSE on x)
+    profile = RigProfile(diff_rod=True, speed=450.0, speed_frequency=0.2, force=-6500.0,
+                         force_amplitude=5000.0, x0=0.05, p_acc0=5e5)
+    rec = synthesise_rig({"rig.compliance": 3e-8}, duration=5.0, seed=4, profile=profile)
+    d = diagnose(load_rig_model(), rec,
+                 candidates=["rig_compliance", "sensor_gain", "cylinder_leakage"], max_effects=1)
+    _named_and_recovered(d, "rig_compliance", 3e-8, ("x",))
+    assert d.after.errors["x"] < 0.5 * d.before.errors["x"]
+    assert d.updated.rig.rig.compliance == pytest.approx(3e-8, rel=0.15)  # type: ignore[attr-defined]
