@@ -130,7 +130,7 @@ def compression(a: Actuator, dp: float) -> float:
 
 
 def v_max_power(a: Actuator, area: float, dp_pump: float, margin: float,
-                direction: int = 1) -> float:
+                direction: int = 1, w: float = -1.0) -> float:
     """Largest |v| [m/s] the drive's power and speed limits allow at pump dp [Pa] when the
     pump carries the flow of chamber area ``area`` [m^2], moving in ``direction`` (+1
     extending, -1 retracting).
@@ -139,8 +139,10 @@ def v_max_power(a: Actuator, area: float, dp_pump: float, margin: float,
     of motion) the internal leakage k*|dp| and the compression of the delivered oil are
     lost on the way to the chamber, in motor mode the leakage passes the unit besides its
     displacement (volumetric efficiency: divide in pump mode, multiply in motor mode).
+    ``w``: speed_max_power(a, dp_pump, margin) if the caller has it (negative: computed).
     """
-    w = speed_max_power(a, dp_pump, margin)
+    if w < 0.0:
+        w = speed_max_power(a, dp_pump, margin)
     leak = a.pump_leakage * abs(dp_pump)
     if (dp_pump > 0.0) == (direction > 0) and dp_pump != 0.0:  # pump mode
         q = (a.disp_rad * w - leak) * compression(a, dp_pump)

@@ -22,9 +22,10 @@ from __future__ import annotations
 from typing import NamedTuple
 
 from eha_ctrl import position, quadrant, sequencer, speed_sync, supervisor, throttle
-from eha_ctrl.boundaries import v_max_power
+from eha_ctrl.boundaries import speed_max_power, v_max_power
 from eha_ctrl.params import ControllerParams, load_params
 from eha_ctrl.types import (
+    NO_EVENTS,
     Command,
     Event,
     Phase,
@@ -120,9 +121,11 @@ def _step(
     live = state.sync.live
     area = a.area_piston if (live in (Q_Q1, Q_Q4) or
                              (live == Q_NONE and v >= 0.0)) else a.area_annulus
+    dp_pump = s.p_a - s.p_b
+    w_pow = speed_max_power(a, dp_pump, params.speed.power_margin)
     if v != 0.0:
-        v_pow = v_max_power(a, area, s.p_a - s.p_b, params.speed.power_margin,
-                            1 if v > 0.0 else -1)
+        v_pow = v_max_power(a, area, dp_pump, params.speed.power_margin,
+                            1 if v > 0.0 else -1, w_pow)
         if v > v_pow:
             v = v_pow
         elif v < -v_pow:
@@ -167,7 +170,7 @@ def _step(
     spd_st, sp, _ = speed_sync.step(
         state.spd,
         speed_sync.SpeedInputs(so.motor, int(so.motor_quadrant), so.v_motor, s.p_a, s.p_b,
-                               p_load, so.p_target, so.prepress_port_a),
+                               p_load, so.p_target, so.prepress_port_a, w_pow),
         params, dt)
     speed = 0.0 if so.phase == P_HOLD else sp.speed  # HOLD: motor to zero speed
     cmd = Command(speed, True, sp.torque_limit, i_p, i_r, so.diff_pist, so.diff_rod)
@@ -175,7 +178,7 @@ def _step(
                     p_load, eng_p or eng_r, sp.limits)
     new = ControllerState(sup_st, pos_st, quad_st, sync_st, thr, which, spd_st, t, so.fault,
                           lp_p, lp_r)
-    events = ev_sup + ev_q + ev_s
+    events = (ev_sup + ev_q + ev_s) if (ev_sup or ev_q or ev_s) else NO_EVENTS
     return new, cmd, status, events
 
 

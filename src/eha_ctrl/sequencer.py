@@ -466,8 +466,15 @@ def step(
                                  f"{live0.name} -> {st.live.name} live"),)
     elif st.phase != ph0 and st.phase == P_IDLE:
         events = events + (Event(inp.t, "quadrant_live", f"{live0.name} -> NONE"),)
-    lhp, lhr = _lh_modes(st, inp, params)
     s = inp.sensors
+    if steady:  # the live quadrant's row (what _lh_modes, _diffs and _motor give in LIVE)
+        row = TABLE[live0]
+        lhp, lhr = row.lh_pist, row.lh_rod
+        v_req = inp.v_req
+        if (v_req if v_req >= 0.0 else -v_req) < params.sync.anticipate_velocity:
+            lhp, lhr = _lh_modes(st, inp, params)
+    else:
+        lhp, lhr = _lh_modes(st, inp, params)
     # interlock: a closed valve opens on a loaded chamber only when pre-pressurised
     if st.lhp == C and lhp != C and not may_open(s, True, params):
         lhp = C
@@ -475,13 +482,20 @@ def step(
         lhr = C
     t_lhp = 0.0 if (st.lhp == C and lhp != C) else st.t_lhp + tick
     t_lhr = 0.0 if (st.lhr == C and lhr != C) else st.t_lhr + tick
-    dp, dr = _diffs(st)
+    if steady:
+        dp, dr = row.diff_pist, row.diff_rod
+    else:
+        dp, dr = _diffs(st)
     if dp and dr:  # never both; keep the one that was already open
         dp, dr = st.diff_pist and not st.diff_rod, st.diff_rod
     if (dp and not st.diff_pist and st.diff_rod) or (dr and not st.diff_rod and st.diff_pist):
         dp, dr = False, False  # break before make
-    mode, mq, v_m, port_a, p_t = _motor(st, inp, params)
-    meter_q = st.target if st.phase in TRANSIENT else st.live
+    if steady:
+        mode, mq, v_m, port_a, p_t = M_FOLLOW, live0, inp.v_req, True, 0.0
+        meter_q = live0
+    else:
+        mode, mq, v_m, port_a, p_t = _motor(st, inp, params)
+        meter_q = st.target if st.phase in TRANSIENT else st.live
     st = SyncState(st.phase, st.live, st.target, st.kind, st.t_phase + tick, lhp, lhr, dp, dr,
                    t_lhp, t_lhr, st.t_switch + tick, st.held)
     pt = params.sync.peak_time

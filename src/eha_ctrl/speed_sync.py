@@ -57,6 +57,7 @@ class SpeedInputs(NamedTuple):
     p_load: float  # [Pa]
     p_target: float  # PREPRESS: chamber pressure the port is brought to [Pa]
     port_a: bool = True  # PREPRESS: True = pressurise port A, False = port B
+    w_pow: float = -1.0  # speed_max_power at p_a - p_b if the caller has it [rad/s] (< 0: none)
 
 
 class SpeedOutputs(NamedTuple):
@@ -121,7 +122,7 @@ def step(
     limits = 0
     t_dp = pump_torque(a, dp)
     w_max = a.max_speed_rad
-    w_pow = speed_max_power(a, dp, sp.power_margin, t_dp)
+    w_pow = inp.w_pow if inp.w_pow >= 0.0 else speed_max_power(a, dp, sp.power_margin, t_dp)
     if w_pow < w_max:
         w_max = w_pow
         if abs(w) > w_max:
