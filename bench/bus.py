@@ -21,14 +21,15 @@
   ``overrun_rate_pct`` of the 1 kHz loop and the step time.
 
 * with ``--recording FILE``: the measured load of every bus in a recording (e.g. a
-  ``replay --bus socketcan:vcan0 --drive-bus socketcan:vcan1`` run): each frame's
-  worst-case length (eha_ctrl.io.busload.frame_bits) summed per bus over the recorded
-  periods (HOST_Sync count x 1 ms). The machine bus (the project DBC's frames) at its DBC
-  rates (1 Mbit/s nominal, 5 Mbit/s data), the drive bus (every other frame: CiA 402,
-  vendor) at ``--drive-bitrate`` (classic CAN). A lockstep recording has no CANopen SYNC:
-  ``drive_bus_realtime_pct`` adds the DLC-0 SYNC the daemon produces every period in real
-  time, ``machine_bus_realtime_pct`` counts CTRL_Status at its real-time cycle (10 ms; every
-  period in lockstep). With several channels in the file their frame counts are listed as well.
+  ``replay --bus socketcan:vcan0 --drive-bus socketcan:vcan1 --valve-bus
+  socketcan:vcan2`` run): each frame's worst-case length (eha_ctrl.io.busload.frame_bits)
+  summed per bus over the recorded periods (HOST_Sync count x 1 ms). The machine bus (the
+  project DBC's frames) at its DBC rates (1 Mbit/s nominal, 5 Mbit/s data), the inverter
+  bus (other 11-bit frames: CiA 402) and the valve bus (the mapping's messages) at
+  ``--drive-bitrate`` (classic CAN). A lockstep recording has no CANopen SYNC: the
+  ``*_realtime_pct`` figures add the DLC-0 SYNC the daemon produces every period in real
+  time and count CTRL_Status at its real-time cycle (10 ms; every period in lockstep).
+  ``frames_per_channel`` shows which frames each recorded channel carried.
 
 Last line: a JSON object.
 
@@ -225,52 +226,62 @@ def loop_inner(seconds: float) -> dict[str, object]:
     return out
 
 
-def recording_load(path: str, drive_bitrate: float, period: float = 1e-3) -> dict[str, object]:
+def recording_load(path: str, drive_bitrate: float, period: float = 1e-3,
+                   mapping: str | None = None) -> dict[str, object]:
     """Measured worst-case load per bus of a recording (see module doc)."""
+    from eha_ctrl.drives.mapped import example_mapping
+    from eha_ctrl.drives.mapping import load_mapping
     from eha_ctrl.io.busload import bus_rates, frame_bits
     from hil.recorder import read_log
 
     db = can_db.load_database()
     nominal, data = bus_rates(db)
     own = {(m.frame_id, m.is_extended_frame) for m in db.messages}
+    vm = load_mapping(mapping or example_mapping())
+    valve_ids = {(m.frame_id, m.is_extended) for m in vm.messages.values()}
     sync_id = db.get_message_by_name("HOST_Sync").frame_id
+    status_id = db.get_message_by_name("CTRL_Status").frame_id
     frames = read_log(path)
     periods = sum(1 for m in frames if m.arbitration_id == sync_id and not m.is_extended_id)
     if periods == 0:
         raise SystemExit(f"bus.py: {path}: expected HOST_Sync frames, but got none")
     t = periods * period
-    status_id = db.get_message_by_name("CTRL_Status").frame_id
     status_time = 0.0  # lockstep sends CTRL_Status every period, real time every 10th
-    time_on = {"machine": 0.0, "drive": 0.0}
-    count = {"machine": 0, "drive": 0}
-    per_channel: dict[str, int] = {}
+    time_on = {"machine": 0.0, "inverter": 0.0, "valves": 0.0}
+    count = dict.fromkeys(time_on, 0)
+    per_channel: dict[str, dict[str, int]] = {}
     for m in frames:
         if m.is_error_frame:
             continue
-        bus = "machine" if (m.arbitration_id, m.is_extended_id) in own else "drive"
+        key = (m.arbitration_id, m.is_extended_id)
+        bus = "machine" if key in own else "valves" if key in valve_ids else "inverter"
         nb, db_ = frame_bits(len(m.data), fd=m.is_fd, brs=m.bitrate_switch,
                              extended=m.is_extended_id)
-        rate = nominal if bus == "machine" else drive_bitrate
-        dt = nb / rate + (db_ / data if db_ else 0.0)
+        dt = nb / (nominal if bus == "machine" else drive_bitrate) + (db_ / data if db_ else 0)
         time_on[bus] += dt
+        count[bus] += 1
         if bus == "machine" and m.arbitration_id == status_id:
             status_time += dt
-        count[bus] += 1
-        per_channel[str(m.channel)] = per_channel.get(str(m.channel), 0) + 1
-    sync = frame_bits(0, fd=False)[0] / drive_bitrate / period  # one SYNC per period
+        ch = per_channel.setdefault(str(m.channel), {})
+        ch[bus] = ch.get(bus, 0) + 1
+    sync = frame_bits(0, fd=False)[0] / drive_bitrate / period if count["inverter"] else 0.0
+
+    def pct(x: float) -> float:
+        return round(100 * x / t, 1)
+
     out: dict[str, object] = {
         "recording": str(path), "periods": periods,
-        "machine_bus_pct": round(100 * time_on["machine"] / t, 1),
-        "machine_bus_realtime_pct": round(100 * (time_on["machine"] - 0.9 * status_time) / t, 1),
-        "machine_bus_frames_per_s": round(count["machine"] / t),
-        "drive_bus_pct": round(100 * time_on["drive"] / t, 1),
-        "drive_bus_realtime_pct": round(100 * (time_on["drive"] / t + sync), 1)
-        if count["drive"] else 0.0,
-        "drive_bus_frames_per_s": round(count["drive"] / t),
+        "machine_bus_pct": pct(time_on["machine"]),
+        "machine_bus_realtime_pct": pct(time_on["machine"] - 0.9 * status_time),
+        "inverter_bus_pct": pct(time_on["inverter"]),
+        "inverter_bus_realtime_pct": round(pct(time_on["inverter"]) + 100 * sync, 1),
+        "valve_bus_pct": pct(time_on["valves"]),
+        "drive_bus_realtime_pct": round(pct(time_on["inverter"] + time_on["valves"])
+                                        + 100 * sync, 1),
+        "frames_per_s": {k: round(v / t) for k, v in count.items()},
         "rates": {"machine_nominal": nominal, "machine_data": data, "drive": drive_bitrate},
+        "frames_per_channel": per_channel,
     }
-    if len(per_channel) > 1:
-        out["frames_per_channel"] = per_channel
     return out
 
 
@@ -289,8 +300,9 @@ def main() -> int:
     args = ap.parse_args()
     if args.recording:
         rl = recording_load(args.recording, args.drive_bitrate)
-        print(f"machine bus {rl['machine_bus_pct']} %, drive bus {rl['drive_bus_pct']} % "
-              f"({rl['drive_bus_realtime_pct']} % with the real-time SYNC)")
+        print(f"machine bus {rl['machine_bus_realtime_pct']} %, inverter bus "
+              f"{rl['inverter_bus_realtime_pct']} %, valve bus {rl['valve_bus_pct']} %, both "
+              f"drives on one bus {rl['drive_bus_realtime_pct']} % (real-time cycles)")
         print(json.dumps(rl))
         return 0
     if args.loop_inner:
