@@ -139,3 +139,36 @@ def test_bad_drive_bus_settings_name_the_key(keys: dict[str, str], needle: str) 
     with pytest.raises(ParamError, match="drive_|valve_") as exc:
         load(DaemonConfig, {"channel": "can0", **keys}, source="d.toml")
     assert needle in str(exc.value)
+
+
+def test_real_time_on_three_buses_runs_the_drives() -> None:
+    """Real time: the backend produces the SYNC on the inverter's bus, the simulated drive
+    answers with its TPDOs there; the valve driver's frames flow on its own bus."""
+    from eha_ctrl.drives import DriveBusIO, cia402_factory, mapped_factory
+
+    tag = f"rt-{os.getpid()}"
+    m, d, v = ([can.Bus(interface="virtual", channel=f"{n}-{tag}", fd=True) for _ in range(2)]
+               for n in ("machine", "drives", "valves"))
+    plant = Plant(x0=0.1, force0=-20e3)
+    nodes = make_nodes(m[0], plant, inverter="cia402", valves=DRIVES.rig_valves,
+                       lockstep=False, drive_bus=d[0])
+    rig = RigProcess(m[0], plant, nodes, drive_bus=d[0], valve_bus=v[0])
+    io = DriveBusIO(m[1], Codec(), drive_bus=d[1], valve_bus=v[1],
+                    inverter=cia402_factory(node_id=5, sync_producer=True),
+                    valves=mapped_factory(DRIVES.mapping_path))
+    loop = ControlLoop(io, make_step())
+    rt = threading.Thread(target=rig.run_realtime, kwargs={"duration": 10.0})
+    rt.start()
+    try:
+        start_backends(io, timeout=10.0)
+        loop.run_realtime(duration=0.5)
+    finally:
+        rig.stop_event.set()
+        rt.join()
+        for b in (*m, *d, *v):
+            b.shutdown()
+    inv, val = io.inverter, io.valves
+    assert inv.ready and inv.counts["tpdo1"] > 100 and inv.counts["heartbeat"] > 5
+    assert not inv.heartbeat_lost(inv._now)
+    assert val.drops == {"length": 0, "repeat": 0, "jump": 0}
+    assert nodes.devices[1].drops == {}
