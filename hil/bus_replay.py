@@ -26,11 +26,10 @@ from eha_ctrl.errors import EhaError
 from hil.bus_decode import decode_frames
 from hil.bus_runner import BusRunner, HostProfile
 from hil.closed_loop import STATUS_NAMES, Result
+from hil.params import RigParams, load_rig
 from hil.plant import layout as L
 from hil.recorder import Recorder, read_log
 
-#: A_pist - A_ann of the reference rig [m^2] (differential flow into the accumulator)
-L_AREA_DIFF = 3.117e-3 - 2.099e-3
 #: Savitzky-Golay window for the velocity from position [periods] (+-10 ms)
 VELOCITY_WINDOW = 21
 
@@ -94,8 +93,11 @@ def run_case_over_bus(case: Any, interface: str, channel: str, workdir: Path,
     return result_from_recording(rec_path, prof, period)
 
 
-def result_from_recording(path: Path, prof: HostProfile, period: float) -> Result:
-    """The in-process replay's :class:`Result`, rebuilt from a bus recording."""
+def result_from_recording(path: Path, prof: HostProfile, period: float,
+                          rig: RigParams | None = None) -> Result:
+    """The in-process replay's :class:`Result`, rebuilt from a bus recording of ``rig``
+    (default: the reference rig; its cylinder areas give the accumulator's flow)."""
+    cyl = (rig if rig is not None else load_rig()).cylinder
     ch = decode_frames(read_log(path), source=str(path))
     n = min(len(ch["t"]), len(prof))
     t = period * np.arange(1, n + 1)
@@ -126,7 +128,7 @@ def result_from_recording(path: Path, prof: HostProfile, period: float) -> Resul
     # their balance (booked on one slot: the bus carries no per-component breakdown)
     p_el = ch["u_dc"][:n] * ch["i_dc"][:n]
     p_load = ch["f_lc"][:n] * v
-    q_acc = -(L_AREA_DIFF) * v
+    q_acc = -(cyl.area_piston - cyl.area_annulus) * v  # differential flow into it
     p_acc = ch["p_acc"][:n] * q_acc
     energy = {name: 0.0 for name in L.POWER_NAMES}
     energy["electric"] = float(np.sum(p_el) * period)
