@@ -4,7 +4,9 @@
 
 The inputs are the sensor records of two closed-loop runs of the synthetic suite (a
 velocity reversal with a rest and a force reversal through Q2 -> Q1), so every block and
-the switch chains are exercised. The last line is JSON.
+the switch chains are exercised. On a shared machine the tail is other load: the p99 of
+each repeat and the p99 of the steps during which the thread was not preempted
+(involuntary context switches, getrusage) are reported besides. The last line is JSON.
 """
 
 from __future__ import annotations
@@ -12,6 +14,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import statistics
 import sys
 import time
@@ -40,15 +43,27 @@ def main(argv: list[str] | None = None) -> int:
         records.append([(sensors_of(m), Request(float(v))) for m, v in pairs])
     ctl = Controller()
     samples: list[int] = []
+    quiet: list[int] = []  # steps during which this thread was not preempted
+    per_repeat: list[float] = []
     clock = time.thread_time_ns
+    usage = getattr(resource, "RUSAGE_THREAD", resource.RUSAGE_SELF)
     for _ in range(args.repeat):
+        rep: list[int] = []
         for rec in records:
             st = ctl.initial_state()
             for sens, req in rec:
+                c0 = resource.getrusage(usage).ru_nivcsw
                 t0 = clock()
                 st, _, _, _ = ctl.step(st, sens, req)
-                samples.append(clock() - t0)
+                dt = clock() - t0
+                rep.append(dt)
+                if resource.getrusage(usage).ru_nivcsw == c0:
+                    quiet.append(dt)
+        rep.sort()
+        per_repeat.append(round(rep[int(len(rep) * 0.99)] / 1e3, 2))
+        samples.extend(rep)
     samples.sort()
+    quiet.sort()
     n = len(samples)
     out = {
         "steps": n,
@@ -56,11 +71,15 @@ def main(argv: list[str] | None = None) -> int:
         "p99_us": round(samples[int(n * 0.99)] / 1e3, 2),
         "max_us": round(samples[-1] / 1e3, 2),
         "mean_us": round(statistics.fmean(samples) / 1e3, 2),
+        "p99_us_per_repeat": per_repeat,
+        "steps_not_preempted": len(quiet),
+        "p99_us_not_preempted": round(quiet[int(len(quiet) * 0.99)] / 1e3, 2) if quiet else None,
         "goal_p99_us": 50.0,
         "load_average_1min": round(os.getloadavg()[0], 2) if hasattr(os, "getloadavg") else None,
     }
     print(f"composed controller step over {n} periods (thread CPU time): p50 {out['p50_us']} "
-          f"us, p99 {out['p99_us']} us, max {out['max_us']} us, "
+          f"us, p99 {out['p99_us']} us (per repeat {per_repeat}), max {out['max_us']} us; "
+          f"p99 of the {len(quiet)} steps not preempted {out['p99_us_not_preempted']} us; "
           f"load average {out['load_average_1min']}")
     print(json.dumps(out))
     return 0
