@@ -151,8 +151,8 @@ GAMMA = 1.0 - math.sqrt(2.0) / 2.0  # Alexander's SDIRK2
 
 # substep input vector: valve openings at the start (0) and end (1) of the substep, ...
 (U_LHP0, U_LHP1, U_LHR0, U_LHR1, U_DP0, U_DP1, U_DR0, U_DR1, U_TM, U_USV, U_EN,
- U_W0, U_W1, U_F0, U_F1, U_LPLEAK) = range(16)
-NU = 16
+ U_W0, U_W1, U_F0, U_F1, U_LPLEAK, U_DW) = range(17)
+NU = 17  # U_DW: replay, slope of the prescribed speed over the slot [rad/s^2]
 #: conductance of the injected low-pressure-circuit leak (FAULT_LP_LEAK) [m^3/(s*Pa)]
 LP_LEAK = 1e-9
 # replay mode: the prescribed motor speed is tracked with this time constant [s]
@@ -295,7 +295,8 @@ def rhs(
     if replay and p[K_MODE] < 1.5:
         # measured speed prescribed: a stiff first-order follower, torque implied
         w_in = ub[U_W0] + (ub[U_W1] - ub[U_W0]) * th
-        dy[L.OMEGA] = (w_in - w) / TAU_REPLAY
+        # with the input's slope fed forward the follower tracks a ramp without lag
+        dy[L.OMEGA] = (w_in - w) / TAU_REPLAY + ub[U_DW]
         tm = t_pump + p[K_J] * dy[L.OMEGA]
     else:
         tm = ub[U_TM]
@@ -813,6 +814,7 @@ def _replay_devices(aux: np.ndarray, dev: np.ndarray, p: np.ndarray, hs: float,
     f_prev, f_now = aux[L.REPLAY_F_PREV], dev[D_FSET]
     ub[U_W0] = w_prev + (w_now - w_prev) * a
     ub[U_W1] = w_prev + (w_now - w_prev) * b
+    ub[U_DW] = (w_now - w_prev) / (hs * p[K_NSLOT])
     ub[U_F0] = f_prev + (f_now - f_prev) * a
     ub[U_F1] = f_prev + (f_now - f_prev) * b
     ub[U_TM] = 0.0
@@ -863,6 +865,7 @@ def devices(aux: np.ndarray, y: np.ndarray, dev: np.ndarray, p: np.ndarray, hs: 
     ub[U_TM] = tm_new
     ub[U_EN] = aux[L.EN]
     ub[U_LPLEAK] = LP_LEAK if int(aux[HELD0 + L.C_FAULT]) & L.FAULT_LP_LEAK else 0.0
+    ub[U_DW] = 0.0
     if p[K_MODE] > 1.5:
         # drives: the measured load-cell force, interpolated over the period, replaces the
         # load rig (its servovalve and controller are not simulated)

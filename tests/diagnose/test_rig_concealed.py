@@ -112,15 +112,35 @@ def test_hidden_check_valve_cracking_is_found_at_high_inflow() -> None:
     _named_and_recovered(d, "check_valve_cracking", 0.3e5, ("p_pist", "p_rod", "p_A"))
 
 
+# as DIFF_ROD, with the load swinging from -11.5 to -1.5 kN
+LOAD_SWING = RigProfile(diff_rod=True, speed=450.0, speed_frequency=0.2, force=-6500.0,
+                        force_amplitude=5000.0, x0=0.05, p_acc0=5e5)
+
+
 @pytest.mark.slow
 def test_hidden_rig_compliance_is_found_in_the_sensed_position() -> None:
     # a 33 N/um coupling between rod and crossbeam: the crossbeam, where the position is
     # sensed, stands 0.05 to 0.35 mm off the rod as the load varies (0.15 % NRMSE on x)
-    profile = RigProfile(diff_rod=True, speed=450.0, speed_frequency=0.2, force=-6500.0,
-                         force_amplitude=5000.0, x0=0.05, p_acc0=5e5)
-    rec = synthesise_rig({"rig.compliance": 3e-8}, duration=5.0, seed=4, profile=profile)
+    rec = synthesise_rig({"rig.compliance": 3e-8}, duration=5.0, seed=4, profile=LOAD_SWING)
     d = diagnose(load_rig_model(), rec,
                  candidates=["rig_compliance", "sensor_gain", "cylinder_leakage"], max_effects=1)
     _named_and_recovered(d, "rig_compliance", 3e-8, ("x",))
     assert d.after.errors["x"] < 0.5 * d.before.errors["x"]
     assert d.updated.rig.rig.compliance == pytest.approx(3e-8, rel=0.15)  # type: ignore[attr-defined]
+
+
+@pytest.mark.slow
+def test_hidden_position_sensor_offset_is_found_through_the_chamber_volumes() -> None:
+    # unlike the EMPS axis, the rig's dynamics depend on the absolute position: the
+    # chamber volumes set the hydraulic stiffness. A sensor reading 10 mm high (the rod is
+    # 10 mm further in than it reads) shows as a position error of about 15 um that
+    # follows the load (0.015 % NRMSE on x before)
+    rec = synthesise_rig({}, duration=5.0, seed=4, profile=LOAD_SWING, sensor=(0.01, 0.0, 0.0))
+    d = diagnose(load_rig_model(), rec,
+                 candidates=["sensor_offset", "sensor_gain", "rig_compliance"], max_effects=1)
+    _named_and_recovered(d, "sensor_offset", 0.01, ("x",))
+    assert d.updated.sensor[0] == pytest.approx(0.01, rel=0.15)  # type: ignore[attr-defined]
+    clean = synthesise_rig({}, duration=5.0, seed=4, profile=LOAD_SWING)
+    d = diagnose(load_rig_model(), clean,
+                 candidates=["sensor_offset", "sensor_gain", "rig_compliance"], max_effects=1)
+    assert d.selection.nothing_missing, f"named {d.selection.chosen.ids}"
