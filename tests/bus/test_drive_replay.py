@@ -88,8 +88,13 @@ def compare(own: dict, drv: dict) -> list[str]:
 
 def test_drives_on_their_buses_give_the_own_protocols_sequences_and_metrics(
         tmp_path: Path) -> None:
+    from hil.suite.cases import load_suite
+    from hil.suite.runner import run_cases_over_bus
+
     suite = short_suite(tmp_path)
-    own = replay(["--suite", str(suite), "--bus", "direct", "--out", str(tmp_path / "own")])
+    # the reference in this process (the guest is slow to start one): --bus direct
+    own = {m["case"]: m for m, _ in run_cases_over_bus(load_suite(suite).cases, "direct",
+                                                        tmp_path / "own", progress=False)}
     drv = replay(["--suite", str(suite), "--bus", "socketcan:vcan0", "--drive-bus",
                   "socketcan:vcan1", "--valve-bus", "socketcan:vcan2", "--inverter", "cia402",
                   "--valves", "mapped", "--out", str(tmp_path / "drives")])
