@@ -9,7 +9,8 @@ runs it in closed loop through a case of the synthetic suite, the sensors add th
 noise and quantisation, and a position-sensor effect (offset, gain, lag) acts on the
 recorded position. The extension chooses the format: ``.csv`` (channels with units in
 the header) or a CAN log (``.blf``, ``.asc``, ``.log``, ``.mf4``) of the DBC frames of
-every period, as the bus would carry them. Outputs are written atomically.
+every period, as the bus would carry them; both hold the controller's commands (``cmd_*``)
+beside the measurements. Outputs are written atomically.
 """
 
 from __future__ import annotations
@@ -122,11 +123,15 @@ def write_recording(path: Path, t: np.ndarray, meas: np.ndarray, cmds: np.ndarra
     try:
         if ext == ".csv":
             from hil.bus_decode import CHANNELS
+            from hil.diagnose.rig import COMMAND_UNITS, COMMANDS
             from hil.recordings import Recording
             from hil.recordings.csvfile import to_csv_text
 
             ch = {n: meas[:, i] for i, n in enumerate(L.MEAS_NAMES)}
             units = {n: CHANNELS[n][1] if n in CHANNELS else "-" for n in L.MEAS_NAMES}
+            # the controller's commands too, as a CAN log carries them (cmd_*)
+            ch.update({n: cmds[:, col] for n, col in COMMANDS.items()})
+            units.update(COMMAND_UNITS)
             ch["t"] = t - t[0]
             units["t"] = "s"
             rec = Recording.from_arrays(ch, units, source=source)
