@@ -48,6 +48,11 @@ class GuardParams:
     window: int = 20  # [periods] sliding window of E2E anomalies
     trip_anomalies: int = 3  # [-] anomalies within the window that trip
     clear_periods: int = 100  # [periods] clean periods before a trip clears
+    #: real time: frames of one sender may bunch (a late frame, then the next on time), so
+    #: several frames in one period whose E2E verdicts are all OK (counters in sequence)
+    #: are one source, the last one is used. A foreign frame that slips in with the next
+    #: counter makes the genuine one a repeat, an anomaly, one period later.
+    allow_bunching: bool = False
 
 
 class SourceGuard:
@@ -67,7 +72,7 @@ class SourceGuard:
         self.tripped = False
         self.log: list[str] = []
         self._seen: Counter[str] = Counter()
-        self._ok: dict[str, bool] = {}
+        self._ok: Counter[str] = Counter()
         self._anom: deque[int] = deque()
         self._period = 0
         self._clean = 0
@@ -80,7 +85,7 @@ class SourceGuard:
             return
         self._seen[name] += 1  # well-formed: it came from a node that knows the data ID
         if verdict == Verdict.OK:
-            self._ok[name] = True
+            self._ok[name] += 1
         else:
             self.rejected[verdict.value] += 1
             self._anomaly()
@@ -93,10 +98,11 @@ class SourceGuard:
         use = set()
         for n in self.names:
             k = self._seen[n]
-            if k > 1:  # two senders of one ID in one period
+            bunched = k > 1 and self.p.allow_bunching and self._ok[n] == k
+            if k > 1 and not bunched:  # two senders of one ID in one period
                 self.rejected["sources"] += k
                 self._anomaly()
-            elif k == 1 and self._ok.get(n) and not self.tripped:
+            elif k >= 1 and self._ok[n] and not self.tripped:
                 use.add(n)
                 self.accepted[n] += 1
         self._seen.clear()
