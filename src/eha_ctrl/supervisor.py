@@ -19,7 +19,7 @@ fault: the velocity request is ramped to zero over ``x_slow`` before either end.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 from eha_ctrl.params import ControllerParams
 from eha_ctrl.types import NO_EVENTS, Event, Fault, Request, Sensors
@@ -35,8 +35,7 @@ _VALVE = int(Fault.VALVE_FAULT)
 _isfinite = math.isfinite
 
 
-@dataclass(frozen=True, slots=True)
-class SupervisorState:
+class SupervisorState(NamedTuple):
     hold: bool = False
     latched: int = 0  # causes seen since the last reset (Fault bits)
     t_over: float = 0.0  # time above p_max [s]
@@ -53,8 +52,7 @@ class SupervisorState:
     pdot_rod: float = 0.0
 
 
-@dataclass(frozen=True, slots=True)
-class SupervisorInputs:
+class SupervisorInputs(NamedTuple):
     sensors: Sensors
     request: Request
     t: float  # [s]
@@ -63,8 +61,7 @@ class SupervisorInputs:
     i_lh_rod: float = 0.0
 
 
-@dataclass(frozen=True, slots=True)
-class SupervisorOutputs:
+class SupervisorOutputs(NamedTuple):
     hold: bool
     faults: int  # active now (Fault bits)
     v_limited: float  # request after the stroke-end limit [m/s]
