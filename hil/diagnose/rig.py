@@ -139,8 +139,8 @@ class RigModel:
     thresholds: RigRegimeThresholds = field(default_factory=RigRegimeThresholds)
     name: str = "rig"
     nominal_slots: frozenset[str] = frozenset()
-    #: finite-difference step of the fits, relative to the parameter or to its typical
-    #: magnitude where it is smaller: the adaptive stiff integrator makes the outputs
+    #: finite-difference step of the fits, relative to the parameter but at least this
+    #: fraction of its typical magnitude: the adaptive stiff integrator makes the outputs
     #: smooth in the parameters only above its tolerance [-]
     fd_step: float = 0.02
     #: the initial accumulator pressure is the intercept at t0 of a straight line fitted

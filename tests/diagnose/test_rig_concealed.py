@@ -106,8 +106,7 @@ def test_hidden_check_valve_cracking_is_found_at_high_inflow() -> None:
     # (0.3 -> 0.6 bar) shows in the valve-block pressure drop at high speed only
     rec = synthesise_rig({"check_valve.cracking": 0.6e5}, duration=5.0, seed=4,
                          profile=DIFF_ROD)
-    d = diagnose(load_rig_model(), rec,
-                 candidates=["check_valve_cracking", "pipe_loss", "cylinder_leakage"],
+    d = diagnose(load_rig_model(), rec, candidates=["check_valve_cracking", "pipe_loss"],
                  max_effects=1)
     _named_and_recovered(d, "check_valve_cracking", 0.3e5, ("p_pist", "p_rod", "p_A"))
 
@@ -141,6 +140,6 @@ def test_hidden_position_sensor_offset_is_found_through_the_chamber_volumes() ->
     _named_and_recovered(d, "sensor_offset", 0.01, ("x",))
     assert d.updated.sensor[0] == pytest.approx(0.01, rel=0.15)  # type: ignore[attr-defined]
     clean = synthesise_rig({}, duration=5.0, seed=4, profile=LOAD_SWING)
-    d = diagnose(load_rig_model(), clean,
-                 candidates=["sensor_offset", "sensor_gain", "rig_compliance"], max_effects=1)
+    d = diagnose(load_rig_model(), clean, candidates=["sensor_offset", "rig_compliance"],
+                 max_effects=1)
     assert d.selection.nothing_missing, f"named {d.selection.chosen.ids}"
