@@ -1,12 +1,13 @@
 """Benchmark: a full diagnosis of the EMPS recording; JSON with wall times on the last line.
 
-    python bench/diagnose.py [PATH_TO_DATA_EMPS.mat]
+    python bench/diagnose.py [PATH_TO_DATA_EMPS.mat] [--rig-seconds 20] [--no-rig]
 
 Prints progress and findings on stderr and, as its last stdout line, a JSON object with
 ``emps_wall_s`` (calibrated nominal model, all candidate effects, up to 3 effects
 combined, 2 workers) and the figures found, and ``rig_wall_s``: a diagnosis with the rig
-model (replay of the simulated rig, every supported effect, up to pairs) of a 3 s
-synthetic rig recording in which the Coulomb friction is 300 N higher than the model's.
+model (replay of the simulated rig, every supported effect, up to pairs) of a 20 s
+(``--rig-seconds``) synthetic rig recording in which the Coulomb friction is 300 N higher
+than the model's.
 ``--no-rig`` skips the rig part (``rig_wall_s`` is then omitted, as said on stderr).
 """
 
@@ -30,6 +31,11 @@ DEFAULT = Path("/work/shared/data/emps/DATA_EMPS.mat")
 def main(argv: list[str]) -> int:
     with_rig = "--no-rig" not in argv
     argv = [a for a in argv if a != "--no-rig"]
+    rig_seconds = 20.0
+    if "--rig-seconds" in argv:
+        i = argv.index("--rig-seconds")
+        rig_seconds = float(argv[i + 1])
+        del argv[i:i + 2]
     path = Path(argv[0]) if argv else DEFAULT
     if not path.is_file():
         print(f"bench: error: expected the EMPS file at {path}, but it does not exist",
@@ -53,26 +59,27 @@ def main(argv: list[str]) -> int:
         "emps_vir_nrmse_after_pct": d.after.errors["vir"],
     }
     if with_rig:
-        out.update(_rig())
+        out.update(_rig(rig_seconds))
     else:
         print("rig_wall_s omitted: --no-rig", file=sys.stderr)
     print(json.dumps(out))
     return 0
 
 
-def _rig() -> dict[str, object]:
+def _rig(seconds: float) -> dict[str, object]:
     from hil.diagnose.rig import load_rig_model, synthesise_rig
 
     model = load_rig_model()
     fc = model.rig.friction.coulomb_pos
     rec = synthesise_rig({"friction.coulomb_pos": fc + 300.0,
-                          "friction.coulomb_neg": fc + 300.0}, duration=3.0, seed=3)
+                          "friction.coulomb_neg": fc + 300.0}, duration=seconds, seed=3)
     t0 = time.perf_counter()
     d = diagnose(model, rec, max_effects=2)
     wall = time.perf_counter() - t0
     found = {e["id"]: {k: v["value"] for k, v in e["params"].items()} for e in d.effects}
     print(f"rig found: {found} (hidden: coulomb_friction Fc = 300 N)", file=sys.stderr)
-    return {"rig_wall_s": round(wall, 2), "rig_effects": sorted(found),
+    return {"rig_wall_s": round(wall, 2), "rig_recording_s": seconds,
+            "rig_effects": sorted(found),
             "rig_Fc_N": found.get("coulomb_friction", {}).get("Fc"),
             "rig_p_pist_nrmse_before_pct": d.before.errors["p_pist"],
             "rig_p_pist_nrmse_after_pct": d.after.errors["p_pist"]}
