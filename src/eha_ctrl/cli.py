@@ -191,10 +191,15 @@ def make_io(bus: object, cfg: DaemonConfig, drive_bus: object | None = None,
     """The loop's I/O edge with the configured drive backends (mappings validated here);
     ``drive_bus``: the drives' own bus (``drive_channel``), ``valve_bus`` the valve
     driver's (``valve_channel``), if any."""
+    from eha_ctrl.io.guard import GuardParams
     from eha_ctrl.loop import BusIO
 
+    # a second sender of the host's request trips HOLD; in real time one sender's frames
+    # may bunch within a period, in lockstep periods are exact
+    guard = GuardParams(allow_bunching=not cfg.lockstep)
+    echoes = cfg.interface == "udp_multicast"  # it loops a node's own frames back to it
     if cfg.inverter == "own" and cfg.valves == "own":
-        return BusIO(bus)  # type: ignore[arg-type]
+        return BusIO(bus, source_guard=guard, bus_echoes=echoes)  # type: ignore[arg-type]
     from eha_ctrl.drives import DriveBusIO, cia402_factory, mapped_factory
 
     kw: dict[str, object] = {}
@@ -202,7 +207,7 @@ def make_io(bus: object, cfg: DaemonConfig, drive_bus: object | None = None,
         kw["inverter"] = cia402_factory(cia402_config(cfg))  # type: ignore[arg-type]
     if cfg.valves == "mapped":
         kw["valves"] = mapped_factory(cfg.valve_mapping, period=cfg.period)
-    kw.update(drive_bus=drive_bus, valve_bus=valve_bus)
+    kw.update(drive_bus=drive_bus, valve_bus=valve_bus, source_guard=guard, bus_echoes=echoes)
     return DriveBusIO(bus, **kw)  # type: ignore[arg-type]
 
 

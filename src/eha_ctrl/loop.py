@@ -30,6 +30,7 @@ from typing import Any, Protocol
 import can
 
 from eha_ctrl.io.codec import Codec
+from eha_ctrl.io.guard import GuardParams, RequestGuard
 from eha_ctrl.io.rx import Receiver
 from eha_ctrl.io.tx import Transmitter
 from eha_ctrl.types import Command, Fault, Request, Sensors, Status
@@ -179,8 +180,15 @@ class BusIO:
     def __init__(self, bus: can.BusABC, codec: Codec | None = None, *,
                  inverter: Any = None, valves: Any = None,
                  drive_bus: can.BusABC | None = None,
-                 valve_bus: can.BusABC | None = None) -> None:
+                 valve_bus: can.BusABC | None = None,
+                 source_guard: GuardParams | None = None, bus_echoes: bool = False) -> None:
         """``inverter``/``valves``: backend factories ``f(io) -> backend`` (default: own DBC).
+
+        ``source_guard``: switch on the receive path's guard against a second sender of the
+        host's request (:mod:`eha_ctrl.io.guard`); the loop closes its period before every
+        step, a tripped guard makes the request absent (HOLD). ``bus_echoes``: the bus hands
+        this node its own frames back (python-can ``udp_multicast``; SocketCAN does not), so
+        the guard must not take them for another sender's.
 
         ``drive_bus``: a bus of their own for the drive backends' frames (the inverter
         sends on ``self.drive_bus``, the valve driver on ``self.valve_bus``; both are
@@ -198,8 +206,11 @@ class BusIO:
 
             self.reader = MergedReader(buses)
         self.codec = codec if codec is not None else Codec()
-        self.rx = Receiver(self.codec)
+        guard = RequestGuard(self.codec, source_guard) if source_guard is not None else None
+        self.rx = Receiver(self.codec, guard=guard)
         self.tx = Transmitter(bus, self.codec, self.rx.e2e.e2e)
+        if guard is not None and bus_echoes:
+            self.tx.on_sent = guard.note_sent
         self.overruns = 0
         self.inverter = (inverter or OwnInverter)(self)
         self.valves = (valves or OwnValves)(self)
@@ -326,6 +337,7 @@ class ControlLoop:
 
     def _do_step(self, now: float, t_sim: float) -> None:
         t0 = time.perf_counter()
+        self.io.rx.end_period()  # the source guard's period (nothing without a guard)
         sensors = self.io.sensors(now)
         cmd, status = self.step(sensors, self.io.request(now), t_sim)
         self.io.send_command(cmd, now)

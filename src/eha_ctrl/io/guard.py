@@ -142,12 +142,24 @@ class RequestGuard:
         self.own = {codec.message(n).frame_id for n in own}
         self.signals = {n: [s.name for s in codec.message(n).signals] for n in self.guard.names}
         self.held: dict[str, tuple[can.Message, float]] = {}
+        self._sent: dict[int, deque[bytes]] = {fid: deque(maxlen=8) for fid in self.own}
         self.impersonations = 0
         self._was_tripped = False
 
     @property
     def tripped(self) -> bool:
         return self.guard.tripped
+
+    def note_sent(self, msg: can.Message) -> None:
+        """A frame this node sent (some buses, e.g. udp_multicast, echo it back)."""
+        q = self._sent.get(msg.arbitration_id)
+        if q is not None:
+            q.append(bytes(msg.data))
+
+    def is_echo(self, msg: can.Message) -> bool:
+        """``msg`` is one of the last frames this node sent with that ID."""
+        q = self._sent.get(msg.arbitration_id)
+        return q is not None and bytes(msg.data) in q
 
     def impersonation(self) -> None:
         """A frame with one of the controller's own IDs came from the bus."""

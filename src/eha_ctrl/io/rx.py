@@ -60,6 +60,9 @@ class Receiver:
             return None
         g = self.guard
         if g is not None and msg.arbitration_id in g.own:
+            if g.is_echo(msg):  # our own frame, echoed by the bus
+                self.drops["own_echo"] += 1
+                return None
             self.drops["impersonation"] += 1
             g.impersonation()
             return None

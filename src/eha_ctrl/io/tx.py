@@ -8,7 +8,7 @@ receiver as stale data and never masked by the periodic task.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from typing import Any
 
 import can
@@ -26,6 +26,9 @@ class Transmitter:
         self.e2e = e2e if e2e is not None else E2E(self.codec)
         self._counter: dict[str, int] = {}
         self._tasks: list[PeriodicFrame] = []
+        #: called with every frame :meth:`send` puts on the bus (e.g. a source guard that
+        #: must tell this node's own frames, echoed by some buses, from another sender's)
+        self.on_sent: Callable[[can.Message], None] | None = None
 
     def frame(self, name: str, signals: Mapping[str, Value]) -> can.Message:
         """A frame of message ``name`` from SI ``signals``; protected ones get the next counter."""
@@ -53,6 +56,8 @@ class Transmitter:
         """Build and send one frame now; returns it."""
         m = self.frame(name, signals)
         self.bus.send(m, timeout=timeout)
+        if self.on_sent is not None:
+            self.on_sent(m)
         return m
 
     def start_periodic(
