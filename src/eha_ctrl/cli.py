@@ -57,6 +57,9 @@ class DaemonConfig:
                                "can2 ('' = with the inverter)", default="")
     period: float = param("s", 1e-4, 0.1, doc="control period", default=1e-3)
     lockstep: bool = param("-", doc="step on SYNC frames instead of the clock", default=False)
+    source_guard: bool = param("-", doc="use the host's request only if it was the period's "
+                               "single valid frame; a second sender trips HOLD "
+                               "(eha_ctrl.io.guard)", default=False)
     params: str = param("-", doc="controller parameter file ('' = shipped reference)", default="")
     cpu: int = param("-", -1, 1023, doc="pin to this CPU (-1: no pinning)", default=-1)
     priority: int = param("-", 1, 99, doc="SCHED_FIFO priority when permitted", default=50)
@@ -196,7 +199,7 @@ def make_io(bus: object, cfg: DaemonConfig, drive_bus: object | None = None,
 
     # a second sender of the host's request trips HOLD; in real time one sender's frames
     # may bunch within a period, in lockstep periods are exact
-    guard = GuardParams(allow_bunching=not cfg.lockstep)
+    guard = GuardParams(allow_bunching=not cfg.lockstep) if cfg.source_guard else None
     echoes = cfg.interface == "udp_multicast"  # it loops a node's own frames back to it
     if cfg.inverter == "own" and cfg.valves == "own":
         return BusIO(bus, source_guard=guard, bus_echoes=echoes)  # type: ignore[arg-type]

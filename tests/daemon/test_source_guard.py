@@ -1,7 +1,7 @@
-"""The daemon's I/O edge runs the source guard: a second sender of the host's request
-trips it and the request becomes absent (the supervisor's STALE_REQUEST -> HOLD); one
-sender's request is used; on a bus that echoes the daemon's own frames they are no
-impersonation."""
+"""With ``source_guard = true`` the daemon's I/O edge runs the source guard: a second
+sender of the host's request trips it and the request becomes absent (the supervisor's
+STALE_REQUEST -> HOLD); one sender's request is used; on a bus that echoes the daemon's
+own frames they are no impersonation."""
 
 from __future__ import annotations
 
@@ -31,7 +31,7 @@ class _Sink:
 
 def _daemon(**cfg: object) -> tuple[ControlLoop, _Sink]:
     bus = _Sink()
-    conf = load(DaemonConfig, {"lockstep": True, **cfg}, source="<test>")
+    conf = load(DaemonConfig, {"lockstep": True, "source_guard": True, **cfg}, source="<test>")
     io = make_io(bus, conf)
     return ControlLoop(io, make_step()), bus  # type: ignore[arg-type]
 
@@ -75,3 +75,9 @@ def test_a_foreign_controller_frame_is_impersonation():
                                                "ValveCmd_DiffPist": 0, "ValveCmd_DiffRod": 0}),
                  0.0)
     assert loop.io.rx.drops["impersonation"] == 1
+
+
+def test_the_guard_is_off_unless_configured():
+    bus = _Sink()
+    io = make_io(bus, load(DaemonConfig, {"lockstep": True}, source="<test>"))
+    assert io.rx.guard is None  # type: ignore[attr-defined]

@@ -39,6 +39,8 @@ log = logging.getLogger("eha_ctrl.io.guard")
 #: the request the controller acts on, and the IDs only the controller transmits
 MOTION_REQ = "HOST_MotionReq"
 OWN_IDS = ("CTRL_InverterCmd", "CTRL_ValveCmd", "CTRL_Status")
+#: frames remembered per own ID to recognise their echo (1 s of a 1 kHz stream)
+ECHO_MEMORY = 1000
 
 
 @dataclass(frozen=True)
@@ -142,7 +144,9 @@ class RequestGuard:
         self.own = {codec.message(n).frame_id for n in own}
         self.signals = {n: [s.name for s in codec.message(n).signals] for n in self.guard.names}
         self.held: dict[str, tuple[can.Message, float]] = {}
-        self._sent: dict[int, deque[bytes]] = {fid: deque(maxlen=8) for fid in self.own}
+        # the last ECHO_MEMORY frames sent per own ID (an echo can come late under load)
+        self._sent: dict[int, deque[bytes]] = {fid: deque() for fid in self.own}
+        self._sent_n: Counter[bytes] = Counter()
         self.impersonations = 0
         self._was_tripped = False
 
@@ -153,13 +157,20 @@ class RequestGuard:
     def note_sent(self, msg: can.Message) -> None:
         """A frame this node sent (some buses, e.g. udp_multicast, echo it back)."""
         q = self._sent.get(msg.arbitration_id)
-        if q is not None:
-            q.append(bytes(msg.data))
+        if q is None:
+            return
+        key = bytes(msg.data) + msg.arbitration_id.to_bytes(4, "little")
+        q.append(key)
+        self._sent_n[key] += 1
+        if len(q) > ECHO_MEMORY:
+            old = q.popleft()
+            self._sent_n[old] -= 1
+            if not self._sent_n[old]:
+                del self._sent_n[old]
 
     def is_echo(self, msg: can.Message) -> bool:
         """``msg`` is one of the last frames this node sent with that ID."""
-        q = self._sent.get(msg.arbitration_id)
-        return q is not None and bytes(msg.data) in q
+        return (bytes(msg.data) + msg.arbitration_id.to_bytes(4, "little")) in self._sent_n
 
     def impersonation(self) -> None:
         """A frame with one of the controller's own IDs came from the bus."""
