@@ -607,14 +607,22 @@ def _rig_force_control(aux: np.ndarray, f_set: float, alg: np.ndarray, y: np.nda
                        p: np.ndarray, h: float) -> float:
     """HiL force controller: PID on the load-cell force + feed-forward of the servovalve
     opening from the EHA velocity PREDICTED from pump speed and valve states."""
-    # predicted EHA velocity: pump flow over the area of the high-pressure chamber
+    # predicted EHA velocity: pump flow over the area the pump flow acts on
     q = p[K_DISP] * y[L.OMEGA]
     # The prediction scales with the more open LH valve: closed valves mean valve control
     # (standstill). It ignores that a throttled outflow valve still passes the pump flow, a
     # known imperfection of the rig's predictor (as on the real rig: paper 002, Sec. 3.1).
     lh_open = max(aux[L.S_LHP], aux[L.S_LHR])
-    area = p[K_AP] if aux[L.S_DR] >= aux[L.S_DP] else p[K_AA]
-    v_pred = q / area * min(1.0, lh_open / 0.2)
+    # The Diff valve openings blend the area the pump flow acts on: open to the rod side,
+    # the piston area; open to the piston side, the annulus; both shut (mid-swap: the
+    # pump moves oil between two closed chambers), the mean of the two. Only the
+    # openings are known to the rig, not the flows: the prediction stays imperfect.
+    s_r = aux[L.S_DR]
+    s_p = aux[L.S_DP]
+    shut = max(0.0, 1.0 - s_r - s_p)
+    inv_area = (s_r / p[K_AP] + s_p / p[K_AA] + shut * 2.0 / (p[K_AP] + p[K_AA])) \
+        / max(1.0, s_r + s_p)
+    v_pred = q * inv_area * min(1.0, lh_open / 0.2)
     p1 = alg[L.A_P_L1]
     if v_pred >= 0.0:
         dpl = max(p[K_PS] - p1, 1e5)
