@@ -221,8 +221,8 @@ def main(argv: list[str]) -> int:
     def _stop(signum: int, frame: object) -> None:
         proc.stop_event.set()
 
-    signal.signal(signal.SIGTERM, _stop)
-    signal.signal(signal.SIGINT, _stop)
+    # restored on return: an in-process caller (a test, a forked worker) keeps its own
+    old_handlers = {s: signal.signal(s, _stop) for s in (signal.SIGTERM, signal.SIGINT)}
     print("rig ready", flush=True)
     try:
         if args.lockstep:
@@ -234,6 +234,8 @@ def main(argv: list[str]) -> int:
     finally:
         for b in (bus, *extra):
             b.shutdown()
+        for sig, h in old_handlers.items():
+            signal.signal(sig, h)
     log.info("periods=%d overruns=%d drops=%s", stats.periods, stats.overruns, stats.drops)
     if args.stats:
         from eha_ctrl.paramfile import write_atomic

@@ -317,8 +317,17 @@ def run_all(names: list[str] | None = None, processes: int = 2) -> list[Figures]
         return [run_one(n) for n in names]
     import multiprocessing as mp
 
-    with mp.get_context("fork").Pool(processes) as pool:
-        return pool.map(run_one, names, chunksize=1)
+    # close + join: the workers leave on the pool's sentinels. Leaving the ``with`` block
+    # would terminate() them with SIGTERM, which a worker forked from a process that set
+    # its own SIGTERM handler catches, and the pool then waits for it forever.
+    pool = mp.get_context("fork").Pool(processes)
+    try:
+        out = pool.map(run_one, names, chunksize=1)
+        pool.close()
+        pool.join()
+    finally:
+        pool.terminate()
+    return out
 
 
 def markdown(figs: list[Figures]) -> str:

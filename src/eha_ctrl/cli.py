@@ -258,8 +258,8 @@ def _run(args: argparse.Namespace) -> int:
         log.info("signal %d: going to HOLD and stopping", signum)
         loop.stop_event.set()
 
-    signal.signal(signal.SIGTERM, _stop)
-    signal.signal(signal.SIGINT, _stop)
+    # restored on return: an in-process caller (a test, a forked worker) keeps its own
+    old_handlers = {s: signal.signal(s, _stop) for s in (signal.SIGTERM, signal.SIGINT)}
     if not cfg.lockstep:
         realtime_setup(None if cfg.cpu < 0 else cfg.cpu, cfg.priority)
     else:
@@ -283,6 +283,8 @@ def _run(args: argparse.Namespace) -> int:
         sd_notify("STOPPING=1")
         for b in (bus, *extra):
             b.shutdown()  # type: ignore[attr-defined]
+        for sig, h in old_handlers.items():
+            signal.signal(sig, h)
     log.info("stopped after %d steps in %.1f s: overruns=%d drops=%s", stats.steps,
              time.monotonic() - t0, stats.overruns, dict(io.rx.drops))
     if args.stats is not None:
