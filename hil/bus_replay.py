@@ -42,17 +42,19 @@ def parse_bus(spec: str) -> tuple[str, str]:
     return iface, channel
 
 
-def _spawn(args: list[str]) -> subprocess.Popen[str]:
+def spawn(args: list[str]) -> subprocess.Popen[str]:
+    """``python ARGS`` with this interpreter, its stdout a text pipe."""
     return subprocess.Popen([sys.executable, *args], stdout=subprocess.PIPE, text=True)
 
 
-def _ready(proc: subprocess.Popen[str], word: str, what: str) -> None:
+def await_ready(proc: subprocess.Popen[str], word: str, what: str) -> None:
+    """Wait for ``proc``'s first line; anything but ``word`` kills it and raises."""
     assert proc.stdout is not None
     line = proc.stdout.readline().strip()
     if line != word:
         proc.kill()
         raise EhaError(f"{what}: expected {word!r} on start-up, but got {line!r} "
-                       f"(exit {proc.poll()})")
+                       f"(exit {proc.wait(timeout=30)})")
 
 
 def run_case_over_bus(case: Any, interface: str, channel: str, workdir: Path,
@@ -66,15 +68,15 @@ def run_case_over_bus(case: Any, interface: str, channel: str, workdir: Path,
     tk = period * np.arange(n)
     prof = HostProfile(v=np.array([case.velocity(t) for t in tk]), x=np.full(n, math.nan),
                        force=np.array([case.force(t) for t in tk]))
-    rig = _spawn(["-m", "hil", "rig", "--interface", interface, "--channel", channel,
+    rig = spawn(["-m", "hil", "rig", "--interface", interface, "--channel", channel,
                   "--lockstep", "--x0", str(case.spec.x0), "--force0", str(case.force(0.0)),
                   "--max-periods", str(n)])
-    ctl = _spawn(["-m", "eha_ctrl.cli", "run", "--interface", interface, "--channel", channel,
+    ctl = spawn(["-m", "eha_ctrl.cli", "run", "--interface", interface, "--channel", channel,
                   "--lockstep", "--max-steps", str(n)])
     rec_path = workdir / "recordings" / f"{case.name}.blf"
     try:
-        _ready(rig, "rig ready", "rig process")
-        _ready(ctl, "controller ready", "controller daemon")
+        await_ready(rig, "rig ready", "rig process")
+        await_ready(ctl, "controller ready", "controller daemon")
         bus: can.BusABC = open_bus(interface, channel, fd=True)
         rec = Recorder(rec_path)
         try:

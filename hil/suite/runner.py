@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import subprocess
-import sys
 from collections.abc import Iterable
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
@@ -101,19 +99,6 @@ def run_case_direct(case: Case, workdir: Path, drives: Any = None,
     return result_from_recording(path, prof, period)
 
 
-def _spawn(args: list[str]) -> subprocess.Popen[str]:
-    return subprocess.Popen([sys.executable, *args], stdout=subprocess.PIPE, text=True)
-
-
-def _ready(proc: subprocess.Popen[str], word: str, what: str) -> None:
-    assert proc.stdout is not None
-    line = proc.stdout.readline().strip()
-    if line != word:
-        proc.kill()
-        raise EhaError(f"{what}: expected {word!r} on start-up, but got {line!r} "
-                       f"(exit {proc.wait()})")
-
-
 def run_case_over_buses(case: Case, bus: str, workdir: Path, drives: Any,
                         drive_bus: str | None = None, valve_bus: str | None = None,
                         period: float = 1e-3) -> Any:
@@ -123,7 +108,7 @@ def run_case_over_buses(case: Case, bus: str, workdir: Path, drives: Any,
     recording (every bus) stays in workdir."""
     from eha_ctrl.io.bus import open_bus
     from eha_ctrl.io.codec import Codec
-    from hil.bus_replay import parse_bus, result_from_recording
+    from hil.bus_replay import await_ready, parse_bus, result_from_recording, spawn
     from hil.bus_runner import BusRunner
     from hil.direct import daemon_toml
     from hil.recorder import Recorder
@@ -147,13 +132,13 @@ def run_case_over_buses(case: Case, bus: str, workdir: Path, drives: Any,
     cfg = workdir / "daemon.toml"
     cfg.write_text(daemon_toml(settings))
     # the daemon first: its CiA 402 start-up waits for the drive's boot-up at power-on
-    ctl = _spawn(["-m", "eha_ctrl.cli", "run", "--config", str(cfg), "--max-steps", str(n)])
-    rig = _spawn(["-m", "hil", "rig", *rig_bus, "--lockstep", "--x0", str(case.spec.x0),
+    ctl = spawn(["-m", "eha_ctrl.cli", "run", "--config", str(cfg), "--max-steps", str(n)])
+    rig = spawn(["-m", "hil", "rig", *rig_bus, "--lockstep", "--x0", str(case.spec.x0),
                   "--force0", str(case.force(0.0)), "--max-periods", str(n),
                   *drives.rig_args()])
     try:
-        _ready(rig, "rig ready", "rig process")
-        _ready(ctl, "controller ready", "controller daemon")
+        await_ready(rig, "rig ready", "rig process")
+        await_ready(ctl, "controller ready", "controller daemon")
         hbus = open_bus(iface, channel, fd=True)
         dbus = open_bus(d_iface, d_channel, fd=True) if drive_bus else None
         vbus = open_bus(v_iface, v_channel, fd=True) if valve_bus else None
