@@ -11,7 +11,10 @@ Selection rule (named constants below):
    ``MIN_GAIN_PCT`` % below the nominal model's and its BIC (training part, Gaussian
    likelihood, ``n ln(RSS/n) + k ln n``) is at least ``MIN_BIC_DROP`` below;
 2. each of the ``TOP_BASES`` best paying effects is paired with every other supported
-   effect using disjoint slots (warm-started from the single fits); a pair is kept if
+   effect using disjoint slots. A pair is first screened: one Gauss-Newton step in the
+   added effect's parameters, the base held at its optimum (a few simulations); only a
+   pair whose step gains at least ``SCREEN_GAIN_PCT`` % held-out over its base is
+   fitted (warm-started from the single fits). A fitted pair is kept if
    it beats each of its members' single fits by the same margins (so an effect that
    only shows once another is modelled, like a force offset behind Coulomb friction,
    is still found); the ``TOP_BASES`` best kept pairs are extended the same way, up to
@@ -36,6 +39,7 @@ import sys
 from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
 from scipy.optimize import least_squares
@@ -57,6 +61,10 @@ START_INSET = 1e-2
 NOMINAL = "nominal"
 #: relative tolerance on cost and step of each least-squares fit [-]
 FIT_TOL = 1e-6
+#: a combination is fitted only if its screening step gains this much held-out [%]
+SCREEN_GAIN_PCT = 0.5
+#: relative finite-difference step of the screen for models that do not set ``fd_step``
+SCREEN_FD_STEP = 1e-3
 #: most cost evaluations per start (the finite-difference Jacobian comes on top)
 MAX_NFEV = 60
 
@@ -168,14 +176,23 @@ def _spec(prob: Problem, eid: str, pname: str) -> Param:
     return REGISTRY.get(eid).param(pname)
 
 
-def fit_candidate(prob: Problem, ids: Sequence[str],
-                  warm: Mapping[str, Mapping[str, float]] | None = None) -> CandidateFit:
-    """Fit the effects ``ids`` jointly on the training part; score on the held-out part.
+@dataclass(frozen=True)
+class _Setup:
+    """The parameter layout of one set of effects and its residual functions."""
 
-    With ``prob.free_nominal`` the model's own parameters are fitted alongside (their
-    values are reported under the key :data:`NOMINAL`). Warm-started fits use the warm
-    start only; cold fits also use each effect's extra ``starts``.
-    """
+    effects: list[Effect]
+    layout: list[tuple[str, str]]
+    lo: np.ndarray
+    hi: np.ndarray
+    x_base: np.ndarray
+    #: typical magnitude per parameter: the fit runs in u = x / scale
+    scale: np.ndarray
+    simulate: Callable[[np.ndarray], dict[str, np.ndarray]]
+    resid: Callable[[np.ndarray], np.ndarray]
+
+
+def _setup(prob: Problem, ids: Sequence[str],
+           warm: Mapping[str, Mapping[str, float]] | None) -> _Setup:
     effects = [REGISTRY.get(i) for i in ids]
     for e in effects:
         if not supports(prob.model, e):
@@ -185,22 +202,15 @@ def fit_candidate(prob: Problem, ids: Sequence[str],
     if prob.free_nominal:
         layout += [(NOMINAL, p.name) for p in prob.model.params]
     specs = [_spec(prob, i, p) for i, p in layout]
-    lo = np.array([q.lo for q in specs])
-    hi = np.array([q.hi for q in specs])
     x_base = np.array([prob.base[p] if i == NOMINAL else q.value
                        for (i, p), q in zip(layout, specs, strict=True)])
     if warm:
         for j, (i, p) in enumerate(layout):
             if i in warm and p in warm[i]:
                 x_base[j] = warm[i][p]
-    starts = [x_base]
-    for e in effects if not warm else []:
-        for st in e.starts:
-            x = x_base.copy()
-            for j, (i, p) in enumerate(layout):
-                if i == e.id and p in st:
-                    x[j] = st[p]
-            starts.append(x)
+    # one finite-difference step and one trust region then suit parameters of any unit
+    sc = np.array([q.typical if i != NOMINAL else (abs(x) or q.typical)
+                   for (i, _), q, x in zip(layout, specs, x_base, strict=True)])
 
     def simulate(x: np.ndarray) -> dict[str, np.ndarray]:
         vals = _values(layout, x)
@@ -210,8 +220,35 @@ def fit_candidate(prob: Problem, ids: Sequence[str],
         return prob.model.simulate(vec, prob.recording)
 
     def resid(x: np.ndarray) -> np.ndarray:
-        r = prob.weighted(simulate(x), prob.train)
-        return np.where(np.isfinite(r), r, 1e6)
+        return _finite(prob.weighted(simulate(x), prob.train))
+
+    return _Setup(effects, layout, np.array([q.lo for q in specs]),
+                  np.array([q.hi for q in specs]), x_base, sc, simulate, resid)
+
+
+def _finite(r: np.ndarray) -> np.ndarray:
+    return np.where(np.isfinite(r), r, 1e6)
+
+
+def fit_candidate(prob: Problem, ids: Sequence[str],
+                  warm: Mapping[str, Mapping[str, float]] | None = None) -> CandidateFit:
+    """Fit the effects ``ids`` jointly on the training part; score on the held-out part.
+
+    With ``prob.free_nominal`` the model's own parameters are fitted alongside (their
+    values are reported under the key :data:`NOMINAL`). Warm-started fits use the warm
+    start only; cold fits also use each effect's extra ``starts``.
+    """
+    su = _setup(prob, ids, warm)
+    effects, layout, lo, hi, x_base = su.effects, su.layout, su.lo, su.hi, su.x_base
+    simulate, resid, sc = su.simulate, su.resid, su.scale
+    starts = [x_base]
+    for e in effects if not warm else []:
+        for st in e.starts:
+            x = x_base.copy()
+            for j, (i, p) in enumerate(layout):
+                if i == e.id and p in st:
+                    x[j] = st[p]
+            starts.append(x)
 
     if not layout:
         sim = simulate(x_base)
@@ -220,10 +257,6 @@ def fit_candidate(prob: Problem, ids: Sequence[str],
         bic, aic = _info(float(np.sum(tr**2)), tr.size, 0)
         return CandidateFit((), {}, {}, float(np.sqrt(np.mean(tr**2))),
                             float(np.sqrt(np.mean(ho**2))), bic, aic, 0, 1, True)
-    # the fit runs in u = x / scale (typical magnitude of each parameter), so that one
-    # finite-difference step and one trust region suit parameters of any unit
-    sc = np.array([q.typical if i != NOMINAL else (abs(x) or q.typical)
-                   for (i, _), q, x in zip(layout, specs, x_base, strict=True)])
     # start strictly inside the bounds: a start on a bound may stall the trust region
     inset = np.minimum(START_INSET * sc, 0.25 * (hi - lo))
     best = None
@@ -290,6 +323,45 @@ def _scaled(resid: Callable[[np.ndarray], np.ndarray], sc: np.ndarray, u_hi: np.
     return fun, jac
 
 
+def screen(prob: Problem, base: CandidateFit, other: str) -> float:
+    """Held-out gain [%] over ``base`` of one Gauss-Newton step in the parameters of
+    ``other`` alone, ``base`` held at its optimum (full step or, if that loses, a third
+    of it): a few simulations instead of a fit. A combination whose added effect cannot
+    gain even ``SCREEN_GAIN_PCT`` % this way is not fitted (the fit would only refine
+    what the step found; a gain it finds is at least the step's, up to the held-out
+    noise of the step).
+    """
+    ids = tuple(sorted({*base.ids, other}))
+    su = _setup(prob, ids, base.values)
+    cols = [j for j, (i, _) in enumerate(su.layout) if i == other]
+    sc, lo, hi = su.scale, su.lo / su.scale, su.hi / su.scale
+    inset = np.minimum(START_INSET, 0.25 * (hi - lo))
+    u0 = su.x_base / sc
+    u0[cols] = np.clip(u0[cols], lo[cols] + inset[cols], hi[cols] - inset[cols])
+    r0 = su.resid(u0 * sc)
+    step = float(getattr(prob.model, "fd_step", None) or SCREEN_FD_STEP)
+    J = np.empty((r0.size, len(cols)))
+    for n, j in enumerate(cols):
+        h = step * max(abs(float(u0[j])), 1.0)
+        if u0[j] + h > hi[j]:
+            h = -h
+        u = u0.copy()
+        u[j] += h
+        J[:, n] = (su.resid(u * sc) - r0) / h
+    du = np.linalg.lstsq(J, -r0, rcond=None)[0]
+    best = -np.inf
+    for frac in (1.0, 1.0 / 3.0):
+        u = u0.copy()
+        u[cols] = np.clip(u0[cols] + frac * du, lo[cols], hi[cols])
+        ho = prob.weighted(su.simulate(u * sc), prob.heldout)
+        rms = float(np.sqrt(np.mean(_finite(ho) ** 2)))
+        gain = 100.0 * (1.0 - rms / base.heldout_rms) if base.heldout_rms > 0 else 0.0
+        best = max(best, gain)
+        if gain >= SCREEN_GAIN_PCT:
+            break
+    return best
+
+
 def nominal_fit(prob: Problem) -> CandidateFit:
     """The nominal model scored like a candidate (its parameters fitted if free)."""
     return fit_candidate(prob, ())
@@ -306,39 +378,57 @@ def pays(new: CandidateFit, ref: CandidateFit) -> bool:
 
 _PROBLEM: Problem | None = None
 
-
-def _worker(job: tuple[tuple[str, ...], Mapping[str, Mapping[str, float]] | None]) -> CandidateFit:
-    assert _PROBLEM is not None
-    return fit_candidate(_PROBLEM, *job)
-
-
 Job = tuple[tuple[str, ...], Mapping[str, Mapping[str, float]] | None]
 
 
-def fit_many(prob: Problem, jobs: list[Job],
-             workers: int, desc: str) -> list[CandidateFit]:
-    """Fit jobs in a process pool (``workers`` > 1) or in this process; progress on stderr."""
+def _worker(job: tuple[Callable[..., Any], tuple[Any, ...]]) -> Any:
+    assert _PROBLEM is not None
+    fn, args = job
+    return fn(_PROBLEM, *args)
+
+
+def _cost(job: Job) -> int:
+    """Rough cost of a fit: parameters times starts (the longest go first to the pool)."""
+    effects = [REGISTRY.get(i) for i in job[0]]
+    k = sum(len(e.params) for e in effects)
+    return k * (1 + (0 if job[1] else sum(len(e.starts) for e in effects)))
+
+
+def _map(prob: Problem, fn: Callable[..., Any], args: list[tuple[Any, ...]], workers: int,
+         desc: str) -> list[Any]:
+    """``fn(prob, *a)`` for each ``a``, in a process pool (``workers`` > 1) or in this
+    process; results in the order of ``args``, progress on stderr."""
     global _PROBLEM
-    bar = tqdm(total=len(jobs), desc=f"fitting {desc}", file=sys.stderr, leave=False,
-               mininterval=1.0)
-    out: dict[int, CandidateFit] = {}
+    bar = tqdm(total=len(args), desc=desc, file=sys.stderr, leave=False, mininterval=1.0)
+    out: dict[int, Any] = {}
     try:
-        if workers <= 1 or len(jobs) <= 1:
-            for i, job in enumerate(jobs):
-                out[i] = fit_candidate(prob, *job)
+        if workers <= 1 or len(args) <= 1:
+            for i, a in enumerate(args):
+                out[i] = fn(prob, *a)
                 bar.update()
         else:
             _PROBLEM = prob
             ctx = multiprocessing.get_context("fork")
             with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
-                futs = {pool.submit(_worker, job): i for i, job in enumerate(jobs)}
+                futs = {pool.submit(_worker, (fn, a)): i for i, a in enumerate(args)}
                 for f in as_completed(futs):
                     out[futs[f]] = f.result()
                     bar.update()
     finally:
         _PROBLEM = None
         bar.close()
-    return [out[i] for i in range(len(jobs))]
+    return [out[i] for i in range(len(args))]
+
+
+def fit_many(prob: Problem, jobs: list[Job],
+             workers: int, desc: str) -> list[CandidateFit]:
+    """Fit jobs (the costliest submitted first) in a process pool or in this process."""
+    order = sorted(range(len(jobs)), key=lambda i: -_cost(jobs[i]))
+    fits = _map(prob, fit_candidate, [jobs[i] for i in order], workers, f"fitting {desc}")
+    out: list[CandidateFit | None] = [None] * len(jobs)
+    for i, f in zip(order, fits, strict=True):
+        out[i] = f
+    return [f for f in out if f is not None]
 
 
 @dataclass(frozen=True)
@@ -350,6 +440,8 @@ class Selection:
     combos: tuple[CandidateFit, ...]
     chosen: CandidateFit
     alternatives: tuple[CandidateFit, ...] = field(default_factory=tuple)
+    #: held-out gain [%] of the screening step of every combination considered
+    screened: Mapping[tuple[str, ...], float] = field(default_factory=dict)
 
     @property
     def nothing_missing(self) -> bool:
@@ -383,8 +475,9 @@ def select(prob: Problem, *, candidates: Sequence[str] | None = None, max_effect
     kept: list[CandidateFit] = list(good)
     combos: list[CandidateFit] = []
     frontier: list[CandidateFit] = good[:TOP_BASES]
+    screened: dict[tuple[str, ...], float] = {}
     for size in range(2, max_effects + 1):
-        jobs: list[tuple[tuple[str, ...], Mapping[str, Mapping[str, float]] | None]] = []
+        cands: list[tuple[tuple[str, ...], CandidateFit, str]] = []
         queued: set[tuple[str, ...]] = set()
         for base in frontier:
             for other in ids:
@@ -392,9 +485,17 @@ def select(prob: Problem, *, candidates: Sequence[str] | None = None, max_effect
                 if len(new) != size or new in by_ids or new in queued or not _disjoint(new):
                     continue
                 queued.add(new)
-                warm = {k: dict(v) for k, v in by_ids[(other,)].values.items()}
-                warm.update({k: dict(v) for k, v in base.values.items()})
-                jobs.append((new, warm))
+                cands.append((new, base, other))
+        gains = _map(prob, screen, [(b, o) for _, b, o in cands], workers,
+                     f"screening {size} effects")
+        jobs: list[Job] = []
+        for (new, base, other), g in zip(cands, gains, strict=True):
+            screened[new] = g
+            if g < SCREEN_GAIN_PCT:
+                continue
+            warm = {k: dict(v) for k, v in by_ids[(other,)].values.items()}
+            warm.update({k: dict(v) for k, v in base.values.items()})
+            jobs.append((new, warm))
         if not jobs:
             break
         fits = [_with_gain(f, nominal) for f in fit_many(prob, jobs, workers, f"{size} effects")]
@@ -410,11 +511,12 @@ def select(prob: Problem, *, candidates: Sequence[str] | None = None, max_effect
         kept.extend(frontier)
         frontier = frontier[:TOP_BASES]
     if not kept:
-        return Selection(nominal, tuple(singles), tuple(combos), nominal)
+        return Selection(nominal, tuple(singles), tuple(combos), nominal, screened=screened)
     best = min(kept, key=lambda f: f.heldout_rms)
     band = [f for f in kept if f.heldout_rms <= best.heldout_rms * (1.0 + TIE_BAND_PCT / 100.0)]
     band.sort(key=lambda f: (f.n_params, f.rank, f.bic))
-    return Selection(nominal, tuple(singles), tuple(combos), band[0], tuple(band[1:]))
+    return Selection(nominal, tuple(singles), tuple(combos), band[0], tuple(band[1:]),
+                     screened)
 
 
 def _with_gain(f: CandidateFit, nominal: CandidateFit) -> CandidateFit:
