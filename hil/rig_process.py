@@ -166,7 +166,7 @@ def make_nodes(bus: object, plant: Plant, *, inverter: str = "own", inverter_nod
 
 def main(argv: list[str]) -> int:
     """``python -m hil rig``: run the simulated rig on a bus."""
-    from eha_ctrl.io.bus import open_bus
+    from eha_ctrl.io.bus import open_buses
 
     ap = argparse.ArgumentParser(prog="python -m hil rig", description=__doc__.splitlines()[0])
     ap.add_argument("--interface", default="socketcan")
@@ -198,17 +198,12 @@ def main(argv: list[str]) -> int:
     if args.valve_channel and not args.valves.startswith("mapped:"):
         raise EhaError(f"--valve-channel: expected --valves mapped:PATH, but got "
                        f"{args.valves!r}")
-    bus = open_bus(args.interface, args.channel, fd=True)
-    extra: list[can.BusABC] = []
-    dbus = vbus = None
+    bus, dbus, vbus = open_buses(
+        args.interface, args.channel, drive_interface=args.drive_interface or "",
+        drive_channel=args.drive_channel or "", valve_interface=args.valve_interface or "",
+        valve_channel=args.valve_channel or "")
+    extra = [b for b in (dbus, vbus) if b is not None]
     try:
-        if args.drive_channel:
-            dbus = open_bus(args.drive_interface or args.interface, args.drive_channel, fd=True)
-            extra.append(dbus)
-        if args.valve_channel:
-            vbus = open_bus(args.valve_interface or args.drive_interface or args.interface,
-                            args.valve_channel, fd=True)
-            extra.append(vbus)
         nodes = make_nodes(bus, plant, inverter=args.inverter,
                            inverter_node_id=args.inverter_node_id, valves=args.valves,
                            lockstep=args.lockstep, drive_bus=dbus)

@@ -216,7 +216,7 @@ def make_io(bus: object, cfg: DaemonConfig, drive_bus: object | None = None,
 
 def _run(args: argparse.Namespace) -> int:
     from eha_ctrl.drives import DriveBusIO, start_backends
-    from eha_ctrl.io.bus import open_bus
+    from eha_ctrl.io.bus import open_buses
     from eha_ctrl.loop import BusIO, ControlLoop, realtime_setup, sd_notify
 
     cfg = _config(args)
@@ -226,18 +226,13 @@ def _run(args: argparse.Namespace) -> int:
         from eha_ctrl.drives import load_mapping
 
         load_mapping(cfg.valve_mapping, period=cfg.period)
-    bus = open_bus(cfg.interface, cfg.channel, fd=True)
-    extra: list[object] = []  # the drive and valve buses opened
-    dbus = vbus = None
+    bus, dbus, vbus = open_buses(
+        cfg.interface, cfg.channel, drive_interface=cfg.drive_interface,
+        drive_channel=cfg.drive_channel, valve_interface=cfg.valve_interface,
+        valve_channel=cfg.valve_channel)
+    extra = [b for b in (dbus, vbus) if b is not None]  # the drive and valve buses
     early: list[object] = []  # frames read during the drives' start-up
     try:
-        if cfg.drive_channel:
-            dbus = open_bus(cfg.drive_interface or cfg.interface, cfg.drive_channel, fd=True)
-            extra.append(dbus)
-        if cfg.valve_channel:
-            vbus = open_bus(cfg.valve_interface or cfg.drive_interface or cfg.interface,
-                            cfg.valve_channel, fd=True)
-            extra.append(vbus)
         io = make_io(bus, cfg, dbus, vbus)
         assert isinstance(io, BusIO)
         if isinstance(io, DriveBusIO):
@@ -245,7 +240,7 @@ def _run(args: argparse.Namespace) -> int:
                                         now=(lambda: 0.0) if cfg.lockstep else time.monotonic))
     except EhaError:
         for b in (bus, *extra):
-            b.shutdown()  # type: ignore[attr-defined]
+            b.shutdown()
         raise
 
     def _watchdog() -> None:
@@ -282,7 +277,7 @@ def _run(args: argparse.Namespace) -> int:
         io.valves.stop()
         sd_notify("STOPPING=1")
         for b in (bus, *extra):
-            b.shutdown()  # type: ignore[attr-defined]
+            b.shutdown()
         for sig, h in old_handlers.items():
             signal.signal(sig, h)
     log.info("stopped after %d steps in %.1f s: overruns=%d drops=%s", stats.steps,

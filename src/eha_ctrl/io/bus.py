@@ -74,3 +74,32 @@ def open_bus(
         raise BusError(
             f"{where}: expected an open bus, but got {type(exc).__name__}: {exc}{hint}"
         ) from exc
+
+
+def open_buses(
+    interface: str, channel: str, *, drive_interface: str = "", drive_channel: str = "",
+    valve_interface: str = "", valve_channel: str = "",
+) -> tuple[can.BusABC, can.BusABC | None, can.BusABC | None]:
+    """(machine bus, drive bus or None, valve bus or None), all CAN FD capable.
+
+    The drive bus is opened where ``drive_channel`` is given, on ``drive_interface`` or
+    else ``interface``; the valve bus where ``valve_channel`` is given, on
+    ``valve_interface``, else the drive interface, else ``interface``. If one fails, those
+    already open are shut down before the :class:`BusError` propagates.
+    """
+    bus = open_bus(interface, channel, fd=True)
+    opened = [bus]
+    try:
+        dbus = vbus = None
+        if drive_channel:
+            dbus = open_bus(drive_interface or interface, drive_channel, fd=True)
+            opened.append(dbus)
+        if valve_channel:
+            vbus = open_bus(valve_interface or drive_interface or interface, valve_channel,
+                            fd=True)
+            opened.append(vbus)
+    except BusError:
+        for b in opened:
+            b.shutdown()
+        raise
+    return bus, dbus, vbus
