@@ -22,7 +22,6 @@ from pathlib import Path
 
 import can
 import numpy as np
-from scipy.signal import lfilter
 
 from eha_ctrl.errors import EhaError, ParamError
 from hil.params import RigParams
@@ -66,18 +65,6 @@ def truth_rig(
                              f"{sorted(eff.slots)})")
     truth = model.with_effects({k: dict(v) for k, v in effects.items()})
     return truth.rig, truth.sensor
-
-
-def _apply_sensor(x: np.ndarray, sensor: tuple[float, float, float], dt: float,
-                  resolution: float) -> np.ndarray:
-    off, gain, tau = sensor
-    if tau > 0.0:
-        a = np.exp(-dt / tau)
-        x, _ = lfilter([1.0 - a], [1.0, -a], x, zi=[a * x[0]])
-    x = off + (1.0 + gain) * x
-    if resolution > 0.0:
-        x = resolution * np.round(x / resolution)
-    return np.asarray(x)
 
 
 def can_frames(meas: np.ndarray, cmds: np.ndarray, dt: float) -> list[can.Message]:
@@ -155,6 +142,7 @@ def make_recording(case_name: str, effects: Mapping[str, Mapping[str, float]], s
                    out: Path, rig_path: Path | None = None) -> dict[str, object]:
     """Run the case on the truth rig and write the recording; returns a short summary."""
     from hil.closed_loop import run
+    from hil.diagnose.rig import sensed_position
     from hil.suite.cases import load_suite
 
     rig, sensor = truth_rig(effects, rig_path)
@@ -167,7 +155,8 @@ def make_recording(case_name: str, effects: Mapping[str, Mapping[str, float]], s
         raise EhaError(f"case {case_name}: the simulation failed: {res.error}")
     meas = res.meas.copy()
     dt = float(res.t[1] - res.t[0])
-    meas[:, L.M_X] = _apply_sensor(meas[:, L.M_X], sensor, dt, rig.sensors.position_resolution)
+    meas[:, L.M_X] = sensed_position(meas[:, L.M_X], sensor, dt,
+                                     rig.sensors.position_resolution)
     desc = "; ".join(f"{k}:{','.join(f'{n}={v}' for n, v in p.items())}"
                      for k, p in effects.items()) or "no effect"
     write_recording(out, res.t, meas, res.cmd, f"{case_name} [{desc}] seed {seed}")

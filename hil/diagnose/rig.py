@@ -391,15 +391,17 @@ def synthesise_rig(changes: Mapping[str, float], *, duration: float = 4.0, seed:
     if any(sensor):
         s = truth.sensors
         rng = np.random.default_rng(seed + 7)
-        ch["x"] = _sensed_position(trace.x + rng.normal(0.0, s.position_noise, n), sensor, dt,
+        ch["x"] = sensed_position(trace.x + rng.normal(0.0, s.position_noise, n), sensor, dt,
                                    s.position_resolution, s.position_range)
         units["x"] = "m"
     return rec.with_channels(ch, units)
 
 
-def _sensed_position(x: np.ndarray, sensor: tuple[float, float, float], dt: float,
-                     resolution: float, span: float) -> np.ndarray:
-    """Position sensor (offset [m], gain error [-], lag [s]), quantised and in range [m]."""
+def sensed_position(x: np.ndarray, sensor: tuple[float, float, float], dt: float,
+                    resolution: float, span: float | None = None) -> np.ndarray:
+    """Position sensor (offset [m], gain error [-], first-order lag [s]) over the rod
+    position ``x`` sampled every ``dt``, quantised to ``resolution`` [m] and, with
+    ``span``, limited to the range [0, span] [m]."""
     off, gain, tau = sensor
     if tau > 0.0:
         a = np.exp(-dt / tau)
@@ -407,4 +409,4 @@ def _sensed_position(x: np.ndarray, sensor: tuple[float, float, float], dt: floa
     x = off + (1.0 + gain) * x
     if resolution > 0.0:
         x = resolution * np.round(x / resolution)
-    return np.asarray(np.clip(x, 0.0, span))
+    return np.asarray(x if span is None else np.clip(x, 0.0, span))
