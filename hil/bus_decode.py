@@ -54,6 +54,7 @@ CHANNELS: dict[str, tuple[str, str]] = {
     "ctrl_quadrant": ("CtrlSt_Quadrant", "-"),
     "ctrl_hold": ("CtrlSt_Hold", "-"),
     "ctrl_phase": ("CtrlSt_SyncPhase", "-"),
+    "ctrl_v_cmd": ("CtrlSt_VelocityCmd", "m/s"),
     "v_req": ("MotReq_Velocity", "m/s"),
     "f_set": ("RigForce_Force", "N"),
 }

@@ -125,7 +125,9 @@ def result_from_recording(path: Path, prof: HostProfile, period: float,
     status[:, STATUS_NAMES.index("live")] = np.nan_to_num(ch["ctrl_quadrant"][:n])
     status[:, STATUS_NAMES.index("hold")] = np.nan_to_num(ch["ctrl_hold"][:n])
     status[:, STATUS_NAMES.index("phase")] = np.nan_to_num(ch["ctrl_phase"][:n])
-    status[:, STATUS_NAMES.index("v_req")] = prof.v[:n]
+    # the velocity the controller worked on (its limited request), where it said so
+    v_cmd = ch["ctrl_v_cmd"][:n] if "ctrl_v_cmd" in ch else np.full(n, np.nan)
+    status[:, STATUS_NAMES.index("v_req")] = np.where(np.isfinite(v_cmd), v_cmd, prof.v[:n])
     # boundary energies as a test bench measures them (paper 002, Eqs. 4.3-4.5); the loss is
     # their balance (booked on one slot: the bus carries no per-component breakdown)
     p_el = ch["u_dc"][:n] * ch["i_dc"][:n]

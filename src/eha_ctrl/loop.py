@@ -33,6 +33,7 @@ from eha_ctrl.io.codec import Codec
 from eha_ctrl.io.guard import GuardParams, RequestGuard
 from eha_ctrl.io.rx import Receiver
 from eha_ctrl.io.tx import Transmitter
+from eha_ctrl.speed_sync import LIMIT_POWER, LIMIT_SPEED
 from eha_ctrl.types import Command, Fault, Request, Sensors, Status
 
 log = logging.getLogger("eha_ctrl.loop")
@@ -43,6 +44,8 @@ StepFn = Callable[[Sensors, Request, float], tuple[Command, Status]]
 INPUT_FRAMES = ("SENS_Pressures", "SENS_Motion", "INV_Status", "VALVE_Status")
 HOLD_COMMAND = Command(speed=0.0, enable=True, torque_limit=30.0)
 
+#: range of CtrlSt_VelocityCmd, the velocity the loops work on (the limited request) [m/s]
+V_CMD_MAX = 0.32767
 _FAULT_BITS = {
     "CtrlSt_FltInputStale": Fault.STALE_PRESSURE | Fault.STALE_POSITION | Fault.STALE_DRIVE
     | Fault.STALE_VALVES | Fault.STALE_REQUEST | Fault.SYNC_TIMEOUT,
@@ -281,6 +284,9 @@ class BusIO:
         sig["CtrlSt_Quadrant"] = int(status.live)
         sig["CtrlSt_Hold"] = int(status.hold)
         sig["CtrlSt_SyncPhase"] = int(status.phase) & 0xF
+        sig["CtrlSt_LimSpeed"] = int(bool(status.limits & LIMIT_SPEED))
+        sig["CtrlSt_LimPower"] = int(bool(status.limits & LIMIT_POWER))
+        sig["CtrlSt_VelocityCmd"] = min(V_CMD_MAX, max(-V_CMD_MAX, status.v_req))
         for name, mask in _FAULT_BITS.items():
             sig[name] = int(bool(status.faults & mask))
         sig["CtrlSt_FltE2E"] = int(drops["crc"] + drops["jump"] > 0)

@@ -103,3 +103,28 @@ def test_replay_over_vcan_matches_in_process(in_process: tuple[Path, dict],
     got = replay(["--suite", str(suite), "--bus", "socketcan:vcan0", "--out",
                   str(tmp_path / "bus")])
     check_same(ref, got)
+
+
+def test_power_limited_run_is_judged_alike_from_its_recording(tmp_path: Path) -> None:
+    """+45 kN at +150 mm/s asks more than the drive's 6 kW: the controller limits the
+    request, and CTRL_Status carries that limited velocity and the power-limit flag, so a
+    run rebuilt from its recording is judged against the same request as in-process."""
+    from eha_ctrl.io.codec import Codec
+    from hil.recorder import read_log
+    from hil.suite.cases import load_suite
+    from hil.suite.runner import run_case, run_case_direct, summarise
+
+    case = load_suite().case("vr_F+45kN_v+150")
+    ref, _ = run_case(case)
+    got, _ = summarise(case, run_case_direct(case, tmp_path))
+    assert ref["power_limited"] and got["power_limited"]
+    assert ref["passed"] and got["passed"]
+    assert got["power_shortfall_mm_s"] == pytest.approx(ref["power_shortfall_mm_s"], abs=0.5)
+    codec = Codec()
+    fid = codec.message("CTRL_Status").frame_id
+    st = [codec.decode(m.arbitration_id, m.data)[1]
+          for m in read_log(tmp_path / "recordings" / f"{case.name}.blf")
+          if m.arbitration_id == fid]
+    assert any(s["CtrlSt_LimPower"] for s in st)
+    # the limited request stays below the 150 mm/s asked for
+    assert 0.1 < max(float(s["CtrlSt_VelocityCmd"]) for s in st) < 0.149
