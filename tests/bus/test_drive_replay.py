@@ -9,7 +9,7 @@ within what the drive protocols' resolution and timing explain (DC link values e
 10th SYNC in TPDO2, 0.1 rpm, 1 mA).
 
 Runs in the vcan VM (scripts/test-vcan tests/bus): two cases with shortened phases, Q1->Q4
-and Q3->Q2 (all four quadrants, two rests).
+and Q3->Q2 (all four quadrants, two rests), side by side, the second on vcan3..vcan5.
 """
 
 from __future__ import annotations
@@ -36,8 +36,8 @@ ENERGY_REL = {"energy_electric_J": 0.01, "energy_loss_J": 0.02}
 
 pytestmark = [pytest.mark.vcan,
               pytest.mark.skipif(not all(os.path.exists(f"/sys/class/net/vcan{i}")
-                                         for i in range(3)),
-                                 reason="no vcan0..vcan2 here: run scripts/test-vcan")]
+                                         for i in range(3 * len(CASES))),
+                                 reason="no vcan0..vcan5 here: run scripts/test-vcan")]
 
 
 def short_suite(tmp: Path, names: tuple[str, ...] = CASES) -> Path:
@@ -59,11 +59,14 @@ def short_suite(tmp: Path, names: tuple[str, ...] = CASES) -> Path:
     return path
 
 
-def replay(args: list[str]) -> dict[str, dict]:
-    r = subprocess.run([sys.executable, "-m", "hil", "replay", "--no-progress", *args],
-                       capture_output=True, text=True, timeout=1200)
-    assert r.returncode in (0, 1), r.stderr[-3000:]
-    out = Path(args[args.index("--out") + 1])
+def start_replay(args: list[str]) -> subprocess.Popen[str]:
+    return subprocess.Popen([sys.executable, "-m", "hil", "replay", "--no-progress", *args],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+
+
+def finish_replay(proc: subprocess.Popen[str], out: Path) -> dict[str, dict]:
+    _, err = proc.communicate(timeout=1200)
+    assert proc.returncode in (0, 1), err[-3000:]
     cases = json.loads((out / "summary.json").read_text())
     cases = cases if isinstance(cases, list) else cases["cases"]
     return {c["case"]: c for c in cases}
@@ -92,17 +95,32 @@ def test_drives_on_their_buses_give_the_own_protocols_sequences_and_metrics(
     from hil.suite.runner import run_cases_over_bus
 
     suite = short_suite(tmp_path)
-    # the reference in this process (the guest is slow to start one): --bus direct
-    own = {m["case"]: m for m, _ in run_cases_over_bus(load_suite(suite).cases, "direct",
-                                                        tmp_path / "own", progress=False)}
-    drv = replay(["--suite", str(suite), "--bus", "socketcan:vcan0", "--drive-bus",
-                  "socketcan:vcan1", "--valve-bus", "socketcan:vcan2", "--inverter", "cia402",
-                  "--valves", "mapped", "--out", str(tmp_path / "drives")])
+    # one lockstep run per case, side by side on their own vcan sets (the guest is slow)
+    runs: list[tuple[subprocess.Popen[str], Path]] = []
+    try:
+        for i, name in enumerate(CASES):
+            (tmp_path / name).mkdir()
+            one = short_suite(tmp_path / name, (name,))
+            out = tmp_path / "drives" / name
+            bus, dbus, vbus = (f"socketcan:vcan{3 * i + k}" for k in range(3))
+            runs.append((start_replay(["--suite", str(one), "--bus", bus, "--drive-bus", dbus,
+                                       "--valve-bus", vbus, "--inverter", "cia402",
+                                       "--valves", "mapped", "--out", str(out)]), out))
+        # meanwhile the reference in this process: --bus direct
+        own = {m["case"]: m for m, _ in run_cases_over_bus(load_suite(suite).cases, "direct",
+                                                            tmp_path / "own", progress=False)}
+        drv: dict[str, dict] = {}
+        for proc, out in runs:
+            drv.update(finish_replay(proc, out))
+    finally:
+        for proc, _ in runs:
+            if proc.poll() is None:
+                proc.kill()
     assert sorted(own) == sorted(drv) == sorted(CASES)
     for name in CASES:
         assert own[name]["sequence"] == own[name]["expected_sequence"], name
         assert compare(own[name], drv[name]) == [], name
-    rec = tmp_path / "drives" / "recordings" / f"{CASES[0]}.blf"
+    rec = tmp_path / "drives" / CASES[0] / "recordings" / f"{CASES[0]}.blf"
     from hil.bus_decode import decode_frames
     from hil.recorder import read_log
 
