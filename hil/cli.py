@@ -5,6 +5,7 @@
     python -m hil diagnose RECORDING [--model ...]        locate, explain and fit a mismatch
     python -m hil make-recording --case CASE --effect ID:NAME=VALUE --seed N --out FILE
     python -m hil check PATH                              validate a rig parameter file
+    python -m hil tune-leads [--switch q1_q2] [--json OUT]  sweep the Diff-swap speed leads
     python -m hil rig --interface socketcan --channel vcan0 [--lockstep]   the rig on a bus
 
 Bad input ends with one line on stderr naming what was wrong, exit status 2,
@@ -103,6 +104,8 @@ COMMANDS: dict[str, tuple[Callable[[list[str]], int], str]] = {
              "velocity x force scaling grid of a load cycle (Table 4.2)"),
     "energy-table": (_delegate("hil.cycles.cli", "energy_table_main"),
                      "energies and efficiencies per actuator and cycle (Table 4.1)"),
+    "tune-leads": (_delegate("hil.suite.leads", "tune_leads_main"),
+                   "sweep the Diff-swap speed leads (sync.speed_lead_*) on a rig"),
 }
 
 
