@@ -68,8 +68,9 @@ def run_jsonl(args: argparse.Namespace) -> int:
     done = set()
     if args.jsonl.exists():
         done = {json.loads(ln)["case"] for ln in args.jsonl.read_text().splitlines() if ln}
-    cases = [c for c in load_suite().cases if c.name not in done
-             and (not args.cases or c.name in args.cases.split(","))]
+    suite = load_suite()
+    names = args.cases.split(",") if args.cases else [c.name for c in suite.cases]
+    cases = [suite.case(n) for n in names if n not in done]  # in the order given
     out = args.out or args.jsonl.with_suffix("")
     for c in cases:
         t0 = time.monotonic()
