@@ -40,7 +40,8 @@ def with_lead(p: ControllerParams, switch: str, index: int, lead: float) -> Cont
     name = f"speed_lead_{switch}"
     tab = list(getattr(p.sync, name))
     tab[index] = lead
-    return dataclasses.replace(p, sync=dataclasses.replace(p.sync, **{name: tuple(tab)}))
+    change: dict[str, Any] = {name: tuple(tab)}
+    return dataclasses.replace(p, sync=dataclasses.replace(p.sync, **change))
 
 
 def cases_for(switch: str, speed: float, suite_path: str | None = None) -> list[str]:
