@@ -70,6 +70,8 @@ def truth_rig(
 def can_frames(meas: np.ndarray, cmds: np.ndarray, dt: float) -> list[can.Message]:
     """The DBC frames of every period: drive commands, then drive/sensor status frames."""
     from eha_ctrl.io.tx import Transmitter
+    from eha_ctrl.loop import inverter_command_signals, valve_command_signals
+    from eha_ctrl.types import Command
     from firmware_model.nodes import RigNodes
 
     out: list[can.Message] = []
@@ -80,20 +82,16 @@ def can_frames(meas: np.ndarray, cmds: np.ndarray, dt: float) -> list[can.Messag
 
     nodes = RigNodes(_Sink())
     ctl = Transmitter(_Sink())
-    spd = ctl.codec.signals["InvCmd_SpeedReq"]
     for k in range(meas.shape[0]):
         t = (k + 1) * dt
         first = len(out)
         c = cmds[k]
-        ctl.send("CTRL_InverterCmd", {
-            "InvCmd_Enable": int(c[L.C_ENABLE] > 0.5),
-            "InvCmd_SpeedReq": float(min(spd.maximum, max(spd.minimum, c[L.C_SPEED]))),
-            "InvCmd_TorqueLimit": float(c[L.C_TORQUE_LIMIT])})
-        ctl.send("CTRL_ValveCmd", {
-            "ValveCmd_LhPist": float(min(1.5, c[L.C_I_LHP])),
-            "ValveCmd_LhRod": float(min(1.5, c[L.C_I_LHR])),
-            "ValveCmd_DiffPist": int(c[L.C_DIFF_PIST] > 0.5),
-            "ValveCmd_DiffRod": int(c[L.C_DIFF_ROD] > 0.5)})
+        cmd = Command(speed=float(c[L.C_SPEED]), enable=bool(c[L.C_ENABLE] > 0.5),
+                      torque_limit=float(c[L.C_TORQUE_LIMIT]), i_lh_pist=float(c[L.C_I_LHP]),
+                      i_lh_rod=float(c[L.C_I_LHR]), diff_pist=bool(c[L.C_DIFF_PIST] > 0.5),
+                      diff_rod=bool(c[L.C_DIFF_ROD] > 0.5))
+        ctl.send("CTRL_InverterCmd", inverter_command_signals(ctl.codec, cmd))
+        ctl.send("CTRL_ValveCmd", valve_command_signals(ctl.codec, cmd))
         for f in nodes.frames(meas[k], t):
             out.append(f)
         for m in out[first:]:

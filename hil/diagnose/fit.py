@@ -312,15 +312,22 @@ def _scaled(resid: Callable[[np.ndarray], np.ndarray], sc: np.ndarray, u_hi: np.
         r0 = last["r"] if "u" in last and np.array_equal(last["u"], u) else resid(u * sc)
         out = np.empty((r0.size, u.size))
         for j in range(u.size):
-            h = step * max(abs(float(u[j])), 1.0)
-            if u[j] + h > u_hi[j]:
-                h = -h
-            up = u.copy()
-            up[j] += h
-            out[:, j] = (resid(up * sc) - r0) / h
+            out[:, j] = _fd_column(lambda v: resid(v * sc), u, j, step, u_hi, r0)
         return out
 
     return fun, jac
+
+
+def _fd_column(resid: Callable[[np.ndarray], np.ndarray], u: np.ndarray, j: int,
+               step: float, u_hi: np.ndarray, r0: np.ndarray) -> np.ndarray:
+    """Column ``j`` of the Jacobian of ``resid`` at ``u`` (where it is ``r0``): a forward
+    difference of step ``step * max(|u_j|, 1)``, backward where that would pass ``u_hi``."""
+    h = step * max(abs(float(u[j])), 1.0)
+    if u[j] + h > u_hi[j]:
+        h = -h
+    up = u.copy()
+    up[j] += h
+    return (resid(up) - r0) / h
 
 
 def screen(prob: Problem, base: CandidateFit, other: str) -> float:
@@ -342,12 +349,7 @@ def screen(prob: Problem, base: CandidateFit, other: str) -> float:
     step = float(getattr(prob.model, "fd_step", None) or SCREEN_FD_STEP)
     J = np.empty((r0.size, len(cols)))
     for n, j in enumerate(cols):
-        h = step * max(abs(float(u0[j])), 1.0)
-        if u0[j] + h > hi[j]:
-            h = -h
-        u = u0.copy()
-        u[j] += h
-        J[:, n] = (su.resid(u * sc) - r0) / h
+        J[:, n] = _fd_column(lambda v: su.resid(v * sc), u0, j, step, hi, r0)
     du = np.linalg.lstsq(J, -r0, rcond=None)[0]
     best = -np.inf
     for frac in (1.0, 1.0 / 3.0):

@@ -44,8 +44,6 @@ StepFn = Callable[[Sensors, Request, float], tuple[Command, Status]]
 INPUT_FRAMES = ("SENS_Pressures", "SENS_Motion", "INV_Status", "VALVE_Status")
 HOLD_COMMAND = Command(speed=0.0, enable=True, torque_limit=30.0)
 
-#: range of CtrlSt_VelocityCmd, the velocity the loops work on (the limited request) [m/s]
-V_CMD_MAX = 0.32767
 _FAULT_BITS = {
     "CtrlSt_FltInputStale": Fault.STALE_PRESSURE | Fault.STALE_POSITION | Fault.STALE_DRIVE
     | Fault.STALE_VALVES | Fault.STALE_REQUEST | Fault.SYNC_TIMEOUT,
@@ -102,6 +100,27 @@ class DriveBackend(Protocol):
     def stop(self) -> None: ...
 
 
+def clip_to_range(codec: Codec, signal: str, value: float) -> float:
+    """``value`` [SI] clipped to the DBC range of ``signal``."""
+    info = codec.signals[signal]
+    return min(info.maximum, max(info.minimum, value))
+
+
+def inverter_command_signals(codec: Codec, cmd: Command) -> dict[str, float | int]:
+    """The signals of CTRL_InverterCmd for one command, clipped to their DBC ranges."""
+    return {"InvCmd_Enable": int(cmd.enable),
+            "InvCmd_SpeedReq": clip_to_range(codec, "InvCmd_SpeedReq", cmd.speed),
+            "InvCmd_TorqueLimit": clip_to_range(codec, "InvCmd_TorqueLimit", cmd.torque_limit)}
+
+
+def valve_command_signals(codec: Codec, cmd: Command) -> dict[str, float | int]:
+    """The signals of CTRL_ValveCmd for one command, clipped to their DBC ranges."""
+    return {"ValveCmd_LhPist": clip_to_range(codec, "ValveCmd_LhPist", cmd.i_lh_pist),
+            "ValveCmd_LhRod": clip_to_range(codec, "ValveCmd_LhRod", cmd.i_lh_rod),
+            "ValveCmd_DiffPist": int(cmd.diff_pist),
+            "ValveCmd_DiffRod": int(cmd.diff_rod)}
+
+
 class OwnInverter:
     """The project's own DBC protocol for the inverter (CTRL_InverterCmd / INV_Status)."""
 
@@ -121,12 +140,7 @@ class OwnInverter:
                              state=int(st.get("InvSt_State", now, math.inf) or 0), age=age)
 
     def send(self, cmd: Command, now: float) -> None:
-        spd = self.io.codec.signals["InvCmd_SpeedReq"]
-        self.io.tx.send("CTRL_InverterCmd", {
-            "InvCmd_Enable": int(cmd.enable),
-            "InvCmd_SpeedReq": min(spd.maximum, max(spd.minimum, cmd.speed)),
-            "InvCmd_TorqueLimit": min(300.0, max(0.0, cmd.torque_limit)),
-        })
+        self.io.tx.send("CTRL_InverterCmd", inverter_command_signals(self.io.codec, cmd))
 
     def start(self, now: float) -> None:
         return None
@@ -163,12 +177,7 @@ class OwnValves:
                              i_lh_rod=g("ValveSt_LhRodCurrent"), fault=fault, age=age)
 
     def send(self, cmd: Command, now: float) -> None:
-        self.io.tx.send("CTRL_ValveCmd", {
-            "ValveCmd_LhPist": min(1.5, max(0.0, cmd.i_lh_pist)),
-            "ValveCmd_LhRod": min(1.5, max(0.0, cmd.i_lh_rod)),
-            "ValveCmd_DiffPist": int(cmd.diff_pist),
-            "ValveCmd_DiffRod": int(cmd.diff_rod),
-        })
+        self.io.tx.send("CTRL_ValveCmd", valve_command_signals(self.io.codec, cmd))
 
     def start(self, now: float) -> None:
         return None
@@ -286,7 +295,8 @@ class BusIO:
         sig["CtrlSt_SyncPhase"] = int(status.phase) & 0xF
         sig["CtrlSt_LimSpeed"] = int(bool(status.limits & LIMIT_SPEED))
         sig["CtrlSt_LimPower"] = int(bool(status.limits & LIMIT_POWER))
-        sig["CtrlSt_VelocityCmd"] = min(V_CMD_MAX, max(-V_CMD_MAX, status.v_req))
+        # the velocity the loops work on (the limited request)
+        sig["CtrlSt_VelocityCmd"] = clip_to_range(self.codec, "CtrlSt_VelocityCmd", status.v_req)
         for name, mask in _FAULT_BITS.items():
             sig[name] = int(bool(status.faults & mask))
         sig["CtrlSt_FltE2E"] = int(drops["crc"] + drops["jump"] > 0)

@@ -39,16 +39,9 @@ from collections.abc import Callable
 from typing import NamedTuple
 
 from eha_ctrl.params import ControllerParams, QuadrantParams
-from eha_ctrl.types import NO_EVENTS, Event, Quadrant
+from eha_ctrl.types import NO_EVENTS, Q_NONE, Q_Q1, Q_Q2, Q_Q3, Q_Q4, Event, Quadrant
 
 Q = Quadrant
-
-# enum members as module constants: an attribute lookup on an Enum class is slow
-Q_NONE = Quadrant.NONE
-Q_Q1 = Quadrant.Q1
-Q_Q2 = Quadrant.Q2
-Q_Q3 = Quadrant.Q3
-Q_Q4 = Quadrant.Q4
 
 
 class QuadrantState(NamedTuple):

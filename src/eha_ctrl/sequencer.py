@@ -43,32 +43,39 @@ from collections.abc import Callable
 from typing import Any, NamedTuple
 
 from eha_ctrl.params import ControllerParams
-from eha_ctrl.types import NO_EVENTS, Event, Fault, Motor, Phase, Quadrant, Sensors, Valve
+from eha_ctrl.types import (
+    M_FOLLOW,
+    M_PREPRESS,
+    M_ZERO,
+    NO_EVENTS,
+    P_BREAK,
+    P_CLOSING,
+    P_HOLD,
+    P_IDLE,
+    P_LIVE,
+    P_MAKE,
+    P_OPENING,
+    P_PREPRESS,
+    P_PRESET,
+    Q_NONE,
+    Q_Q1,
+    Q_Q2,
+    Q_Q3,
+    Q_Q4,
+    V_CLOSED,
+    V_FIELD,
+    V_PRESET,
+    Event,
+    Fault,
+    Motor,
+    Phase,
+    Quadrant,
+    Sensors,
+    Valve,
+)
 
 Q = Quadrant
 C, O, M = Valve.CLOSED, Valve.OPEN, Valve.METER
-
-# enum members as module constants: an attribute lookup on an Enum class is slow
-P_IDLE = Phase.IDLE
-P_LIVE = Phase.LIVE
-P_PRESET = Phase.PRESET
-P_BREAK = Phase.BREAK
-P_MAKE = Phase.MAKE
-P_PREPRESS = Phase.PREPRESS
-P_OPENING = Phase.OPENING
-P_CLOSING = Phase.CLOSING
-P_HOLD = Phase.HOLD
-M_ZERO = Motor.ZERO
-M_FOLLOW = Motor.FOLLOW
-M_PREPRESS = Motor.PREPRESS
-V_CLOSED = Valve.CLOSED
-V_FIELD = Valve.FIELD
-V_PRESET = Valve.PRESET
-Q_NONE = Quadrant.NONE
-Q_Q1 = Quadrant.Q1
-Q_Q2 = Quadrant.Q2
-Q_Q3 = Quadrant.Q3
-Q_Q4 = Quadrant.Q4
 
 
 class ValveSet(NamedTuple):

@@ -58,6 +58,14 @@ class Phase(IntEnum):
     HOLD = 8  # supervisor hold: motor 0, LH closed, Diff valves de-energised
 
 
+# The members as module constants, for the per-period code to import: a global lookup is
+# cheaper than an attribute lookup on an Enum class.
+Q_NONE, Q_Q1, Q_Q2, Q_Q3, Q_Q4 = Quadrant
+V_CLOSED, V_OPEN, V_METER, V_FIELD, V_PRESET = Valve
+M_ZERO, M_FOLLOW, M_PREPRESS = Motor
+P_IDLE, P_LIVE, P_PRESET, P_BREAK, P_MAKE, P_PREPRESS, P_OPENING, P_CLOSING, P_HOLD = Phase
+
+
 class Fault(IntFlag):
     """Causes the supervisor knows; any of them drives HOLD."""
 
