@@ -167,6 +167,5 @@ class RigNodes:
             skip = (lay.crc_signal, lay.counter_signal)
         full: dict[str, Value] = {s.name: 0 for s in msg.signals if s.name not in skip}
         for k, v in signals.items():
-            info = self.codec.signals[k]
-            full[k] = min(info.maximum, max(info.minimum, v)) if isinstance(v, float) else v
+            full[k] = self.codec.clip(k, v) if isinstance(v, float) else v
         return self.tx.frame(name, full)

@@ -100,23 +100,17 @@ class DriveBackend(Protocol):
     def stop(self) -> None: ...
 
 
-def clip_to_range(codec: Codec, signal: str, value: float) -> float:
-    """``value`` [SI] clipped to the DBC range of ``signal``."""
-    info = codec.signals[signal]
-    return min(info.maximum, max(info.minimum, value))
-
-
 def inverter_command_signals(codec: Codec, cmd: Command) -> dict[str, float | int]:
     """The signals of CTRL_InverterCmd for one command, clipped to their DBC ranges."""
     return {"InvCmd_Enable": int(cmd.enable),
-            "InvCmd_SpeedReq": clip_to_range(codec, "InvCmd_SpeedReq", cmd.speed),
-            "InvCmd_TorqueLimit": clip_to_range(codec, "InvCmd_TorqueLimit", cmd.torque_limit)}
+            "InvCmd_SpeedReq": codec.clip("InvCmd_SpeedReq", cmd.speed),
+            "InvCmd_TorqueLimit": codec.clip("InvCmd_TorqueLimit", cmd.torque_limit)}
 
 
 def valve_command_signals(codec: Codec, cmd: Command) -> dict[str, float | int]:
     """The signals of CTRL_ValveCmd for one command, clipped to their DBC ranges."""
-    return {"ValveCmd_LhPist": clip_to_range(codec, "ValveCmd_LhPist", cmd.i_lh_pist),
-            "ValveCmd_LhRod": clip_to_range(codec, "ValveCmd_LhRod", cmd.i_lh_rod),
+    return {"ValveCmd_LhPist": codec.clip("ValveCmd_LhPist", cmd.i_lh_pist),
+            "ValveCmd_LhRod": codec.clip("ValveCmd_LhRod", cmd.i_lh_rod),
             "ValveCmd_DiffPist": int(cmd.diff_pist),
             "ValveCmd_DiffRod": int(cmd.diff_rod)}
 
@@ -296,7 +290,7 @@ class BusIO:
         sig["CtrlSt_LimSpeed"] = int(bool(status.limits & LIMIT_SPEED))
         sig["CtrlSt_LimPower"] = int(bool(status.limits & LIMIT_POWER))
         # the velocity the loops work on (the limited request)
-        sig["CtrlSt_VelocityCmd"] = clip_to_range(self.codec, "CtrlSt_VelocityCmd", status.v_req)
+        sig["CtrlSt_VelocityCmd"] = self.codec.clip("CtrlSt_VelocityCmd", status.v_req)
         for name, mask in _FAULT_BITS.items():
             sig[name] = int(bool(status.faults & mask))
         sig["CtrlSt_FltE2E"] = int(drops["crc"] + drops["jump"] > 0)

@@ -64,6 +64,8 @@ from eha_ctrl.types import (
     Q_Q4,
     V_CLOSED,
     V_FIELD,
+    V_METER,
+    V_OPEN,
     V_PRESET,
     Event,
     Fault,
@@ -75,7 +77,7 @@ from eha_ctrl.types import (
 )
 
 Q = Quadrant
-C, O, M = Valve.CLOSED, Valve.OPEN, Valve.METER
+C, O, M = V_CLOSED, V_OPEN, V_METER  # short names for the valve tables
 
 
 class ValveSet(NamedTuple):

@@ -60,10 +60,15 @@ class Phase(IntEnum):
 
 # The members as module constants, for the per-period code to import: a global lookup is
 # cheaper than an attribute lookup on an Enum class.
-Q_NONE, Q_Q1, Q_Q2, Q_Q3, Q_Q4 = Quadrant
-V_CLOSED, V_OPEN, V_METER, V_FIELD, V_PRESET = Valve
-M_ZERO, M_FOLLOW, M_PREPRESS = Motor
-P_IDLE, P_LIVE, P_PRESET, P_BREAK, P_MAKE, P_PREPRESS, P_OPENING, P_CLOSING, P_HOLD = Phase
+Q_NONE, Q_Q1, Q_Q2, Q_Q3, Q_Q4 = (Quadrant.NONE, Quadrant.Q1, Quadrant.Q2, Quadrant.Q3,
+                                  Quadrant.Q4)
+V_CLOSED, V_OPEN, V_METER, V_FIELD, V_PRESET = (Valve.CLOSED, Valve.OPEN, Valve.METER,
+                                                Valve.FIELD, Valve.PRESET)
+M_ZERO, M_FOLLOW, M_PREPRESS = Motor.ZERO, Motor.FOLLOW, Motor.PREPRESS
+P_IDLE, P_LIVE, P_PRESET, P_BREAK, P_MAKE = (Phase.IDLE, Phase.LIVE, Phase.PRESET, Phase.BREAK,
+                                             Phase.MAKE)
+P_PREPRESS, P_OPENING, P_CLOSING, P_HOLD = (Phase.PREPRESS, Phase.OPENING, Phase.CLOSING,
+                                            Phase.HOLD)
 
 
 class Fault(IntFlag):

@@ -176,3 +176,8 @@ class Codec:
         info = self.signals[signal]
         slack = 0.5 * info.resolution
         return info.minimum - slack <= value_si <= info.maximum + slack
+
+    def clip(self, signal: str, value_si: float) -> float:
+        """``value_si`` clipped to the DBC's [min, max] of ``signal``."""
+        info = self.signals[signal]
+        return min(info.maximum, max(info.minimum, value_si))
