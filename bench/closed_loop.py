@@ -18,7 +18,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from hil.closed_loop import run  # noqa: E402
+from hil.harness.closed_loop import run  # noqa: E402
 from hil.suite.cases import load_suite  # noqa: E402
 
 CASES = ("vr_F-30kN_v+100", "fr_Q2-Q1_v+100_dF5", "fr_Q3-Q4_v-150_dF5")

@@ -24,7 +24,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from eha_ctrl.controller import Controller  # noqa: E402
 from eha_ctrl.types import Request  # noqa: E402
-from hil.closed_loop import run, sensors_of  # noqa: E402
+from hil.harness.closed_loop import run, sensors_of  # noqa: E402
 from hil.suite.cases import load_suite  # noqa: E402
 
 CASES = ("vr_F-30kN_v+100", "fr_Q2-Q1_v+100_dF5")

@@ -21,9 +21,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from hil.diagnose.diagnosis import diagnose  # noqa: E402
-from hil.diagnose.emps import load_model  # noqa: E402
-from hil.recordings import from_emps_mat  # noqa: E402
+from diagnosis.diagnosis import diagnose  # noqa: E402
+from diagnosis.emps import load_model  # noqa: E402
+from recordings import from_emps_mat  # noqa: E402
 
 DEFAULT = Path("/work/shared/data/emps/DATA_EMPS.mat")
 
@@ -67,7 +67,7 @@ def main(argv: list[str]) -> int:
 
 
 def _rig(seconds: float) -> dict[str, object]:
-    from hil.diagnose.rig import load_rig_model, synthesise_rig
+    from hil.rigmodel.model import load_rig_model, synthesise_rig
 
     model = load_rig_model()
     fc = model.rig.friction.coulomb_pos

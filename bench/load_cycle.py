@@ -34,8 +34,8 @@ def main(argv: list[str]) -> int:
     from hil.cycles.loader import load_builtin
     from hil.cycles.runner import closed_loop_available, evaluate, run_cycle
     from hil.cycles.scaling import REFERENCE_SCALING, to_rig
-    from hil.params import load_rig
-    from hil.sweep import sweep
+    from hil.harness.sweep import sweep
+    from hil.plant.params import load_rig
 
     rig = load_rig()
     sc = to_rig(load_builtin("1.8t_dig_dump_arm"), rig, REFERENCE_SCALING)

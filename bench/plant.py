@@ -17,10 +17,10 @@ import time
 
 import numpy as np
 
-from hil.params import load_rig
 from hil.plant import L, Plant
+from hil.plant.params import load_rig
 from hil.plant.reference import reference_run
-from hil.scenarios import bench_profile
+from hil.plant.scenarios import bench_profile
 
 CHANNELS = {
     "p_pist": ("alg", L.A_P_PIST),

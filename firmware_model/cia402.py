@@ -39,8 +39,8 @@ from canopen.objectdictionary import ODVariable
 from canopen.sdo import SdoAbortedError
 
 from eha_ctrl.drives.cia402 import STATUSWORD_OF, PowerState, default_eds
+from firmware_model import slots as L
 from firmware_model.nodes import RigNodes
-from hil.plant import layout as L
 
 RPM = 2.0 * math.pi / 60.0
 S = PowerState

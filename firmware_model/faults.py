@@ -14,7 +14,7 @@ repeat     the alive counter repeats the previous frame's counter (CRC valid)
 jump       the alive counter advances by ``value`` (default 5) instead of 1 (CRC valid)
 crc        the CRC byte is inverted
 busoff     every frame of the node stops, and the node ignores what it receives
-device     plant-level fault bits ``bits`` (``hil.plant.layout.FAULT_*``) are set
+device     plant-level fault bits ``bits`` (``firmware_model.slots.FAULT_*``) are set
 force      the load rig's force set-point runs away to ``value`` [N] (a rig fault, beyond
            what the host may request on the bus)
 ========== ===========================================================================
@@ -47,8 +47,8 @@ import numpy as np
 from eha_ctrl.io.codec import Codec
 from eha_ctrl.io.e2e import COUNTER_MODULO, Verdict
 from eha_ctrl.io.guard import GuardParams, SourceGuard
+from firmware_model import slots as L
 from firmware_model.nodes import INVERTER_CMD, VALVE_CMD, RigNodes
-from hil.plant import layout as L
 
 __all__ = ["FaultyRigNodes", "GuardParams", "GuardedRigNodes", "Injection", "SourceGuard"]
 

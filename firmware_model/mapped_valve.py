@@ -21,7 +21,7 @@ import can
 import numpy as np
 
 from eha_ctrl.drives.mapping import ValveMapping, load_mapping
-from hil.plant import layout as L
+from firmware_model import slots as L
 
 #: plant fault bit of each logical output
 FAULT_BITS = {"i_lh_pist": L.FAULT_LHP_OPEN, "i_lh_rod": L.FAULT_LHR_OPEN,

@@ -21,7 +21,7 @@ import numpy as np
 from eha_ctrl.io.codec import Codec, Value
 from eha_ctrl.io.e2e import E2E, E2EReceiver, Verdict
 from eha_ctrl.io.tx import Transmitter
-from hil.plant import layout as L
+from firmware_model import slots as L
 
 INVERTER_CMD = "CTRL_InverterCmd"
 VALVE_CMD = "CTRL_ValveCmd"
@@ -54,7 +54,7 @@ class RigNodes:
         self._ids = {self.codec.message(n).frame_id: n
                      for n in (INVERTER_CMD, VALVE_CMD, RIG_FORCE, SYNC)}
         self._rig_state_every = rig_state_every
-        #: device faults to inject into the plant (bits hil.plant.layout.FAULT_*)
+        #: device faults to inject into the plant (bits firmware_model.slots.FAULT_*)
         self.device_faults = 0
 
     # ------------------------------------------------------------------ receive

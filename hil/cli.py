@@ -46,7 +46,7 @@ def _simulate(argv: list[str]) -> int:
     ap.add_argument("--duration", type=float, default=20.0, help="simulated time [s]")
     ap.add_argument("--out", type=Path, default=Path("out/simulate"), help="output folder")
     args = ap.parse_args(argv)
-    from hil.params import load_rig
+    from hil.plant.params import load_rig
 
     rig = load_rig(args.rig)  # validate before anything is written
     if not 0.5 <= args.duration <= 3600.0:
@@ -55,8 +55,8 @@ def _simulate(argv: list[str]) -> int:
 
     from eha_ctrl.paramfile import write_atomic
     from hil.plant import Plant
-    from hil.plots import plot_trace, save_figure
-    from hil.scenarios import bench_profile
+    from hil.plant.plots import plot_trace, save_figure
+    from hil.plant.scenarios import bench_profile
 
     cmds, ic = bench_profile(rig, args.duration)
     t0 = time.perf_counter()
@@ -80,7 +80,7 @@ def _check(argv: list[str]) -> int:
     ap = argparse.ArgumentParser(prog=f"{PROG} check", description="Validate a rig parameter file.")
     ap.add_argument("path", type=Path)
     args = ap.parse_args(argv)
-    from hil.params import load_rig
+    from hil.plant.params import load_rig
 
     load_rig(args.path)
     print(f"{args.path}: ok")
@@ -90,11 +90,11 @@ def _check(argv: list[str]) -> int:
 COMMANDS: dict[str, tuple[Callable[[list[str]], int], str]] = {
     "replay": (_delegate("hil.suite.cli", "replay_main"), "replay a test case or suite"),
     "simulate": (_simulate, "open-loop plant run on the bench scenario"),
-    "diagnose": (_delegate("hil.diagnose.cli", "diagnose_main"), "diagnose a recording"),
-    "make-recording": (_delegate("hil.make_recording", "make_recording_main"),
+    "diagnose": (_delegate("hil.rigmodel.cli", "diagnose_main"), "diagnose a recording"),
+    "make-recording": (_delegate("hil.rigmodel.make_recording", "make_recording_main"),
                        "simulate a recording with effects switched on"),
     "check": (_check, "validate a rig parameter file"),
-    "rig": (_delegate("hil.rig_process", "main"), "run the simulated rig on a bus"),
+    "rig": (_delegate("hil.harness.rig_process", "main"), "run the simulated rig on a bus"),
     "cycle": (_delegate("hil.cycles.cli", "cycle_main"),
               "run a load cycle with the outer position loop: tracking, energy, plots"),
     "losses": (_delegate("hil.cycles.cli", "losses_main"), "loss breakdown per component"),

@@ -30,6 +30,7 @@ def test_ruff_is_clean() -> None:
 
 
 def test_mypy_is_clean() -> None:
-    r = subprocess.run([_tool("mypy"), "src", "hil", "firmware_model", "can_db"], cwd=ROOT,
+    r = subprocess.run([_tool("mypy"), "src", "hil", "firmware_model", "can_db",
+                        "diagnosis", "recordings"], cwd=ROOT,
                        capture_output=True, text=True, timeout=600)
     assert r.returncode == 0, r.stdout[-3000:]

@@ -67,14 +67,14 @@ def _check_parallel(args: argparse.Namespace) -> None:
 
 
 def _load_rig(path: Path | None) -> Any:
-    from hil.params import load_rig
+    from hil.plant.params import load_rig
 
     return load_rig(path)
 
 
 def _write(out: Path, stem: str, md: str, data: dict[str, Any], fig: Any) -> None:
     from eha_ctrl.paramfile import write_atomic
-    from hil.plots import save_figure
+    from hil.plant.plots import save_figure
 
     out.mkdir(parents=True, exist_ok=True)
     save_figure(fig, out / f"{stem}.png")
@@ -184,9 +184,9 @@ def _cycle(argv: list[str]) -> int:
     rig = _load_rig(args.rig)
     ctl = _check_mode(args.mode)
     sc = resolve_cycle(args.cycle, rig, args.scaling)
+    from hil.cycles.energy import loss_breakdown
     from hil.cycles.plots import plot_cycle
     from hil.cycles.runner import evaluate, run_cycle
-    from hil.energy import loss_breakdown
 
     run = run_cycle(sc, rig, mode=args.mode, p_acc0=args.p_acc0, seed=args.seed,
                     controller_params=ctl)
@@ -238,12 +238,12 @@ def _losses(argv: list[str]) -> int:
                     help="use the 20 s open-loop bench scenario instead of a cycle")
     args = ap.parse_args(argv)
     rig = _load_rig(args.rig)
+    from hil.cycles.energy import eha_stored_energy, loss_breakdown
     from hil.cycles.plots import plot_losses
-    from hil.energy import eha_stored_energy, loss_breakdown
     from hil.plant import Plant
 
     if args.bench:
-        from hil.scenarios import bench_profile
+        from hil.plant.scenarios import bench_profile
 
         cmds, ic = bench_profile(rig, 20.0)
         plant = Plant(rig, initial=ic)
@@ -320,7 +320,7 @@ def _effmap(argv: list[str]) -> int:
         run_point,
     )
     from hil.cycles.plots import plot_efficiency_map
-    from hil.sweep import sweep
+    from hil.harness.sweep import sweep
 
     speeds = _floats("--speeds", args.speeds, REFERENCE_SPEEDS, 1e-3, 1.0)
     forces = _floats("--forces", args.forces, REFERENCE_FORCES, 0.0, 1e6)
@@ -409,7 +409,7 @@ def _grid(argv: list[str]) -> int:
     ctl = _check_mode(args.mode)
     levels = _floats("--levels", args.levels, GRID_LEVELS, 0.01, 1.0)
     sc = resolve_cycle(args.cycle, rig, args.scaling)
-    from hil.sweep import grid, sweep
+    from hil.harness.sweep import grid, sweep
 
     cases = [{**g, "cycle": sc, "rig": rig, "mode": args.mode, "p_acc0": args.p_acc0,
               "controller": ctl} for g in grid(v=levels, f=levels)]
@@ -497,7 +497,7 @@ def _table(argv: list[str]) -> int:
     rig = _load_rig(args.rig)
     ctl = _check_mode(args.mode)
     from hil.cycles.loader import BUILTIN
-    from hil.sweep import sweep
+    from hil.harness.sweep import sweep
 
     names = [n for n in BUILTIN if n.startswith("18t_")]
     cases = [{"name": n, "rig": rig, "mode": args.mode, "p_acc0": args.p_acc0,

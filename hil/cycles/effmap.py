@@ -25,9 +25,9 @@ from typing import Any
 
 import numpy as np
 
+from hil.cycles.energy import quasi_stationary_efficiency, trace_energies
 from hil.cycles.openloop import QUADRANTS, REFERENCE_VALVING, Valving, steady_point
-from hil.energy import quasi_stationary_efficiency, trace_energies
-from hil.params import RigParams, load_rig
+from hil.plant.params import RigParams, load_rig
 
 __all__ = ["DRIVERS", "MapSettings", "REFERENCE_MAP", "map_cases", "run_point", "peak_efficiency",
            "REFERENCE_SPEEDS", "REFERENCE_FORCES"]
@@ -81,7 +81,7 @@ def _closed(rig: RigParams, pt: Any, period: float, ctl: Any) -> Any:
     """Run the controller on the point's velocity profile; a Trace-like result."""
     from types import SimpleNamespace
 
-    from hil import closed_loop
+    from hil.harness import closed_loop
     from hil.plant import L
 
     v = pt.v_profile

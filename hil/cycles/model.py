@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hil.params import RigParams
+from hil.plant.params import RigParams
 
 __all__ = ["LoadCycle", "LOAD_KINDS"]
 

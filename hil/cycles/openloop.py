@@ -16,9 +16,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hil.params import RigParams
+from firmware_model import slots as L
 from hil.plant import InitialConditions
-from hil.plant import layout as L
+from hil.plant.params import RigParams
 
 __all__ = ["QUADRANTS", "REFERENCE_VALVING", "SteadyPoint", "Valving", "quadrant_of",
            "steady_point", "feedforward_commands"]

@@ -19,8 +19,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.tri import Triangulation  # noqa: E402
 
-from hil.params import RigParams  # noqa: E402
 from hil.plant import L  # noqa: E402
+from hil.plant.params import RigParams  # noqa: E402
 
 __all__ = ["plot_cycle", "plot_efficiency_map", "plot_losses"]
 

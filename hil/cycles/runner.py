@@ -1,6 +1,6 @@
 """Run a scaled load cycle on the simulated rig and evaluate it.
 
-``mode="closed"``: the controller with its outer position loop (:mod:`hil.closed_loop`)
+``mode="closed"``: the controller with its outer position loop (:mod:`hil.harness.closed_loop`)
 follows the position reference with the velocity reference as feed-forward, while the rig
 applies the cycle's force. ``mode="open"``: no controller; the valves are sequenced from
 the references (:func:`hil.cycles.openloop.feedforward_commands`), which shows what the
@@ -15,12 +15,12 @@ from typing import Any
 
 import numpy as np
 
+from hil.cycles.energy import CycleEnergies, eha_stored_energy, run_energies
 from hil.cycles.metrics import delay_ms, itae, rmse_mm
 from hil.cycles.openloop import REFERENCE_VALVING, feedforward_commands
 from hil.cycles.scaling import ScaledCycle
-from hil.energy import CycleEnergies, eha_stored_energy, run_energies
-from hil.params import RigParams
 from hil.plant import L, Plant
+from hil.plant.params import RigParams
 
 __all__ = ["CycleRun", "MODES", "run_cycle", "evaluate", "closed_loop_available"]
 
@@ -30,7 +30,7 @@ MODES = ("closed", "open")
 def closed_loop_available() -> str:
     """'' if the controller's closed loop can be imported, else the reason it cannot."""
     try:
-        import hil.closed_loop  # noqa: F401
+        import hil.harness.closed_loop  # noqa: F401
     except Exception as exc:  # ImportError, or an error inside the controller package
         return f"{type(exc).__name__}: {exc}"
     return ""
@@ -83,8 +83,9 @@ def run_cycle(sc: ScaledCycle, rig: RigParams, *, mode: str, p_acc0: float,
     if mode == "closed":
         why = closed_loop_available()
         if why:
-            raise RuntimeError(f"closed loop: expected hil.closed_loop importable, but got {why}")
-        from hil import closed_loop
+            raise RuntimeError("closed loop: expected hil.harness.closed_loop importable, "
+                               f"but got {why}")
+        from hil.harness import closed_loop
 
         res = closed_loop.run(_lookup(sc.v, dt), _lookup(sc.force, dt), sc.duration,
                               x0=float(sc.x[0]), p_acc0=p_acc0, params=controller_params,

@@ -21,7 +21,7 @@
 This changes the gradients of the profiles as well as their values (as the paper notes).
 The result is resampled onto the rig's control period.
 
->>> from hil.params import load_rig
+>>> from hil.plant.params import load_rig
 >>> rig = load_rig()
 >>> [round(v, 3) for v in max_velocity(rig)]
 [0.208, 0.309]
@@ -37,7 +37,7 @@ from scipy.signal import butter, sosfiltfilt
 
 from eha_ctrl.paramfile import param
 from hil.cycles.model import LoadCycle
-from hil.params import RigParams
+from hil.plant.params import RigParams
 
 __all__ = ["ScaledCycle", "ScalingParams", "REFERENCE_SCALING", "max_velocity",
            "pressure_limit", "scale_cycle", "to_rig", "linear_scaled"]

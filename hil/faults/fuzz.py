@@ -171,7 +171,7 @@ def _run_param_file(text: str, loader: Callable[[Path], Any], suffix: str) -> No
 
 
 def run_rig_toml(text: str) -> None:
-    from hil.params import load_rig
+    from hil.plant.params import load_rig
 
     _run_param_file(text, load_rig, "rig")
 
@@ -284,7 +284,7 @@ def _log_strategy(formats: tuple[str, ...] = LOG_FORMATS) -> st.SearchStrategy[t
 
 def run_read_log(arg: tuple[str, bytes]) -> None:
     """read_log: frames or RecordingError naming the file (and the frame if malformed)."""
-    from hil.recorder import read_log
+    from recordings.recorder import read_log
 
     sfx, data = arg
     p = _scratch() / f"r{sfx}"
@@ -299,7 +299,7 @@ def run_read_log(arg: tuple[str, bytes]) -> None:
 
 def run_can_recording(arg: tuple[str, bytes]) -> None:
     """load_can_recording: a Recording or RecordingError naming the file."""
-    from hil.bus_decode import load_can_recording
+    from recordings.drives import load_can_recording
 
     sfx, data = arg
     p = _scratch() / f"c{sfx}"
@@ -326,8 +326,8 @@ def _recording_strategy() -> st.SearchStrategy[tuple[str, bytes]]:
 
 
 def run_recording(arg: tuple[str, bytes]) -> None:
-    """hil.recordings.load: a Recording or RecordingError; CSV errors name the line."""
-    from hil.recordings.load import load
+    """recordings.load: a Recording or RecordingError; CSV errors name the line."""
+    from recordings.load import load
 
     sfx, data = arg
     p = _scratch() / f"rec{sfx}"
@@ -344,7 +344,7 @@ def run_recording(arg: tuple[str, bytes]) -> None:
 def targets(log_formats: tuple[str, ...] = LOG_FORMATS) -> dict[str, Target]:
     """Every fuzz target by name (CAN logs in ``log_formats``)."""
     from eha_ctrl.params import default_params_path
-    from hil.params import default_rig_path
+    from hil.plant.params import default_rig_path
 
     return {
         "decode": Target("decode", _frame_strategy(), run_decode),

@@ -81,9 +81,9 @@ def serve_rig(interface: str, channel: str, x0: float, force0: float) -> int:
     so on a loaded machine its drives see no commands and time out)."""
 
     from eha_ctrl.io.bus import open_bus
-    from hil.params import load_rig
+    from hil.harness.rig_process import RigProcess
     from hil.plant import InitialConditions, Plant
-    from hil.rig_process import RigProcess
+    from hil.plant.params import load_rig
 
     rig = load_rig()
     plant = Plant(rig, initial=InitialConditions(x0=x0, force0=force0))
@@ -241,9 +241,9 @@ class _Threads:
     def __init__(self, interface: str, channel: str) -> None:
         import threading
 
-        from hil.params import load_rig
+        from hil.harness.rig_process import RigProcess
         from hil.plant import InitialConditions, Plant
-        from hil.rig_process import RigProcess
+        from hil.plant.params import load_rig
 
         self.interface, self.channel = interface, channel
         self.threading = threading

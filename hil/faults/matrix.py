@@ -33,10 +33,10 @@ import numpy as np
 from eha_ctrl.io.codec import Codec
 from eha_ctrl.io.e2e import E2E
 from eha_ctrl.params import ControllerParams, load_params
+from firmware_model import slots as L
 from firmware_model.faults import Injection
 from hil.faults.runner import Scenario, Trace, run_scenario
-from hil.params import RigParams, load_rig
-from hil.plant import layout as L
+from hil.plant.params import RigParams, load_rig
 
 ONSET = 0.6  # [s] fault onset
 RESET = 5.75  # [s] host reset

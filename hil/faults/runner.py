@@ -1,7 +1,7 @@
 """One fault scenario: host, controller and rig exchanging the real DBC frames by direct calls.
 
 The order of one period k (t = k * period) is the lockstep order of
-:func:`hil.direct.run_direct`: the host sends its request, the rig force set-point and
+:func:`hil.harness.direct.run_direct`: the host sends its request, the rig force set-point and
 SYNC; the rig advances the plant with the commands of the previous period and publishes
 its frames (through the injector); a spoofing node, if any, sends its frames; the
 controller reads what arrived, steps and sends its commands, which the drives take for
@@ -31,11 +31,11 @@ from eha_ctrl.io.e2e import E2EReceiver, Verdict
 from eha_ctrl.io.tx import Transmitter
 from eha_ctrl.params import ControllerParams, load_params
 from eha_ctrl.types import Sensors
+from firmware_model import slots as L
 from firmware_model.faults import GuardedRigNodes, GuardParams, Injection
 from hil.faults.guard import GuardedBusIO
-from hil.params import RigParams, load_rig
 from hil.plant import Plant
-from hil.plant import layout as L
+from hil.plant.params import RigParams, load_rig
 
 
 class Spoofer(Protocol):

@@ -15,10 +15,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from eha_ctrl.errors import ParamError, SimulationError
-from hil.params import RigParams, load_rig
-from hil.plant import layout as L
+from firmware_model import slots as L
 from hil.plant.core import NAUX_ALL, advance, run_profile, stored_energy
 from hil.plant.pack import MODE_DRIVES, MODE_REPLAY, MODE_RIG, pack
+from hil.plant.params import RigParams, load_rig
 
 __all__ = ["Command", "InitialConditions", "Plant", "Trace", "L"]
 

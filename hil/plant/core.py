@@ -25,9 +25,9 @@ import math
 import numpy as np
 from numba import njit
 
+from firmware_model import slots as L
 from firmware_model.inverter import inverter_torque
 from firmware_model.valve_driver import lh_spool, switching_valve
-from hil.plant import layout as L
 from hil.plant.laws import (
     check_valve,
     friction_force,

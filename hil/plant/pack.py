@@ -1,4 +1,4 @@
-"""Pack a :class:`~hil.params.RigParams` into the flat array the compiled core reads."""
+"""Pack a :class:`~hil.plant.params.RigParams` into the flat array the compiled core reads."""
 
 from __future__ import annotations
 
@@ -6,8 +6,8 @@ import math
 
 import numpy as np
 
-from hil.params import RigParams
-from hil.plant import layout as L
+from firmware_model import slots as L
+from hil.plant.params import RigParams
 
 _NAMES = """
 AP AA STROKE V0 MPIST CYL_LEAK KSTOP CSTOP

@@ -14,11 +14,11 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from eha_ctrl.errors import SimulationError
-from hil.params import RigParams
+from firmware_model import slots as L
 from hil.plant import InitialConditions, initial_state
-from hil.plant import layout as L
 from hil.plant.core import D_FSET, D_WREF, ND, NU, _jacobian, begin_period, devices, pressures, rhs
 from hil.plant.pack import K_NSLOT, SCALE0, pack
+from hil.plant.params import RigParams
 
 
 def reference_run(

@@ -60,8 +60,8 @@ def replay_main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     drives = None
     if args.bus is not None:
-        from hil.bus_replay import parse_bus
-        from hil.direct import DriveSetup
+        from hil.harness.bus_replay import parse_bus
+        from hil.harness.direct import DriveSetup
 
         try:
             for b in (args.bus, args.drive_bus, args.valve_bus):

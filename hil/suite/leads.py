@@ -55,8 +55,8 @@ def cases_for(switch: str, speed: float, suite_path: str | None = None) -> list[
 
 def run_point(point: dict[str, Any]) -> dict[str, Any]:
     """Run one (switch, velocity, lead) point: its cases' verdicts and peak deviations."""
-    from hil.closed_loop import run
-    from hil.params import load_rig
+    from hil.harness.closed_loop import run
+    from hil.plant.params import load_rig
     from hil.suite.cases import load_suite
     from hil.suite.metrics import evaluate
 
@@ -100,7 +100,7 @@ def _leads(text: str) -> list[float]:
 
 
 def tune_leads_main(argv: list[str]) -> int:
-    from hil.sweep import sweep
+    from hil.harness.sweep import sweep
 
     ap = argparse.ArgumentParser(prog="python -m hil tune-leads",
                                  description=__doc__.splitlines()[0])
@@ -117,7 +117,7 @@ def tune_leads_main(argv: list[str]) -> int:
     args = ap.parse_args(argv)
     base = load_params(args.params)  # validated before anything runs
     if args.rig is not None:
-        from hil.params import load_rig
+        from hil.plant.params import load_rig
 
         load_rig(args.rig)
     switches = [s.strip() for s in args.switch.split(",") if s.strip()]

@@ -12,8 +12,8 @@ from typing import Any
 import numpy as np
 
 from eha_ctrl.types import Phase
-from hil.closed_loop import Result
-from hil.plant import layout as L
+from firmware_model import slots as L
+from hil.harness.closed_loop import Result
 from hil.suite.cases import Case
 
 

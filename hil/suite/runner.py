@@ -12,8 +12,8 @@ import numpy as np
 from tqdm import tqdm
 
 from eha_ctrl.errors import EhaError
-from hil.closed_loop import run
-from hil.plant import layout as L
+from firmware_model import slots as L
+from hil.harness.closed_loop import run
 from hil.suite.cases import Case, load_suite
 from hil.suite.metrics import evaluate
 
@@ -68,7 +68,7 @@ def host_profile(case: Case, period: float = 1e-3) -> Any:
     """The host's per-period request and force of ``case`` (velocity mode)."""
     import math
 
-    from hil.bus_runner import HostProfile
+    from hil.harness.bus_runner import HostProfile
 
     n = int(round(case.duration / period))
     tk = period * np.arange(n)
@@ -78,12 +78,12 @@ def host_profile(case: Case, period: float = 1e-3) -> Any:
 
 def run_case_direct(case: Case, workdir: Path, drives: Any = None,
                     period: float = 1e-3) -> Any:
-    """``case`` in lockstep with direct calls (:func:`hil.direct.run_direct`), its frames
+    """``case`` in lockstep with direct calls (:func:`hil.harness.direct.run_direct`), its frames
     written as a recording and decoded like one from a bus: the result any bus run in
     lockstep gives (the frames are the same)."""
     from eha_ctrl.cli import make_step
-    from hil.bus_replay import result_from_recording
-    from hil.direct import run_direct
+    from hil.harness.bus_replay import result_from_recording
+    from hil.harness.direct import run_direct
     from hil.plant import Plant
 
     prof = host_profile(case, period)
@@ -104,14 +104,14 @@ def run_case_over_buses(case: Case, bus: str, workdir: Path, drives: Any,
                         period: float = 1e-3) -> Any:
     """``case`` in lockstep over ``bus`` (the drives on ``drive_bus``, the valve driver on
     ``valve_bus`` if given; all INTERFACE:CHANNEL), the rig and the daemon as processes
-    with the drive protocols of ``drives`` (:class:`hil.direct.DriveSetup`); the
+    with the drive protocols of ``drives`` (:class:`hil.harness.direct.DriveSetup`); the
     recording (every bus) stays in workdir."""
     from eha_ctrl.io.bus import open_bus
     from eha_ctrl.io.codec import Codec
-    from hil.bus_replay import await_ready, parse_bus, result_from_recording, spawn
-    from hil.bus_runner import BusRunner
-    from hil.direct import daemon_toml
-    from hil.recorder import Recorder
+    from hil.harness.bus_replay import await_ready, parse_bus, result_from_recording, spawn
+    from hil.harness.bus_runner import BusRunner
+    from hil.harness.direct import daemon_toml
+    from recordings.recorder import Recorder
 
     iface, channel = parse_bus(bus)
     d_iface, d_channel = parse_bus(drive_bus) if drive_bus else ("", "")
@@ -169,10 +169,10 @@ def run_cases_over_bus(
     """Run cases one after the other over ``bus`` (INTERFACE:CHANNEL, or ``direct``: direct
     calls) in lockstep, the rig and the controller daemon as separate processes; every
     case's recording stays in workdir. ``drives``: the drive protocols
-    (:class:`hil.direct.DriveSetup`, default the own), on ``drive_bus`` / ``valve_bus``
+    (:class:`hil.harness.direct.DriveSetup`, default the own), on ``drive_bus`` / ``valve_bus``
     if given."""
-    from hil.bus_replay import parse_bus, run_case_over_bus
-    from hil.direct import DriveSetup
+    from hil.harness.bus_replay import parse_bus, run_case_over_bus
+    from hil.harness.direct import DriveSetup
 
     drives = drives if drives is not None else DriveSetup()
     workdir = Path(workdir)

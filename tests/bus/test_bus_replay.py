@@ -110,9 +110,9 @@ def test_power_limited_run_is_judged_alike_from_its_recording(tmp_path: Path) ->
     request, and CTRL_Status carries that limited velocity and the power-limit flag, so a
     run rebuilt from its recording is judged against the same request as in-process."""
     from eha_ctrl.io.codec import Codec
-    from hil.recorder import read_log
     from hil.suite.cases import load_suite
     from hil.suite.runner import run_case, run_case_direct, summarise
+    from recordings.recorder import read_log
 
     case = load_suite().case("vr_F+45kN_v+150")
     ref, _ = run_case(case)

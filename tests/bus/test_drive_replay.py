@@ -121,8 +121,8 @@ def test_drives_on_their_buses_give_the_own_protocols_sequences_and_metrics(
         assert own[name]["sequence"] == own[name]["expected_sequence"], name
         assert compare(own[name], drv[name]) == [], name
     rec = tmp_path / "drives" / CASES[0] / "recordings" / f"{CASES[0]}.blf"
-    from hil.bus_decode import decode_frames
-    from hil.recorder import read_log
+    from recordings.drives import decode_frames
+    from recordings.recorder import read_log
 
     frames = read_log(rec)
     assert {0x185, 0x205, 0x0CEF8027, 0x0CFF2080} <= {m.arbitration_id for m in frames}

@@ -20,11 +20,11 @@ import pytest
 
 from eha_ctrl.cli import make_step
 from eha_ctrl.loop import BusIO, ControlLoop
-from hil.bus_runner import BusRunner, HostProfile
-from hil.direct import run_direct
+from hil.harness.bus_runner import BusRunner, HostProfile
+from hil.harness.direct import run_direct
+from hil.harness.rig_process import RigProcess
 from hil.plant import Plant
-from hil.recorder import Recorder, read_log
-from hil.rig_process import RigProcess
+from recordings.recorder import Recorder, read_log
 
 IDS = {0x100, 0x110, 0x200, 0x210, 0x220, 0x230, 0x300}
 

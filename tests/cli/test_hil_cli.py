@@ -7,7 +7,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from hil.params import default_rig_path
+from hil.plant.params import default_rig_path
 
 
 def run(*args: str) -> subprocess.CompletedProcess[str]:

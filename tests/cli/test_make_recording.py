@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 from eha_ctrl.errors import ParamError
-from hil.bus_decode import load_can_recording
-from hil.make_recording import make_recording, parse_effect
-from hil.recordings.load import load
+from hil.rigmodel.make_recording import make_recording, parse_effect
+from recordings.drives import load_can_recording
+from recordings.load import load
 
 CASE = "vr_F-30kN_v+100"
 

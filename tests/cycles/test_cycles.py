@@ -22,7 +22,7 @@ from hil.cycles.scaling import (
     to_rig,
 )
 from hil.cycles.synth import CYCLES, _csv
-from hil.params import load_rig
+from hil.plant.params import load_rig
 
 RIG = load_rig()
 

@@ -7,7 +7,7 @@ import importlib
 
 import pytest
 
-MODULES = ["hil.energy", "hil.sweep", "hil.cycles.metrics", "hil.cycles.scaling"]
+MODULES = ["hil.cycles.energy", "hil.harness.sweep", "hil.cycles.metrics", "hil.cycles.scaling"]
 
 
 @pytest.mark.parametrize("name", MODULES)

@@ -16,7 +16,7 @@ from hil.cycles.effmap import REFERENCE_MAP, map_cases, peak_efficiency, run_poi
 from hil.cycles.metrics import delay_ms, itae, rmse_mm
 from hil.cycles.runner import closed_loop_available, evaluate, run_cycle
 from hil.cycles.scaling import REFERENCE_SCALING, ScaledCycle, to_rig
-from hil.params import load_rig
+from hil.plant.params import load_rig
 
 RIG = load_rig()
 
@@ -53,7 +53,7 @@ def test_open_loop_cycle_energies_match_the_plant() -> None:
     e = m.energies
     assert e.elec_net == pytest.approx(run.energy["electric"], rel=0.01)
     assert e.cyl_in + e.cyl_out == pytest.approx(run.energy["load"], rel=0.01)
-    from hil.energy import loss_breakdown
+    from hil.cycles.energy import loss_breakdown
 
     lb = loss_breakdown(run.energy, stored_change=run.stored_change,
                         eha_stored_change=run.eha_stored_change)

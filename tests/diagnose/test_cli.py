@@ -7,9 +7,9 @@ from pathlib import Path
 
 import pytest
 
-from hil.diagnose.cli import diagnose_main
-from hil.diagnose.synth import MoveProfile, synthesise
-from hil.recordings.csvfile import to_csv_text
+from diagnosis.cli import diagnose_main
+from diagnosis.synth import MoveProfile, synthesise
+from recordings.csvfile import to_csv_text
 
 
 @pytest.fixture(scope="module")

@@ -9,9 +9,9 @@ from __future__ import annotations
 
 import pytest
 
-from hil.diagnose.diagnosis import diagnose
-from hil.diagnose.emps import load_model
-from hil.diagnose.synth import MoveProfile, synthesise
+from diagnosis.diagnosis import diagnose
+from diagnosis.emps import load_model
+from diagnosis.synth import MoveProfile, synthesise
 
 PROFILE = MoveProfile(duration=8.0)
 NOISE = 1e-6  # [m] position noise inside the loop
@@ -44,7 +44,7 @@ def test_concealed_effect_is_named_and_recovered(effect_id: str) -> None:
     d = _run({effect_id: truth}, seed=5)
     chosen = d.selection.chosen
     assert chosen.ids == (effect_id,), f"named {chosen.ids}"
-    from hil.diagnose.effects import REGISTRY
+    from diagnosis.effects import REGISTRY
 
     main = REGISTRY.get(effect_id).main
     assert chosen.values[effect_id][main] == pytest.approx(truth[main], rel=0.15)
@@ -63,7 +63,7 @@ def test_clean_recording_names_nothing(seed: int) -> None:
 @pytest.mark.slow
 def test_sensor_offset_is_not_claimed_because_it_is_unobservable() -> None:
     # the axis dynamics do not depend on absolute position and the run starts from the
-    # measured position, so a constant sensor offset leaves no trace (see hil.diagnose.emps)
+    # measured position, so a constant sensor offset leaves no trace (see diagnosis.emps)
     d = _run({"sensor_offset": {"x0": 0.002}}, seed=7)
     assert d.selection.nothing_missing
 

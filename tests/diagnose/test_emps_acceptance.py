@@ -10,9 +10,9 @@ from pathlib import Path
 
 import pytest
 
-from hil.diagnose.diagnosis import Diagnosis, diagnose
-from hil.diagnose.emps import load_model
-from hil.recordings import from_emps_mat
+from diagnosis.diagnosis import Diagnosis, diagnose
+from diagnosis.emps import load_model
+from recordings import from_emps_mat
 
 EMPS = Path("/work/shared/data/emps/DATA_EMPS.mat")
 FC_PUBLISHED = 20.39  # [N]

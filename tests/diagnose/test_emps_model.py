@@ -7,10 +7,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from diagnosis import emps
+from diagnosis.model import full_vector
 from eha_ctrl.errors import RecordingError
-from hil.diagnose import emps
-from hil.diagnose.model import full_vector
-from hil.recordings import Recording, from_emps_mat
+from recordings import Recording, from_emps_mat
 
 EMPS = Path("/work/shared/data/emps/DATA_EMPS.mat")
 

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hil.diagnose import locate as loc
-from hil.diagnose.regimes import MotionThresholds, motion_regimes
-from hil.recordings import Recording
+from diagnosis import locate as loc
+from diagnosis.regimes import MotionThresholds, motion_regimes
+from recordings import Recording
 
 
 def _rec(n: int = 5000) -> Recording:

@@ -8,10 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from eha_ctrl.errors import ParamError
-from hil.diagnose import emps
-from hil.diagnose.effects import REGISTRY
-from hil.diagnose.model import (
+from diagnosis import emps
+from diagnosis.effects import REGISTRY
+from diagnosis.model import (
     Effect,
     Param,
     Registry,
@@ -21,6 +20,7 @@ from hil.diagnose.model import (
     full_vector,
     supports,
 )
+from eha_ctrl.errors import ParamError
 
 REQUIRED = [
     "coulomb_friction", "stribeck_friction", "asymmetric_friction", "viscous_friction",

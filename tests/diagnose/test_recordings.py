@@ -9,8 +9,8 @@ import pytest
 import scipy.io
 
 from eha_ctrl.errors import RecordingError
-from hil.recordings import Recording, from_can_log, from_csv, from_emps_mat, from_mf4, load
-from hil.recordings.csvfile import to_csv_text
+from recordings import Recording, from_can_log, from_csv, from_emps_mat, from_mf4, load
+from recordings.csvfile import to_csv_text
 
 EMPS = Path("/work/shared/data/emps/DATA_EMPS.mat")
 

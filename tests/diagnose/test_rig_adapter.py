@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hil.diagnose.diagnosis import diagnose
-from hil.diagnose.effects import REGISTRY
-from hil.diagnose.model import full_vector
-from hil.diagnose.rig import load_rig_model, synthesise_rig
+from diagnosis.diagnosis import diagnose
+from diagnosis.effects import REGISTRY
+from diagnosis.model import full_vector
+from hil.rigmodel.model import load_rig_model, synthesise_rig
 
 CANDIDATES = ["coulomb_friction", "force_offset", "cylinder_leakage"]
 

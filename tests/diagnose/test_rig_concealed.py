@@ -10,10 +10,10 @@ from __future__ import annotations
 
 import pytest
 
-from hil.diagnose.diagnosis import Diagnosis, diagnose
-from hil.diagnose.effects import REGISTRY
-from hil.diagnose.model import full_vector
-from hil.diagnose.rig import RigProfile, load_rig_model, synthesise_rig
+from diagnosis.diagnosis import Diagnosis, diagnose
+from diagnosis.effects import REGISTRY
+from diagnosis.model import full_vector
+from hil.rigmodel.model import RigProfile, load_rig_model, synthesise_rig
 
 
 def _named_and_recovered(d: Diagnosis, effect_id: str, truth: float,

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from hil.energy import (
+from hil.cycles.energy import (
     CycleEnergies,
     boundary_energy,
     cycle_energies,
@@ -19,9 +19,9 @@ from hil.energy import (
     quasi_stationary_efficiency,
     trace_energies,
 )
-from hil.params import load_rig
 from hil.plant import Plant
-from hil.scenarios import bench_profile
+from hil.plant.params import load_rig
+from hil.plant.scenarios import bench_profile
 
 RIG = load_rig()
 

@@ -10,7 +10,7 @@ from eha_ctrl.controller import Controller
 from eha_ctrl.params import load_params
 from hil.faults.matrix import evaluate, scenarios
 from hil.faults.runner import run_scenario
-from hil.params import load_rig
+from hil.plant.params import load_rig
 
 
 class BlindController(Controller):

@@ -15,13 +15,13 @@ import can
 import pytest
 
 from eha_ctrl.errors import RecordingError
-from hil.recorder import Recorder, read_log, recover_mf4
+from recordings.recorder import Recorder, read_log, recover_mf4
 
 CHILD = textwrap.dedent(
     """
     import struct, sys, time
     import can
-    from hil.recorder import Recorder
+    from recordings.recorder import Recorder
     rec = Recorder(sys.argv[1])
     print("ready", flush=True)
     k = 0

@@ -8,7 +8,7 @@ from dataclasses import replace
 
 import pytest
 
-import hil.closed_loop as cl
+import hil.harness.closed_loop as cl
 from eha_ctrl.types import Phase
 from hil.suite.cases import load_suite
 from hil.suite.runner import run_case

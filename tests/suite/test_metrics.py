@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hil.closed_loop import STATUS_NAMES, Result
-from hil.plant import layout as L
+from firmware_model import slots as L
+from hil.harness.closed_loop import STATUS_NAMES, Result
 from hil.suite.cases import load_suite
 from hil.suite.metrics import evaluate, sequence_of
 

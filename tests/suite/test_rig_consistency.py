@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from eha_ctrl.params import load_params
-from hil.closed_loop import actuator_from_rig
+from hil.harness.closed_loop import actuator_from_rig
 
 
 def test_shipped_actuator_section_matches_the_reference_rig() -> None:

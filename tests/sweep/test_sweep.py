@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from hil.sweep import SweepError, grid, sweep
+from hil.harness.sweep import SweepError, grid, sweep
 
 
 def square_plus(case: dict[str, float]) -> float:

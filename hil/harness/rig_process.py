@@ -1,0 +1,239 @@
+"""The simulated rig on a bus: plant + drive, sensor and rig firmware models as one process.
+
+Two clocks:
+
+- **lockstep**: every ``HOST_Sync`` frame advances the plant one control period
+  with the commands received since the previous SYNC, then the rig publishes the
+  period's status and sensor frames. Deterministic, as fast as the bus allows.
+- **real time**: the plant advances every ``period`` seconds against an absolute
+  deadline (``due += period``); overruns are counted, not absorbed by drifting.
+
+Run it with ``python -m hil rig --interface socketcan --channel vcan0 [--lockstep]``.
+
+With a drive bus (``--drive-channel vcan1``) the swapped devices (a CiA 402 inverter, a
+mapped valve driver) talk on that bus and the sensors and the rig node on the first one
+(``--valve-channel vcan2``: the valve driver on a bus of its own); all are read in
+kernel order (:class:`eha_ctrl.drives.buses.MergedReader`). In lockstep
+the devices take ``HOST_Sync`` from the machine bus as their period's SYNC (the rig is one
+process); in real time the CiA 402 drive acts on the DLC-0 SYNC the controller produces
+on the drive bus.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import signal
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import can
+
+from eha_ctrl.errors import EhaError
+from firmware_model.nodes import SYNC, RigNodes
+from hil.plant import InitialConditions, Plant
+from hil.plant.params import load_rig
+
+log = logging.getLogger("hil.rig")
+
+
+@dataclass
+class RigStats:
+    periods: int = 0
+    overruns: int = 0
+    max_lateness_s: float = 0.0
+    drops: dict[str, int] = field(default_factory=dict)
+
+
+class RigProcess:
+    """Plant and firmware models bridged to a python-can bus."""
+
+    def __init__(self, bus: can.BusABC, plant: Plant, nodes: RigNodes | None = None, *,
+                 drive_bus: can.BusABC | None = None,
+                 valve_bus: can.BusABC | None = None) -> None:
+        """``nodes``: the rig's bus nodes (default: the project's own protocol; see
+        :func:`make_nodes` for a CiA 402 inverter or a DBC-mapped valve driver);
+        ``drive_bus``: the swapped devices' bus, ``valve_bus`` the valve driver's if apart
+        (see module doc)."""
+        self.bus = bus
+        self.drive_bus = drive_bus if drive_bus is not None else bus
+        self.valve_bus = valve_bus if valve_bus is not None else self.drive_bus
+        self.reader: Any = bus
+        buses = [bus] + [b for b in (drive_bus, valve_bus) if b is not None]
+        if len(buses) > 1:
+            from eha_ctrl.drives.buses import MergedReader
+
+            self.reader = MergedReader(buses)
+        self.plant = plant
+        self.nodes = nodes if nodes is not None else RigNodes(bus, force0=plant.initial.force0)
+        self.stats = RigStats()
+        self.stop_event = threading.Event()
+
+    def _step_and_publish(self) -> None:
+        meas = self.plant.step(self.nodes.command())
+        for frame in self.nodes.frames(meas, self.plant.time):
+            dev = self.nodes.device_of(frame)
+            (self.bus if dev is None else self.valve_bus if dev == "VALVE"
+             else self.drive_bus).send(frame)
+        self.stats.periods += 1
+
+    def on_message(self, msg: can.Message) -> bool:
+        """Lockstep handler of one frame; True if it was a SYNC and the plant advanced."""
+        if self.nodes.on_frame(msg) == SYNC:
+            self._step_and_publish()
+            return True
+        return False
+
+    def run_lockstep(
+        self, *, max_periods: int | None = None, idle_timeout: float = 30.0
+    ) -> RigStats:
+        """Advance on every SYNC until stopped, ``max_periods`` or ``idle_timeout`` [s] idle
+        (counted once the first frame has arrived)."""
+        last = time.monotonic()
+        started = False
+        while not self.stop_event.is_set():
+            msg = self.reader.recv(timeout=0.1)
+            if msg is None:
+                if started and time.monotonic() - last > idle_timeout:
+                    log.info("no frame for %.1f s: stopping", idle_timeout)
+                    break
+                continue
+            started = True
+            last = time.monotonic()
+            if self.on_message(msg):
+                if max_periods is not None and self.stats.periods >= max_periods:
+                    break
+        self.stats.drops = dict(self.nodes.drops)
+        return self.stats
+
+    def run_realtime(self, *, duration: float | None = None) -> RigStats:
+        """Advance every ``plant.period`` [s] against absolute deadlines until stopped."""
+        period = self.plant.period
+        t0 = time.monotonic()
+        due = t0 + period
+        while not self.stop_event.is_set():
+            now = time.monotonic()
+            while now < due:
+                msg = self.reader.recv(timeout=due - now)
+                if msg is not None:
+                    self.nodes.on_frame(msg)
+                now = time.monotonic()
+            # late or not: take every frame already waiting before the step
+            while (msg := self.reader.recv(timeout=0.0)) is not None:
+                self.nodes.on_frame(msg)
+            late = now - due
+            if late > period:
+                self.stats.overruns += 1
+            self.stats.max_lateness_s = max(self.stats.max_lateness_s, late)
+            self._step_and_publish()
+            due += period
+            if duration is not None and due - t0 > duration:
+                break
+        self.stats.drops = dict(self.nodes.drops)
+        return self.stats
+
+
+def make_nodes(bus: object, plant: Plant, *, inverter: str = "own", inverter_node_id: int = 5,
+               valves: str = "own", lockstep: bool = True,
+               drive_bus: object | None = None) -> RigNodes:
+    """The rig's nodes: ``inverter`` "own" or "cia402" (at ``inverter_node_id``), ``valves``
+    "own" or "mapped:PATH" (a valve mapping TOML, e.g. can_db/vendor/valve_j1939.toml);
+    the CiA 402 drive answers on ``drive_bus`` if given."""
+    if inverter == "own" and valves == "own":
+        return RigNodes(bus, force0=plant.initial.force0)
+    from firmware_model.cia402 import Cia402Drive, DriveRigNodes
+    from firmware_model.mapped_valve import MappedValveDriver
+
+    inv = None
+    if inverter == "cia402":
+        inv = Cia402Drive(bus if drive_bus is None else drive_bus, inverter_node_id,
+                          period=plant.period)
+        inv.tx_on_sync = not lockstep
+    elif inverter != "own":
+        raise EhaError(f"--inverter: expected 'own' or 'cia402', but got {inverter!r}")
+    val = None
+    if valves.startswith("mapped:"):
+        val = MappedValveDriver(valves.partition(":")[2], period=plant.period)
+    elif valves != "own":
+        raise EhaError(f"--valves: expected 'own' or 'mapped:PATH', but got {valves!r}")
+    return DriveRigNodes(bus, inverter=inv, valves=val, force0=plant.initial.force0)
+
+
+def main(argv: list[str]) -> int:
+    """``python -m hil rig``: run the simulated rig on a bus."""
+    from eha_ctrl.io.bus import open_buses
+
+    ap = argparse.ArgumentParser(prog="python -m hil rig", description=__doc__.splitlines()[0])
+    ap.add_argument("--interface", default="socketcan")
+    ap.add_argument("--channel", default="vcan0")
+    ap.add_argument("--drive-interface", help="the drive bus's interface (default: --interface)")
+    ap.add_argument("--drive-channel", help="a separate bus for the CiA 402 / mapped devices")
+    ap.add_argument("--valve-interface", help="the valve bus's interface")
+    ap.add_argument("--valve-channel", help="a bus of its own for the mapped valve driver")
+    ap.add_argument("--rig", type=Path, help="rig parameter file (default: the reference rig)")
+    ap.add_argument("--lockstep", action="store_true", help="advance on SYNC frames")
+    ap.add_argument("--duration", type=float, help="real time: stop after this many seconds")
+    ap.add_argument("--max-periods", type=int, help="lockstep: stop after this many periods")
+    ap.add_argument("--x0", type=float, default=0.05, help="initial rod position [m]")
+    ap.add_argument("--force0", type=float, default=0.0, help="initial rig force [N]")
+    ap.add_argument("--stats", type=Path, help="write the run statistics (JSON) here at exit")
+    ap.add_argument("--inverter", default="own", help="inverter protocol: own or cia402")
+    ap.add_argument("--inverter-node-id", type=int, default=5, help="CiA 402 node ID")
+    ap.add_argument("--valves", default="own",
+                    help="valve-driver protocol: own or mapped:PATH (mapping TOML)")
+    args = ap.parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(message)s",
+                        stream=sys.stderr)
+    rig = load_rig(args.rig)
+    plant = Plant(rig, initial=InitialConditions(x0=args.x0, force0=args.force0))
+    Plant(rig, initial=plant.initial).step(RigNodes(None).command())  # load compiled code now
+    if args.drive_channel and args.inverter == "own" and args.valves == "own":
+        raise EhaError("--drive-channel: expected --inverter cia402 or --valves mapped:PATH "
+                       "(the own protocol stays on --channel), but got neither")
+    if args.valve_channel and not args.valves.startswith("mapped:"):
+        raise EhaError(f"--valve-channel: expected --valves mapped:PATH, but got "
+                       f"{args.valves!r}")
+    bus, dbus, vbus = open_buses(
+        args.interface, args.channel, drive_interface=args.drive_interface or "",
+        drive_channel=args.drive_channel or "", valve_interface=args.valve_interface or "",
+        valve_channel=args.valve_channel or "")
+    extra = [b for b in (dbus, vbus) if b is not None]
+    try:
+        nodes = make_nodes(bus, plant, inverter=args.inverter,
+                           inverter_node_id=args.inverter_node_id, valves=args.valves,
+                           lockstep=args.lockstep, drive_bus=dbus)
+    except EhaError:
+        for b in (bus, *extra):
+            b.shutdown()
+        raise
+    proc = RigProcess(bus, plant, nodes, drive_bus=dbus, valve_bus=vbus)
+
+    def _stop(signum: int, frame: object) -> None:
+        proc.stop_event.set()
+
+    # restored on return: an in-process caller (a test, a forked worker) keeps its own
+    old_handlers = {s: signal.signal(s, _stop) for s in (signal.SIGTERM, signal.SIGINT)}
+    print("rig ready", flush=True)
+    try:
+        if args.lockstep:
+            stats = proc.run_lockstep(max_periods=args.max_periods)
+        else:
+            stats = proc.run_realtime(duration=args.duration)
+    except EhaError:
+        raise
+    finally:
+        for b in (bus, *extra):
+            b.shutdown()
+        for sig, h in old_handlers.items():
+            signal.signal(sig, h)
+    log.info("periods=%d overruns=%d drops=%s", stats.periods, stats.overruns, stats.drops)
+    if args.stats:
+        from eha_ctrl.paramfile import write_atomic
+
+        write_atomic(args.stats, json.dumps(stats.__dict__) + "\n")
+    return 0

@@ -1,0 +1,29 @@
+"""Recordings: named channels with units on one time base, from files of several formats.
+
+Every loader returns a :class:`Recording`; a file that cannot be read raises
+:class:`~eha_ctrl.errors.RecordingError` naming the file and the line (CSV), the
+field (MAT, MF4) or the frame (CAN log). Loaders never write anything.
+
+>>> import numpy as np
+>>> rec = Recording.from_arrays({"t": np.arange(3) * 1e-3, "x": np.zeros(3)},
+...                             {"t": "s", "x": "m"}, source="<doc>")
+>>> rec.n, rec.dt, rec.unit("x")
+(3, 0.001, 'm')
+"""
+
+from recordings.can import from_can_log
+from recordings.core import Recording
+from recordings.csvfile import from_csv, to_csv_text
+from recordings.load import load
+from recordings.matfile import from_emps_mat
+from recordings.mf4 import from_mf4
+
+__all__ = [
+    "Recording",
+    "from_can_log",
+    "from_csv",
+    "from_emps_mat",
+    "from_mf4",
+    "load",
+    "to_csv_text",
+]

@@ -1,0 +1,209 @@
+"""A CAN recording of the rig, decoded through the DBC into per-period channels.
+
+Every period the sensor node ends with ``SENS_Motion``; one row is emitted there,
+holding the latest value of every signal (SI units, as the codec gives them) under
+the rig's channel names (``firmware_model.slots.MEAS_NAMES``) plus the controller's
+commands (``cmd_*``) and, where present, the controller status (``ctrl_*``).
+
+Frames of the real-drive protocols fill the same channels (:class:`DriveChannels`): the
+CiA 402 inverter's TPDO1 (speed, torque, state from the statusword), TPDO2 (DC link
+voltage and current) and RPDO1 (speed request, enable), and the mapped valve driver's
+feedback and command messages (currents, Diff states). By default the shipped set-up is
+decoded: the simulated inverter (``can_db/eds/eha_inverter.eds``, node 5, 0.1 rpm, DC
+current at 0x2010) and the example valve driver (``can_db/vendor/valve_j1939.toml``).
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Iterable
+from pathlib import Path
+from typing import Any
+
+import can
+import numpy as np
+
+from eha_ctrl.errors import ProtocolError, RecordingError
+from eha_ctrl.io.codec import Codec
+from recordings import Recording
+
+#: channel -> (DBC signal, unit)
+CHANNELS: dict[str, tuple[str, str]] = {
+    "p_pist": ("Press_Pist", "Pa"),
+    "p_rod": ("Press_Rod", "Pa"),
+    "p_A": ("Press_A", "Pa"),
+    "p_B": ("Press_B", "Pa"),
+    "p_acc": ("Press_Acc", "Pa"),
+    "x": ("Motion_RodPosition", "m"),
+    "f_lc": ("Motion_Force", "N"),
+    "speed": ("InvSt_Speed", "rad/s"),
+    "torque": ("InvSt_Torque", "N*m"),
+    "u_dc": ("InvSt_DcVoltage", "V"),
+    "i_dc": ("InvSt_DcCurrent", "A"),
+    "i_lh_pist": ("ValveSt_LhPistCurrent", "A"),
+    "i_lh_rod": ("ValveSt_LhRodCurrent", "A"),
+    "diff_pist": ("ValveSt_DiffPistFb", "-"),
+    "diff_rod": ("ValveSt_DiffRodFb", "-"),
+    "inverter_state": ("InvSt_State", "-"),
+    "cmd_speed": ("InvCmd_SpeedReq", "rad/s"),
+    "cmd_enable": ("InvCmd_Enable", "-"),
+    "cmd_i_lh_pist": ("ValveCmd_LhPist", "A"),
+    "cmd_i_lh_rod": ("ValveCmd_LhRod", "A"),
+    "cmd_diff_pist": ("ValveCmd_DiffPist", "-"),
+    "cmd_diff_rod": ("ValveCmd_DiffRod", "-"),
+    "ctrl_quadrant": ("CtrlSt_Quadrant", "-"),
+    "ctrl_hold": ("CtrlSt_Hold", "-"),
+    "ctrl_phase": ("CtrlSt_SyncPhase", "-"),
+    "ctrl_v_cmd": ("CtrlSt_VelocityCmd", "m/s"),
+    "v_req": ("MotReq_Velocity", "m/s"),
+    "f_set": ("RigForce_Force", "N"),
+}
+ROW_MESSAGE = "SENS_Motion"
+#: the simulated inverter's manufacturer object of the DC link current [10 mA]
+SIM_DC_CURRENT_OBJECT = 0x2010
+
+
+class DriveChannels:
+    """Decoder of the real-drive frames into the channels above (see module doc)."""
+
+    def __init__(self, cia402: Any = None, mapping: str | Path | None = None,
+                 period: float = 1e-3) -> None:
+        """``cia402``: a :class:`eha_ctrl.drives.Cia402Config` (None: no CiA 402 frames);
+        ``mapping``: a valve mapping TOML (None: no vendor frames)."""
+        from eha_ctrl.drives.cia402 import RPM, default_eds, feedback_state, pdo_layout, power_state
+
+        self._pdos: dict[int, list[tuple[Any, Callable[[int], dict[str, float]]]]] = {}
+        if cia402 is not None:
+            import canopen
+            from canopen.objectdictionary import ODVariable
+
+            od = canopen.import_od(str(cia402.eds or default_eds()), cia402.node_id)
+
+            def var_of(index: int, sub: int = 0) -> ODVariable:
+                obj = od[index]
+                return obj if isinstance(obj, ODVariable) else obj[sub]
+
+            rated = float(var_of(0x6076).default or 0) * 1e-3  # [N*m]
+            w = cia402.velocity_unit * RPM
+            conv: dict[int, Callable[[int], dict[str, float]]] = {
+                0x6041: lambda v: {"inverter_state": float(feedback_state(power_state(v)))},
+                0x606C: lambda v: {"speed": v * w},
+                0x6077: lambda v: {"torque": v * 1e-3 * rated},
+                0x6079: lambda v: {"u_dc": v * 1e-3},
+                0x6040: lambda v: {"cmd_enable": float(v & 0x8F == 0x0F)},
+                0x60FF: lambda v: {"cmd_speed": v * w},
+            }
+            if cia402.dc_current_object:
+                conv[cia402.dc_current_object] = lambda v: {"i_dc": v * 0.01}
+            for cob, _, _, _, entries in pdo_layout(cia402).values():
+                row = []
+                for e in entries:
+                    index = e >> 16
+                    row.append((var_of(index, (e >> 8) & 0xFF), conv.get(index, lambda v: {})))
+                self._pdos[cob] = row
+        self._vendor: dict[tuple[int, bool], tuple[Any, list[tuple[str, str, Any]]]] = {}
+        if mapping is not None:
+            from eha_ctrl.drives.mapping import load_mapping
+
+            vm = load_mapping(mapping, period=period)
+            for spec in vm.messages.values():
+                sigs = [("cmd_" + k if spec.direction == "command" else k, sm.signal, sm)
+                        for k, sm in (vm.command if spec.direction == "command"
+                                      else vm.feedback).items() if sm.message == spec.name]
+                self._vendor[(spec.frame_id, spec.is_extended)] = (
+                    vm.db.get_message_by_name(spec.name), sigs)
+
+    @classmethod
+    def shipped(cls) -> DriveChannels:
+        """The simulated inverter and the example valve driver (see module doc)."""
+        from eha_ctrl.drives.cia402 import Cia402Config
+        from eha_ctrl.drives.mapped import example_mapping
+
+        return cls(Cia402Config(dc_current_object=SIM_DC_CURRENT_OBJECT), example_mapping())
+
+    def decode(self, msg: can.Message) -> dict[str, float] | None:
+        """The channels a drive frame carries, or None if it is not one."""
+        data = bytes(msg.data)
+        if not msg.is_extended_id and msg.arbitration_id in self._pdos:
+            out: dict[str, float] = {}
+            off = 0
+            for var, f in self._pdos[msg.arbitration_id]:
+                n = len(var) // 8
+                if off + n > len(data):
+                    return None  # a shorter TPDO2 (no DC current): nothing of it is used
+                out.update(f(int(var.decode_raw(data[off:off + n]))))
+                off += n
+            return out
+        vendor = self._vendor.get((msg.arbitration_id, msg.is_extended_id))
+        if vendor is None:
+            return None
+        m, sigs = vendor
+        v = m.decode(data, decode_choices=False, scaling=True)
+        out = {}
+        for ch, sig, sm in sigs:
+            x = float(v[sig])
+            out[ch] = x * sm.factor if ch.endswith(("i_lh_pist", "i_lh_rod")) else float(
+                int(x) == sm.on)
+        return out
+
+
+_SHIPPED: list[DriveChannels] = []
+
+
+def shipped_drives() -> DriveChannels:
+    """:meth:`DriveChannels.shipped`, built once."""
+    if not _SHIPPED:
+        _SHIPPED.append(DriveChannels.shipped())
+    return _SHIPPED[0]
+
+
+def decode_frames(frames: Iterable[can.Message], codec: Codec | None = None,
+                  source: str = "<frames>", drives: DriveChannels | None = None
+                  ) -> dict[str, np.ndarray]:
+    """Per-period channels (plus ``t`` [s]) from frames in bus order; ``drives``: the
+    real-drive frames to decode (default: the shipped set-up, :func:`shipped_drives`)."""
+    codec = codec if codec is not None else Codec()
+    drives = drives if drives is not None else shipped_drives()
+    own = {(m.frame_id, m.is_extended_frame) for m in codec.db.messages}
+    latest: dict[str, float] = {}
+    rows: list[list[float]] = []
+    times: list[float] = []
+    names = list(CHANNELS)
+    row_id = codec.message(ROW_MESSAGE).frame_id
+    for k, msg in enumerate(frames):
+        if msg.is_error_frame or msg.is_remote_frame:
+            continue
+        if (msg.arbitration_id, msg.is_extended_id) not in own:
+            got = drives.decode(msg)
+            if got is not None:
+                latest.update({CHANNELS[n][0]: x for n, x in got.items()})
+            continue
+        try:
+            _, values = codec.decode(msg.arbitration_id, msg.data)
+        except ProtocolError as exc:
+            if "expected a message of the DBC" in str(exc):
+                continue  # a frame of another node on the same bus
+            raise RecordingError(f"{source}: frame {k + 1} (ID 0x{msg.arbitration_id:03X}): "
+                                 f"{exc}") from None
+        latest.update({n: float(v) for n, v in values.items()})
+        if msg.arbitration_id == row_id:
+            rows.append([latest.get(CHANNELS[n][0], np.nan) for n in names])
+            times.append(float(msg.timestamp))
+    if not rows:
+        raise RecordingError(f"{source}: expected {ROW_MESSAGE} frames, but got none")
+    table = np.array(rows)
+    out = {n: table[:, i] for i, n in enumerate(names)}
+    out["t"] = np.array(times) - times[0]
+    return out
+
+
+def load_can_recording(path: str | os.PathLike[str]) -> Recording:
+    """A CAN log (.blf, .asc, .log, .mf4) as a :class:`recordings.Recording` of the rig."""
+    from recordings.recorder import read_log
+
+    frames = read_log(path)
+    ch = decode_frames(frames, source=str(path))
+    units = {n: u for n, (_, u) in CHANNELS.items()}
+    units["t"] = "s"
+    keep = {n: a for n, a in ch.items() if not np.isnan(a).all()}
+    return Recording.from_arrays(keep, {n: units[n] for n in keep}, source=str(path))

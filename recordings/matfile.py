@@ -1,0 +1,66 @@
+"""EMPS ``.mat`` files (MATLAB 5, as published with the EMPS benchmark)."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+import scipy.io
+
+from eha_ctrl.errors import RecordingError
+from recordings.core import Recording
+
+#: channel -> unit of the EMPS benchmark vectors (vir is the controller output voltage)
+EMPS_CHANNELS: dict[str, str] = {
+    "t": "s",
+    "qm": "m",
+    "qg": "m",
+    "vir": "V",
+    "pulses_N": "N",
+}
+#: scalar gains stored in the file
+EMPS_CONSTANTS: dict[str, str] = {"kp": "1/s", "kv": "V/(m/s)", "gtau": "N/V"}
+EMPS_REQUIRED = ("t", "qm", "qg", "vir")
+
+
+def from_emps_mat(path: str | os.PathLike[str]) -> Recording:
+    """Load an EMPS benchmark file: qm, qg [m], vir [V], t [s], optional pulses_N [N].
+
+    ``vir`` is the control voltage nu computed by the controller (it is called a force
+    in the benchmark description; the force is gtau*vir). The gains kp, kv, gtau become
+    ``constants``.
+    """
+    p = Path(path)
+    try:
+        data = scipy.io.loadmat(str(p), squeeze_me=False)
+    except FileNotFoundError:
+        raise RecordingError(f"{p}: expected a readable .mat file, but it does not exist") from None
+    except Exception as exc:  # scipy raises several types for a damaged file
+        raise RecordingError(f"{p}: expected a MATLAB 5 .mat file, but got: {exc}") from None
+    for key in EMPS_REQUIRED:
+        if key not in data:
+            have = sorted(k for k in data if not k.startswith("__"))
+            raise RecordingError(f"{p}: expected field '{key}', but got fields {have}")
+    channels: dict[str, np.ndarray] = {}
+    for key in EMPS_CHANNELS:
+        if key not in data:
+            continue
+        a = np.asarray(data[key])
+        if a.dtype.kind not in "fiu" or a.ndim != 2 or min(a.shape) != 1:
+            raise RecordingError(
+                f"{p}: field '{key}': expected a numeric vector, but got {a.dtype} {a.shape}"
+            )
+        channels[key] = a.ravel().astype(float)
+    consts: dict[str, float] = {}
+    for key in EMPS_CONSTANTS:
+        if key in data:
+            a = np.asarray(data[key])
+            if a.size != 1 or a.dtype.kind not in "fiu":
+                raise RecordingError(f"{p}: field '{key}': expected a scalar, but got {a.shape}")
+            consts[key] = float(a.ravel()[0])
+    units = {k: EMPS_CHANNELS[k] for k in channels}
+    return Recording.from_arrays(
+        channels, units, source=str(p), time="t",
+        constants=consts, constant_units={k: EMPS_CONSTANTS[k] for k in consts},
+    )
