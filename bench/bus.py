@@ -232,7 +232,7 @@ def recording_load(path: str, drive_bitrate: float, period: float = 1e-3,
     from eha_ctrl.drives.mapped import example_mapping
     from eha_ctrl.drives.mapping import load_mapping
     from eha_ctrl.io.busload import bus_rates, frame_bits
-    from hil.recorder import read_log
+    from recordings.recorder import read_log
 
     db = can_db.load_database()
     nominal, data = bus_rates(db)

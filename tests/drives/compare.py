@@ -60,7 +60,7 @@ def run_jsonl(args: argparse.Namespace) -> int:
     """Run the cases over ``args.run`` one by one, appending a JSON line per case."""
     import time
 
-    from hil.direct import DriveSetup
+    from hil.harness.direct import DriveSetup
     from hil.suite.cases import load_suite
     from hil.suite.runner import run_cases_over_bus
 

@@ -12,8 +12,8 @@ from eha_ctrl.cli import main
 from eha_ctrl.drives.mapped import example_mapping
 from eha_ctrl.io.codec import Codec
 from eha_ctrl.io.tx import Transmitter
+from hil.harness.rig_process import RigProcess, make_nodes
 from hil.plant import Plant
-from hil.rig_process import RigProcess, make_nodes
 
 N = 120
 

@@ -1,6 +1,6 @@
 """Recordings with the real-drive protocols decode into the same channels as the own one.
 
-The CiA 402 TPDOs and RPDO, the vendor valve frames (hil.bus_decode.DriveChannels) against
+The CiA 402 TPDOs and RPDO, the vendor valve frames (recordings.drives.DriveChannels) against
 INV_Status / CTRL_InverterCmd / VALVE_Status / CTRL_ValveCmd of the same lockstep run.
 """
 
@@ -9,10 +9,10 @@ from __future__ import annotations
 import numpy as np
 
 from eha_ctrl.cli import make_step
-from hil.bus_decode import decode_frames
-from hil.bus_runner import HostProfile
-from hil.direct import DriveSetup, run_direct
+from hil.harness.bus_runner import HostProfile
+from hil.harness.direct import DriveSetup, run_direct
 from hil.plant import Plant
+from recordings.drives import decode_frames
 
 N = 300
 

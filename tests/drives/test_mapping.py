@@ -104,8 +104,8 @@ def test_feedback_with_a_repeated_counter_is_dropped() -> None:
 
     from eha_ctrl.drives.mapped import MappedValves
     from eha_ctrl.io.codec import Codec
+    from firmware_model import slots as L
     from firmware_model.mapped_valve import MappedValveDriver
-    from hil.plant import layout as L
 
     class _IO:
         codec = Codec()

@@ -9,7 +9,7 @@ import pytest
 
 from eha_ctrl.errors import ParamError
 from eha_ctrl.paramfile import dumps, flatten, load, load_toml, replace, unit_of
-from hil.params import RigParams, default_rig_path, load_rig
+from hil.plant.params import RigParams, default_rig_path, load_rig
 
 REF = default_rig_path().read_text()
 
