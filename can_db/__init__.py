@@ -16,20 +16,23 @@ from importlib import resources
 import cantools
 import cantools.database
 
-from eha_ctrl.errors import ProtocolError
-
 #: File name of the CAN FD database inside this package.
 FD_DBC = "eha.dbc"
+
+
+class DbcError(ValueError):
+    """The packaged database was asked for in a form it does not have, or is not a CAN
+    database (``eha_ctrl.errors.ProtocolError`` derives from it)."""
 
 
 def dbc_path(fd: bool = True) -> str:
     """Return the file-system path of the packaged DBC (``fd=True``: the CAN FD database).
 
-    Raises :class:`~eha_ctrl.errors.ProtocolError` for ``fd=False``: no classic-CAN
+    Raises :class:`DbcError` for ``fd=False``: no classic-CAN
     variant is shipped, because a 1 kHz loop does not fit a classic bus below 50 % load.
     """
     if not fd:
-        raise ProtocolError(
+        raise DbcError(
             "can_db: expected fd=True (only the CAN FD database eha.dbc is shipped; "
             "classic CAN cannot carry the 1 kHz loop below 50 % load, see can_db/README.md), "
             "but got fd=False"
@@ -44,5 +47,5 @@ def load_database(fd: bool = True) -> cantools.database.Database:
     """
     db = cantools.database.load_file(dbc_path(fd), database_format="dbc", strict=True)
     if not isinstance(db, cantools.database.Database):  # pragma: no cover - dbc is always CAN
-        raise ProtocolError(f"can_db: expected a CAN database, but got {type(db).__name__}")
+        raise DbcError(f"can_db: expected a CAN database, but got {type(db).__name__}")
     return db

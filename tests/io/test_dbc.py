@@ -6,7 +6,7 @@ import canmatrix.formats
 import pytest
 
 import can_db
-from eha_ctrl.errors import ProtocolError
+from eha_ctrl.errors import EhaError, ProtocolError
 
 
 def test_cantools_and_canmatrix_agree(db):
@@ -73,5 +73,11 @@ def test_e2e_data_ids_unique_and_on_every_message_but_sync(db):
 
 
 def test_classic_variant_is_refused_with_the_reason():
-    with pytest.raises(ProtocolError, match="fd=True"):
+    with pytest.raises(can_db.DbcError, match="fd=True"):
         can_db.load_database(fd=False)
+
+
+def test_protocol_errors_are_dbc_errors_and_project_errors():
+    assert issubclass(ProtocolError, can_db.DbcError)
+    assert issubclass(ProtocolError, EhaError)
+    assert issubclass(can_db.DbcError, ValueError)

@@ -36,6 +36,7 @@ from dataclasses import dataclass
 
 import cantools.database
 
+import can_db
 from eha_ctrl.errors import ProtocolError
 
 #: CAN FD data lengths a DLC can express [byte].
@@ -217,8 +218,6 @@ def format_table(load: BusLoad) -> str:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Print the worst-case bus load of the packaged DBC; exit status 1 above the limit."""
-    import can_db
-
     ap = argparse.ArgumentParser(prog="python -m eha_ctrl.io.busload", description=main.__doc__)
     ap.add_argument("--nominal", type=float, default=None, help="nominal bit rate [bit/s]")
     ap.add_argument("--data", type=float, default=None, help="data-phase bit rate [bit/s]")

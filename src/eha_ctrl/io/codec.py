@@ -23,6 +23,7 @@ import cantools
 import cantools.database
 from cantools.database.can import Message
 
+import can_db
 from eha_ctrl.errors import ProtocolError
 
 #: DBC unit -> (SI unit, factor): value_si = value_dbc * factor.
@@ -67,8 +68,6 @@ def si_unit(dbc_unit: str | None) -> tuple[str, float]:
 
 @functools.lru_cache(maxsize=1)
 def _packaged_db() -> cantools.database.Database:
-    import can_db
-
     return can_db.load_database()
 
 
