@@ -127,6 +127,11 @@ class Request:
     age: float = 0.0
 
 
+#: the inverter torque limit [N*m] sent with the safe state (HOLD: motor held at zero speed);
+#: the simulated rig's inverter starts with it as well
+HOLD_TORQUE_LIMIT = 30.0
+
+
 class Command(NamedTuple):
     """Motor and valve commands of one period (to the inverter and valve driver)."""
 
