@@ -29,13 +29,30 @@ import logging
 import signal
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+import can
+
+from eha_ctrl.controller import Controller
+from eha_ctrl.drives import (
+    INVERTERS,
+    VALVES,
+    DriveSettings,
+    backend_class,
+    inverter_factory,
+    start_backends,
+    valve_factory,
+)
+from eha_ctrl.drives.cia402_config import Cia402Config
 from eha_ctrl.errors import EhaError, ParamError
-from eha_ctrl.loop import StepFn
-from eha_ctrl.paramfile import load_toml, param
+from eha_ctrl.io.bus import open_buses
+from eha_ctrl.io.guard import GuardParams
+from eha_ctrl.loop import BusIO, ControlLoop, StepFn
+from eha_ctrl.paramfile import load, load_toml, param, write_atomic
+from eha_ctrl.params import load_params
+from eha_ctrl.process import realtime_setup, sd_notify
 from eha_ctrl.types import Command, Request, Sensors, Status
 
 log = logging.getLogger("eha_ctrl")
@@ -86,14 +103,14 @@ class DaemonConfig:
             raise ParamError(
                 f"key 'log_format' [-]: expected 'text' or 'json', but got {self.log_format!r}"
             )
-        if self.inverter not in ("own", "cia402"):
-            raise ParamError(f"key 'inverter' [-]: expected 'own' or 'cia402', but got "
+        if self.inverter not in INVERTERS:
+            raise ParamError(f"key 'inverter' [-]: expected {_names(INVERTERS)}, but got "
                              f"{self.inverter!r}")
         if self.inverter_mode not in ("csv", "pv"):
             raise ParamError(f"key 'inverter_mode' [-]: expected 'csv' or 'pv', but got "
                              f"{self.inverter_mode!r}")
-        if self.valves not in ("own", "mapped"):
-            raise ParamError(f"key 'valves' [-]: expected 'own' or 'mapped', but got "
+        if self.valves not in VALVES:
+            raise ParamError(f"key 'valves' [-]: expected {_names(VALVES)}, but got "
                              f"{self.valves!r}")
         if self.valves == "mapped" and not self.valve_mapping:
             raise ParamError("key 'valve_mapping' [-]: expected a mapping file with "
@@ -129,6 +146,11 @@ class DaemonConfig:
                              f"valve_channel, but got {self.valve_interface!r} without one")
 
 
+def _names(table: Mapping[str, object]) -> str:
+    """The names of a backend table for a message: 'own' or 'cia402'."""
+    return " or ".join(repr(k) for k in table)
+
+
 class _JsonFormatter(logging.Formatter):
     def format(self, record: logging.LogRecord) -> str:
         return json.dumps({"t": round(record.created, 6), "level": record.levelname,
@@ -155,16 +177,11 @@ def _config(args: argparse.Namespace) -> DaemonConfig:
             base[k] = str(v) if k == "params" else v
     if getattr(args, "lockstep", False):
         base["lockstep"] = True
-    from eha_ctrl.paramfile import load
-
     return load(DaemonConfig, base, source=str(args.config or "<flags>"))
 
 
 def make_step(params_path: str = "") -> StepFn:
     """The composed pure controller step, wrapped with its state for the loop."""
-    from eha_ctrl.controller import Controller
-    from eha_ctrl.params import load_params
-
     params = load_params(Path(params_path) if params_path else None)
     ctrl = Controller(params)
     state = ctrl.initial_state()
@@ -179,65 +196,53 @@ def make_step(params_path: str = "") -> StepFn:
     return step
 
 
-def cia402_config(cfg: DaemonConfig) -> object:
+def cia402_config(cfg: DaemonConfig) -> Cia402Config:
     """The CiA 402 backend's settings from the daemon's."""
-    from eha_ctrl.drives import Cia402Config
-
     return Cia402Config(
         node_id=cfg.inverter_node_id, eds=cfg.inverter_eds, mode=cfg.inverter_mode,
         velocity_unit=cfg.inverter_velocity_unit, heartbeat_timeout=cfg.heartbeat_timeout,
         sync_producer=not cfg.lockstep, dc_current_object=cfg.inverter_dc_current_object)
 
 
-def make_io(bus: object, cfg: DaemonConfig, drive_bus: object | None = None,
-            valve_bus: object | None = None) -> object:
+def drive_settings(cfg: DaemonConfig) -> DriveSettings:
+    """What the drive backends need of the daemon's settings."""
+    return DriveSettings(period=cfg.period, cia402=cia402_config(cfg),
+                         valve_mapping=cfg.valve_mapping)
+
+
+def make_io(bus: can.BusABC, cfg: DaemonConfig, drive_bus: can.BusABC | None = None,
+            valve_bus: can.BusABC | None = None) -> BusIO:
     """The loop's I/O edge with the configured drive backends (mappings validated here);
     ``drive_bus``: the drives' own bus (``drive_channel``), ``valve_bus`` the valve
     driver's (``valve_channel``), if any."""
-    from eha_ctrl.io.guard import GuardParams
-    from eha_ctrl.loop import BusIO
-
     # a second sender of the host's request trips HOLD; in real time one sender's frames
     # may bunch within a period, in lockstep periods are exact
     guard = GuardParams(allow_bunching=not cfg.lockstep) if cfg.source_guard else None
     echoes = cfg.interface == "udp_multicast"  # it loops a node's own frames back to it
-    if cfg.inverter == "own" and cfg.valves == "own":
-        return BusIO(bus, source_guard=guard, bus_echoes=echoes)  # type: ignore[arg-type]
-    from eha_ctrl.drives import DriveBusIO, cia402_factory, mapped_factory
-
-    kw: dict[str, object] = {}
-    if cfg.inverter == "cia402":
-        kw["inverter"] = cia402_factory(cia402_config(cfg))  # type: ignore[arg-type]
-    if cfg.valves == "mapped":
-        kw["valves"] = mapped_factory(cfg.valve_mapping, period=cfg.period)
-    kw.update(drive_bus=drive_bus, valve_bus=valve_bus, source_guard=guard, bus_echoes=echoes)
-    return DriveBusIO(bus, **kw)  # type: ignore[arg-type]
+    ds = drive_settings(cfg)
+    return BusIO(bus, inverter=inverter_factory(cfg.inverter, ds),
+                 valves=valve_factory(cfg.valves, ds), drive_bus=drive_bus,
+                 valve_bus=valve_bus, source_guard=guard, bus_echoes=echoes)
 
 
 def _run(args: argparse.Namespace) -> int:
-    from eha_ctrl.drives import DriveBusIO, start_backends
-    from eha_ctrl.io.bus import open_buses
-    from eha_ctrl.loop import BusIO, ControlLoop, realtime_setup, sd_notify
-
     cfg = _config(args)
     _setup_logging(cfg.log_format)
     step = make_step(cfg.params)  # parameters validated before the bus is touched
-    if cfg.valves == "mapped":  # a bad mapping file fails before the bus is touched
-        from eha_ctrl.drives import load_mapping
-
-        load_mapping(cfg.valve_mapping, period=cfg.period)
+    # the backends' modules imported and a bad mapping file found before the bus is touched
+    ds = drive_settings(cfg)
+    inverter_factory(cfg.inverter, ds)
+    valve_factory(cfg.valves, ds)
     bus, dbus, vbus = open_buses(
         cfg.interface, cfg.channel, drive_interface=cfg.drive_interface,
         drive_channel=cfg.drive_channel, valve_interface=cfg.valve_interface,
         valve_channel=cfg.valve_channel)
     extra = [b for b in (dbus, vbus) if b is not None]  # the drive and valve buses
-    early: list[object] = []  # frames read during the drives' start-up
     try:
         io = make_io(bus, cfg, dbus, vbus)
-        assert isinstance(io, BusIO)
-        if isinstance(io, DriveBusIO):
-            early = list(start_backends(io, timeout=cfg.startup_timeout,
-                                        now=(lambda: 0.0) if cfg.lockstep else time.monotonic))
+        # frames read during the drives' start-up (none without one: the own protocol)
+        early = start_backends(io, timeout=cfg.startup_timeout,
+                               now=(lambda: 0.0) if cfg.lockstep else time.monotonic)
     except EhaError:
         for b in (bus, *extra):
             b.shutdown()
@@ -259,7 +264,7 @@ def _run(args: argparse.Namespace) -> int:
         realtime_setup(None if cfg.cpu < 0 else cfg.cpu, cfg.priority)
     else:
         for msg in early:  # e.g. the host's first SYNC, sent while the drives started
-            loop.on_message_lockstep(msg)  # type: ignore[arg-type]
+            loop.on_message_lockstep(msg)
     log.info("controller on %s:%s%s, period %.4f s, %s", cfg.interface, cfg.channel,
              (f", drives on {cfg.drive_interface or cfg.interface}:{cfg.drive_channel}"
               if cfg.drive_channel else "") + (f", valve driver on {cfg.valve_channel}"
@@ -283,8 +288,6 @@ def _run(args: argparse.Namespace) -> int:
     log.info("stopped after %d steps in %.1f s: overruns=%d drops=%s", stats.steps,
              time.monotonic() - t0, stats.overruns, dict(io.rx.drops))
     if args.stats is not None:
-        from eha_ctrl.paramfile import write_atomic
-
         summary = {**stats.summary(), "drops": dict(io.rx.drops)}
         write_atomic(args.stats, json.dumps(summary) + "\n")
     return 0
@@ -292,17 +295,10 @@ def _run(args: argparse.Namespace) -> int:
 
 def _check(args: argparse.Namespace) -> int:
     cfg = _config(args)
-    from eha_ctrl.params import load_params
-
     load_params(Path(cfg.params) if cfg.params else None)
-    if cfg.valves == "mapped":
-        from eha_ctrl.drives import load_mapping
-
-        load_mapping(cfg.valve_mapping, period=cfg.period)
-    if cfg.inverter == "cia402":
-        from eha_ctrl.drives.cia402 import check_eds
-
-        check_eds(cia402_config(cfg))  # type: ignore[arg-type]
+    ds = drive_settings(cfg)
+    backend_class("valves", cfg.valves).check_settings(ds)
+    backend_class("inverter", cfg.inverter).check_settings(ds)
     print("ok")
     return 0
 

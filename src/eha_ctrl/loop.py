@@ -10,39 +10,56 @@ schedules the step:
 - lockstep: one step per ``HOST_Sync``, once the period's sensor and drive
   frames have arrived (deterministic over any bus).
 
-The step itself is any ``step(sensors, request, t) -> (command, status)``.
+The step itself is any ``step(sensors, request, t) -> (command, status)``. The drive
+backends (own protocol by default) are in :mod:`eha_ctrl.drives`; the process set-up
+(real-time scheduling, systemd notification) in :mod:`eha_ctrl.process`.
 """
 
 from __future__ import annotations
 
-import ctypes
-import ctypes.util
-import logging
 import math
-import os
-import socket
 import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, Protocol
 
 import can
+import numpy as np
 
+from eha_ctrl.drives.base import (
+    DriveBackend,
+    DriveFeedback,
+    FrameSource,
+    InverterFactory,
+    ValveFactory,
+    ValveFeedback,
+)
+from eha_ctrl.drives.buses import MergedReader
+from eha_ctrl.drives.own import (
+    OwnInverter,
+    OwnValves,
+    inverter_command_signals,
+    valve_command_signals,
+)
 from eha_ctrl.io.codec import Codec
 from eha_ctrl.io.guard import GuardParams, RequestGuard
 from eha_ctrl.io.rx import Receiver
 from eha_ctrl.io.tx import Transmitter
 from eha_ctrl.speed_sync import LIMIT_POWER, LIMIT_SPEED
-from eha_ctrl.types import Command, Fault, Request, Sensors, Status
+from eha_ctrl.types import HOLD_TORQUE_LIMIT, Command, Fault, Request, Sensors, Status
 
-log = logging.getLogger("eha_ctrl.loop")
+__all__ = [
+    "HOLD_COMMAND", "INPUT_FRAMES", "BusIO", "ControlLoop", "DriveBackend", "DriveFeedback",
+    "LoopStats", "StepFn", "ValveFeedback", "inverter_command_signals",
+    "valve_command_signals",
+]
 
 StepFn = Callable[[Sensors, Request, float], tuple[Command, Status]]
 
 #: the frames one period of inputs consists of (lockstep waits for all of them)
 INPUT_FRAMES = ("SENS_Pressures", "SENS_Motion", "INV_Status", "VALVE_Status")
-HOLD_COMMAND = Command(speed=0.0, enable=True, torque_limit=30.0)
+#: the safe state's command (motor to zero speed, LH valves closed, Diff valves off)
+HOLD_COMMAND = Command(speed=0.0, enable=True, torque_limit=HOLD_TORQUE_LIMIT)
 
 _FAULT_BITS = {
     "CtrlSt_FltInputStale": Fault.STALE_PRESSURE | Fault.STALE_POSITION | Fault.STALE_DRIVE
@@ -60,131 +77,11 @@ def _age(store_age: float | None) -> float:
     return math.inf if store_age is None else store_age
 
 
-@dataclass(frozen=True)
-class DriveFeedback:
-    """What the controller needs from the inverter, with its age [s] (inf = never)."""
-
-    speed: float = math.nan  # [rad/s]
-    torque: float = math.nan  # [N*m]
-    state: int = 0  # 0 disabled, 1 enabled, 2 timeout stop, 3 fault
-    age: float = math.inf
-
-
-@dataclass(frozen=True)
-class ValveFeedback:
-    """What the controller needs from the valve driver, with its age [s]."""
-
-    diff_pist: bool = False
-    diff_rod: bool = False
-    i_lh_pist: float = math.nan  # [A]
-    i_lh_rod: float = math.nan  # [A]
-    fault: bool = False
-    age: float = math.inf
-
-
-class DriveBackend(Protocol):
-    """An inverter or valve-driver protocol (python-can's BusABC idea: swappable backends).
-
-    ``feed`` sees every received frame (returns True if it was the backend's), ``send``
-    transmits one period's command, ``start``/``stop`` run any start-up/shut-down
-    sequence (NMT, power state machine) and ``ready`` says whether the drive may be
-    enabled.
-    """
-
-    def feed(self, msg: can.Message, now: float) -> bool: ...
-
-    def send(self, cmd: Command, now: float) -> None: ...
-
-    def start(self, now: float) -> None: ...
-
-    def stop(self) -> None: ...
-
-
-def inverter_command_signals(codec: Codec, cmd: Command) -> dict[str, float | int]:
-    """The signals of CTRL_InverterCmd for one command, clipped to their DBC ranges."""
-    return {"InvCmd_Enable": int(cmd.enable),
-            "InvCmd_SpeedReq": codec.clip("InvCmd_SpeedReq", cmd.speed),
-            "InvCmd_TorqueLimit": codec.clip("InvCmd_TorqueLimit", cmd.torque_limit)}
-
-
-def valve_command_signals(codec: Codec, cmd: Command) -> dict[str, float | int]:
-    """The signals of CTRL_ValveCmd for one command, clipped to their DBC ranges."""
-    return {"ValveCmd_LhPist": codec.clip("ValveCmd_LhPist", cmd.i_lh_pist),
-            "ValveCmd_LhRod": codec.clip("ValveCmd_LhRod", cmd.i_lh_rod),
-            "ValveCmd_DiffPist": int(cmd.diff_pist),
-            "ValveCmd_DiffRod": int(cmd.diff_rod)}
-
-
-class OwnInverter:
-    """The project's own DBC protocol for the inverter (CTRL_InverterCmd / INV_Status)."""
-
-    def __init__(self, io: BusIO) -> None:
-        self.io = io
-
-    def feed(self, msg: can.Message, now: float) -> bool:
-        return False  # INV_Status goes through the shared receive store
-
-    def feedback(self, now: float) -> DriveFeedback:
-        st = self.io.rx.store
-        age = st.age("InvSt_Speed", now)
-        if age is None:
-            return DriveFeedback()
-        return DriveFeedback(speed=float(st.get("InvSt_Speed", now, math.inf) or 0.0),
-                             torque=float(st.get("InvSt_Torque", now, math.inf) or 0.0),
-                             state=int(st.get("InvSt_State", now, math.inf) or 0), age=age)
-
-    def send(self, cmd: Command, now: float) -> None:
-        self.io.tx.send("CTRL_InverterCmd", inverter_command_signals(self.io.codec, cmd))
-
-    def start(self, now: float) -> None:
-        return None
-
-    def stop(self) -> None:
-        return None
-
-
-class OwnValves:
-    """The project's own DBC protocol for the valve driver (CTRL_ValveCmd / VALVE_Status)."""
-
-    def __init__(self, io: BusIO) -> None:
-        self.io = io
-
-    def feed(self, msg: can.Message, now: float) -> bool:
-        return False
-
-    def feedback(self, now: float) -> ValveFeedback:
-        st = self.io.rx.store
-        age = st.age("ValveSt_DiffPistFb", now)
-        if age is None:
-            return ValveFeedback()
-
-        def g(n: str) -> float:
-            return float(st.get(n, now, math.inf) or 0.0)
-
-        # coil faults only (open/short circuit): the driver's E2E and timeout bits describe
-        # the command link, which the supervisor already watches through the stream ages
-        fault = any(g(n) > 0.5 for n in self.io.fault_signals("VALVE_Status")
-                    if n.endswith(("Open", "Short")))
-        return ValveFeedback(diff_pist=g("ValveSt_DiffPistFb") > 0.5,
-                             diff_rod=g("ValveSt_DiffRodFb") > 0.5,
-                             i_lh_pist=g("ValveSt_LhPistCurrent"),
-                             i_lh_rod=g("ValveSt_LhRodCurrent"), fault=fault, age=age)
-
-    def send(self, cmd: Command, now: float) -> None:
-        self.io.tx.send("CTRL_ValveCmd", valve_command_signals(self.io.codec, cmd))
-
-    def start(self, now: float) -> None:
-        return None
-
-    def stop(self) -> None:
-        return None
-
-
 class BusIO:
     """Receive store -> controller inputs, controller outputs -> frames."""
 
     def __init__(self, bus: can.BusABC, codec: Codec | None = None, *,
-                 inverter: Any = None, valves: Any = None,
+                 inverter: InverterFactory | None = None, valves: ValveFactory | None = None,
                  drive_bus: can.BusABC | None = None,
                  valve_bus: can.BusABC | None = None,
                  source_guard: GuardParams | None = None, bus_echoes: bool = False) -> None:
@@ -205,11 +102,9 @@ class BusIO:
         self.bus = bus
         self.drive_bus = drive_bus if drive_bus is not None else bus
         self.valve_bus = valve_bus if valve_bus is not None else self.drive_bus
-        self.reader: Any = bus
+        self.reader: FrameSource = bus
         buses = [bus] + [b for b in (drive_bus, valve_bus) if b is not None and b is not bus]
         if len(buses) > 1:
-            from eha_ctrl.drives.buses import MergedReader
-
             self.reader = MergedReader(buses)
         self.codec = codec if codec is not None else Codec()
         guard = RequestGuard(self.codec, source_guard) if source_guard is not None else None
@@ -218,14 +113,16 @@ class BusIO:
         if guard is not None and bus_echoes:
             self.tx.on_sent = guard.note_sent
         self.overruns = 0
-        self.inverter = (inverter or OwnInverter)(self)
-        self.valves = (valves or OwnValves)(self)
+        self.inverter: DriveBackend[DriveFeedback] = (inverter or OwnInverter)(self)
+        self.valves: DriveBackend[ValveFeedback] = (valves or OwnValves)(self)
 
     def fault_signals(self, message: str) -> list[str]:
         """The fault-bit signals (``*_Flt*``) of a DBC message."""
         return [s.name for s in self.codec.message(message).signals if "_Flt" in s.name]
 
     def feed(self, msg: can.Message, now: float) -> str | None:
+        """Hand a frame to the backends, then to the receive path; the logical input it
+        completes ("drive" for a backend frame that completes none), or None."""
         for backend in (self.inverter, self.valves):
             got = backend.feed(msg, now)
             if got:
@@ -311,8 +208,6 @@ class LoopStats:
 
     def summary(self) -> dict[str, float]:
         """Counts and percentiles [us] for logs and benchmarks."""
-        import numpy as np
-
         out: dict[str, float] = {"steps": self.steps, "overruns": self.overruns,
                                  "overrun_rate_pct": 100.0 * self.overruns / max(1, self.steps),
                                  "max_lateness_us": 1e6 * self.max_lateness_s}
@@ -432,41 +327,3 @@ class ControlLoop:
         """Send the safe state now (motor to zero speed, LH valves closed, Diff valves off)."""
         for _ in range(3):
             self.io.send_command(HOLD_COMMAND)
-
-
-# ---------------------------------------------------------------------- process set-up
-def realtime_setup(cpu: int | None = None, priority: int = 50) -> list[str]:
-    """SCHED_FIFO, mlockall and CPU affinity where permitted; returns what was not granted."""
-    missing = []
-    try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
-    except (PermissionError, OSError, AttributeError) as exc:
-        missing.append(f"SCHED_FIFO({priority}): {exc}")
-    libc_name = ctypes.util.find_library("c")
-    try:
-        libc = ctypes.CDLL(libc_name, use_errno=True)
-        if libc.mlockall(3) != 0:  # MCL_CURRENT | MCL_FUTURE
-            missing.append(f"mlockall: {os.strerror(ctypes.get_errno())}")
-    except OSError as exc:
-        missing.append(f"mlockall: {exc}")
-    if cpu is not None:
-        try:
-            os.sched_setaffinity(0, {cpu})
-        except OSError as exc:
-            missing.append(f"CPU affinity {cpu}: {exc}")
-    for m in missing:
-        log.warning("real-time set-up not granted: %s", m)
-    return missing
-
-
-def sd_notify(state: str) -> bool:
-    """Send a systemd notification (READY=1, WATCHDOG=1, STOPPING=1); False if not under systemd."""
-    addr = os.environ.get("NOTIFY_SOCKET")
-    if not addr:
-        return False
-    if addr.startswith("@"):
-        addr = "\0" + addr[1:]
-    with socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM) as s:
-        s.connect(addr)
-        s.sendall(state.encode())
-    return True

@@ -1,11 +1,11 @@
 """Host, controller and rig in lockstep over a bus (direct calls or python-can ``virtual``),
 with a selectable inverter ("own" / "cia402") and valve protocol ("own" / "mapped:PATH").
 
-The controller side is the daemon's: :class:`~eha_ctrl.drives.DriveBusIO` with the chosen
+The controller side is the daemon's: :class:`~eha_ctrl.loop.BusIO` with the chosen
 backends and ``ControlLoop.on_message_lockstep``; the rig side is ``RigProcess`` with
-:func:`hil.rig_process.make_nodes`. One row per period is recorded from the plant (true
+:func:`hil.harness.rig_process.make_nodes`. One row per period is recorded from the plant (true
 velocity, position, pressures, the plant command) and the controller's status, so a run
-gives the suite's :class:`~hil.closed_loop.Result` and metrics for any protocol pair.
+gives the suite's :class:`~hil.harness.closed_loop.Result` and metrics for any protocol pair.
 """
 
 from __future__ import annotations
@@ -21,17 +21,18 @@ import can
 import numpy as np
 
 from eha_ctrl.cli import make_step
-from eha_ctrl.drives import DriveBusIO, cia402_factory, mapped_factory, start_backends
+from eha_ctrl.drives import mapped_factory, start_backends
+from eha_ctrl.drives.cia402 import cia402_factory
 from eha_ctrl.drives.mapped import example_mapping
 from eha_ctrl.io.codec import Codec
 from eha_ctrl.io.tx import Transmitter
-from eha_ctrl.loop import ControlLoop
-from hil.bus_runner import period_frames
-from hil.closed_loop import STATUS_NAMES, Result
-from hil.direct import DirectBus, _Hub
+from eha_ctrl.loop import BusIO, ControlLoop
+from firmware_model import slots as L
+from hil.harness.bus_runner import period_frames
+from hil.harness.closed_loop import STATUS_NAMES, Result
+from hil.harness.direct import DirectBus, _Hub
+from hil.harness.rig_process import RigProcess, make_nodes
 from hil.plant import Plant
-from hil.plant import layout as L
-from hil.rig_process import RigProcess, make_nodes
 
 NODE_ID = 5
 RPM_PER_S = 2 * 3.141592653589793 / 60 * 1e-3  # [rad/s per period] for 1 rpm/s
@@ -91,7 +92,7 @@ def run_profile(v_of: Callable[[float], float], f_of: Callable[[float], float], 
     rig = RigProcess(rbus, plant, make_nodes(rbus, plant, inverter=inverter.split("-")[0],
                                              inverter_node_id=NODE_ID, valves=valves))  # type: ignore[arg-type]
     codec = Codec()
-    io = DriveBusIO(DirectBus(hub, "ctrl"), codec, **backends(inverter, valves))  # type: ignore[arg-type]
+    io = BusIO(DirectBus(hub, "ctrl"), codec, **backends(inverter, valves))  # type: ignore[arg-type]
     loop = ControlLoop(io, make_step(), period=period)
     host = Transmitter(DirectBus(hub, "host"), codec)
     parts = Rig(rig, loop, host)
@@ -160,7 +161,7 @@ def run_virtual(v_of: Callable[[float], float], f_of: Callable[[float], float], 
     plant = Plant(x0=x0, force0=f_of(0.0))
     rig = RigProcess(buses[0], plant, make_nodes(buses[0], plant, inverter=inverter,
                                                  inverter_node_id=NODE_ID, valves=valves))
-    io = DriveBusIO(buses[1], Codec(), **backends(inverter, valves))
+    io = BusIO(buses[1], Codec(), **backends(inverter, valves))
     loop = ControlLoop(io, make_step())
     host = Transmitter(buses[2], Codec())
     seen: list[can.Message] = []

@@ -8,7 +8,8 @@ import importlib
 import pytest
 
 
-@pytest.mark.parametrize("name", ["eha_ctrl.drives.cia402", "firmware_model.cia402"])
+@pytest.mark.parametrize("name", ["eha_ctrl.drives.cia402_config", "eha_ctrl.drives.cia402_power",
+                                  "firmware_model.cia402"])
 def test_docstring_examples(name: str) -> None:
     res = doctest.testmod(importlib.import_module(name))
     assert res.attempted > 0 and res.failed == 0

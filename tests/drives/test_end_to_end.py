@@ -19,10 +19,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import harness as H  # noqa: E402
 
-from eha_ctrl.drives import DriveBusIO, DriveError, cia402_factory, start_backends  # noqa: E402
-from eha_ctrl.drives.cia402 import PowerState  # noqa: E402
+from eha_ctrl.drives import DriveError, start_backends  # noqa: E402
+from eha_ctrl.drives.cia402 import PowerState, cia402_factory  # noqa: E402
+from eha_ctrl.loop import BusIO  # noqa: E402
+from firmware_model import slots as L  # noqa: E402
 from firmware_model.cia402 import ERR_OVERCURRENT, Cia402Drive  # noqa: E402
-from hil.plant import layout as L  # noqa: E402
 
 N = 300
 
@@ -135,7 +136,7 @@ def test_no_drive_on_the_bus_times_out_naming_the_step() -> None:
 
     bus = can.Bus(interface="virtual", channel=f"nodrive-{os.getpid()}", fd=True)
     try:
-        io = DriveBusIO(bus, inverter=cia402_factory(node_id=5, sdo_timeout=0.05))
+        io = BusIO(bus, inverter=cia402_factory(node_id=5, sdo_timeout=0.05))
         with pytest.raises(DriveError, match=r"boot-up message: expected an answer within"):
             start_backends(io, timeout=2.0)
     finally:
@@ -144,12 +145,12 @@ def test_no_drive_on_the_bus_times_out_naming_the_step() -> None:
 
 def _start_with(spoil) -> str:  # type: ignore[no-untyped-def]
     from eha_ctrl.io.codec import Codec
-    from hil.direct import DirectBus, _Hub
+    from hil.harness.direct import DirectBus, _Hub
 
     hub = _Hub()
     drive = Cia402Drive(DirectBus(hub, "rig"), 5)
     spoil(drive)
-    io = DriveBusIO(DirectBus(hub, "ctrl"), Codec(), inverter=cia402_factory(node_id=5))  # type: ignore[arg-type]
+    io = BusIO(DirectBus(hub, "ctrl"), Codec(), inverter=cia402_factory(node_id=5))  # type: ignore[arg-type]
     hub.handlers = {"rig": drive.on_frame, "ctrl": lambda m: io.feed(m, 0.0)}
     io.inverter.start(0.0)
     hub.pump()

@@ -21,13 +21,13 @@ from eha_ctrl.drives import load_mapping, start_backends
 from eha_ctrl.drives.buses import MergedReader
 from eha_ctrl.errors import ParamError
 from eha_ctrl.io.codec import Codec
-from eha_ctrl.loop import ControlLoop
+from eha_ctrl.loop import BusIO, ControlLoop
 from eha_ctrl.paramfile import load
 from firmware_model.nodes import RigNodes
-from hil.bus_runner import BusRunner, HostProfile
-from hil.direct import DriveSetup, run_direct
+from hil.harness.bus_runner import BusRunner, HostProfile
+from hil.harness.direct import DriveSetup, run_direct
+from hil.harness.rig_process import RigProcess, make_nodes
 from hil.plant import Plant
-from hil.rig_process import RigProcess, make_nodes
 
 N = 150
 DRIVES = DriveSetup(inverter="cia402", valves="mapped")
@@ -145,7 +145,8 @@ def test_bad_drive_bus_settings_name_the_key(keys: dict[str, str], needle: str) 
 def test_real_time_on_three_buses_runs_the_drives() -> None:
     """Real time: the backend produces the SYNC on the inverter's bus, the simulated drive
     answers with its TPDOs there; the valve driver's frames flow on its own bus."""
-    from eha_ctrl.drives import DriveBusIO, cia402_factory, mapped_factory
+    from eha_ctrl.drives import mapped_factory
+    from eha_ctrl.drives.cia402 import cia402_factory
 
     tag = f"rt-{os.getpid()}"
     m, d, v = ([can.Bus(interface="virtual", channel=f"{n}-{tag}", fd=True) for _ in range(2)]
@@ -155,7 +156,7 @@ def test_real_time_on_three_buses_runs_the_drives() -> None:
     nodes = make_nodes(m[0], plant, inverter="cia402", valves=DRIVES.rig_valves,
                        lockstep=False, drive_bus=d[0])
     rig = RigProcess(m[0], plant, nodes, drive_bus=d[0], valve_bus=v[0])
-    io = DriveBusIO(m[1], Codec(), drive_bus=d[1], valve_bus=v[1],
+    io = BusIO(m[1], Codec(), drive_bus=d[1], valve_bus=v[1],
                     inverter=cia402_factory(node_id=5, sync_producer=True),
                     valves=mapped_factory(DRIVES.mapping_path))
     loop = ControlLoop(io, make_step())

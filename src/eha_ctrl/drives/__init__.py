@@ -1,117 +1,115 @@
-"""Drive backends for real buses: a CiA 402 inverter and DBC-mapped valve drivers.
+"""Drive backends: the inverter and valve-driver protocols, chosen by name from a table.
 
-A backend is what :class:`eha_ctrl.loop.BusIO` takes as ``inverter=`` / ``valves=``
-factory (python-can's swappable-backend idea): ``feed(msg, now)``, ``feedback(now)``,
-``send(cmd, now)``, ``start(now)``, ``stop()``. The ones here add ``ready`` / ``error``
-(start-up done / why it failed) and tell which of their frames completes a period in
-lockstep: ``feed`` returns the logical input name it stands for (``"INV_Status"``,
-``"VALVE_Status"``) instead of ``True``. :class:`DriveBusIO` passes that name on to the
-lockstep handler, so ``ControlLoop.on_message_lockstep`` waits for the backend's frames.
+A backend implements :class:`~eha_ctrl.drives.base.DriveBackend` (python-can's
+swappable-backend idea): ``feed(msg, now)``, ``feedback(now)``, ``send(cmd, now)``,
+``start(now)``, ``stop()``, ``poll(now)``, ``ready`` / ``error`` (start-up done / why it
+failed). :class:`eha_ctrl.loop.BusIO` takes a backend factory ``f(io) -> backend`` as
+``inverter=`` / ``valves=``. A backend's ``feed`` returns the logical input name a frame
+stands for (``"INV_Status"``, ``"VALVE_Status"``) when it completes a period, so that
+``ControlLoop.on_message_lockstep`` waits for the backend's frames.
 
+:data:`INVERTERS` and :data:`VALVES` name every backend: name -> (module, class), the
+module imported only when the backend is selected (:func:`backend_class`), as python-can's
+``BACKENDS``. A backend that needs an optional package names it in :data:`EXTRAS`;
+selecting it without the package raises :class:`~eha_ctrl.errors.MissingDependencyError`.
+
+- :mod:`.own`: the project's own protocol (``eha.dbc``), the default;
 - :mod:`.cia402`: CANopen CiA 402 drive (NMT, SDO configuration, power state machine,
-  PDOs, heartbeat consumer);
+  PDOs, heartbeat consumer; needs ``canopen``), with :mod:`.cia402_config`,
+  :mod:`.cia402_power` and :mod:`.cia402_sdo`;
 - :mod:`.mapping`: the TOML mapping of the logical valve signals onto a vendor DBC, and
-  its validation;
-- :mod:`.mapped`: the valve backend driven by such a mapping.
+  its validation; :mod:`.mapped`: the valve backend driven by such a mapping;
+- :mod:`.startup`: the start-up before the loop; :mod:`.buses`: several buses read as one.
 """
 
 from __future__ import annotations
 
-import time
-from collections.abc import Callable
-from typing import Any
+import importlib
 
-import can
-
-from eha_ctrl.drives.cia402 import (
-    Cia402Config,
-    Cia402Inverter,
-    DriveError,
-    check_eds,
-    cia402_factory,
+from eha_ctrl.drives.base import (
+    DriveBackend,
+    DriveFeedback,
+    DriveSettings,
+    InverterFactory,
+    ValveFactory,
+    ValveFeedback,
 )
+from eha_ctrl.drives.cia402_config import Cia402Config
 from eha_ctrl.drives.mapped import MappedValves, mapped_factory
 from eha_ctrl.drives.mapping import ValveMapping, load_mapping
-from eha_ctrl.loop import BusIO
+from eha_ctrl.drives.startup import backends_ready, start_backends
+from eha_ctrl.errors import DriveError, MissingDependencyError
 
 __all__ = [
+    "EXTRAS",
+    "INVERTERS",
+    "VALVES",
     "Cia402Config",
-    "Cia402Inverter",
-    "DriveBusIO",
+    "DriveBackend",
     "DriveError",
+    "DriveFeedback",
+    "DriveSettings",
     "MappedValves",
+    "ValveFeedback",
     "ValveMapping",
-    "check_eds",
-    "cia402_factory",
+    "backend_class",
+    "backends_ready",
+    "inverter_factory",
     "load_mapping",
     "mapped_factory",
     "start_backends",
+    "valve_factory",
 ]
 
+#: inverter backends: name -> (module, class)
+INVERTERS: dict[str, tuple[str, str]] = {
+    "own": ("eha_ctrl.drives.own", "OwnInverter"),
+    "cia402": ("eha_ctrl.drives.cia402", "Cia402Inverter"),
+}
+#: valve-driver backends: name -> (module, class)
+VALVES: dict[str, tuple[str, str]] = {
+    "own": ("eha_ctrl.drives.own", "OwnValves"),
+    "mapped": ("eha_ctrl.drives.mapped", "MappedValves"),
+}
+#: backends that need an optional package: name -> (package, pip extra of eha-ctrl)
+EXTRAS: dict[str, tuple[str, str]] = {"cia402": ("canopen", "canopen")}
 
-class DriveBusIO(BusIO):
-    """:class:`BusIO` whose ``feed`` returns the logical input a backend frame completes."""
-
-    def feed(self, msg: can.Message, now: float) -> str | None:
-        for backend in (self.inverter, self.valves):
-            got = backend.feed(msg, now)
-            if got:
-                return got if isinstance(got, str) else "drive"
-        return self.rx.on_frame(msg, now)
-
-
-def backends_ready(io: BusIO) -> tuple[bool, str]:
-    """(all backends started, the first start-up error or '')."""
-    ok, err = True, ""
-    for b in (io.inverter, io.valves):
-        e = getattr(b, "error", "")
-        if e and not err:
-            err = e
-        ok = ok and bool(getattr(b, "ready", True))
-    return ok, err
+_TABLES = {"inverter": INVERTERS, "valves": VALVES}
 
 
-def start_backends(io: BusIO, *, timeout: float = 5.0,
-                   now: Callable[[], float] = time.monotonic,
-                   clock: Callable[[], float] = time.monotonic) -> list[can.Message]:
-    """Run the backends' start-up before the loop: read (``io.reader``: the bus, or the
-    machine and the drive bus) and feed frames until every backend is ready; raise
-    :class:`DriveError` naming the failed step or the timeout.
+def backend_class(kind: str, name: str) -> type[DriveBackend]:
+    """The backend class ``name`` of ``kind`` ("inverter" or "valves"), its module
+    imported now.
 
-    ``now()`` is the time passed to the backends ([s], the loop's clock: ``time.monotonic``
-    in real time, a constant 0 in lockstep); ``clock`` bounds the wait (``timeout`` [s]).
-    Returns the frames read that no backend took, in order: in lockstep the caller hands
-    them to the loop (a host may already have sent the first period's SYNC).
+    Raises :class:`~eha_ctrl.errors.DriveError` for an unknown name and
+    :class:`~eha_ctrl.errors.MissingDependencyError` when the backend's optional package
+    is not installed.
     """
-    left_over: list[can.Message] = []
-    for b in (io.inverter, io.valves):
-        b.start(now())
-    t_end = clock() + timeout
-    while True:
-        for b in (io.inverter, io.valves):
-            poll = getattr(b, "poll", None)
-            if poll is not None:
-                poll(now())
-        ok, err = backends_ready(io)
-        if err:
-            raise DriveError(err)
-        if ok:
-            return left_over
-        left = t_end - clock()
-        if left <= 0:
-            waiting = [type(b).__name__ for b in (io.inverter, io.valves)
-                       if not getattr(b, "ready", True)]
-            raise DriveError(f"drive start-up: expected {waiting} ready within {timeout} s, "
-                             f"but got no answer (step: {_step_of(io)})")
-        msg = io.reader.recv(timeout=min(0.05, left))
-        if msg is not None:
-            t = now()
-            if not any(b.feed(msg, t) for b in (io.inverter, io.valves)):
-                left_over.append(msg)
+    table = _TABLES.get(kind)
+    if table is None:
+        raise DriveError(f"drives: expected a kind in {sorted(_TABLES)}, but got {kind!r}")
+    if name not in table:
+        raise DriveError(f"drives: expected a {kind} backend in {sorted(table)}, but got "
+                         f"{name!r}")
+    module, cls = table[name]
+    try:
+        mod = importlib.import_module(module)
+    except ImportError as exc:
+        pkg, extra = EXTRAS.get(name, ("", ""))
+        if pkg and (exc.name or "").split(".")[0] == pkg:
+            raise MissingDependencyError(
+                f"--{kind} {name}: needs the optional package {pkg}: "
+                f"pip install 'eha-ctrl[{extra}]'") from None
+        raise
+    got: type[DriveBackend] = getattr(mod, cls)
+    return got
 
 
-def _step_of(io: Any) -> str:
-    su = getattr(io.inverter, "su", None)
-    if su is None or su.pos >= len(su.steps):
-        return "-"
-    return str(su.steps[su.pos].what)
+def inverter_factory(name: str, settings: DriveSettings) -> InverterFactory:
+    """The factory of inverter backend ``name`` for ``settings`` (see :data:`INVERTERS`)."""
+    return backend_class("inverter", name).from_settings(settings)
+
+
+def valve_factory(name: str, settings: DriveSettings) -> ValveFactory:
+    """The factory of valve-driver backend ``name`` for ``settings`` (see :data:`VALVES`)."""
+    return backend_class("valves", name).from_settings(settings)

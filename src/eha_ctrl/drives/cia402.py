@@ -29,306 +29,78 @@ SDO transfers are expedited only (all configured objects are <= 4 bytes). canope
 bus in that thread, so the transfer is run here as a non-blocking chain fed by
 :meth:`feed`. The object dictionary (data types, defaults, identity) comes from the EDS
 through ``canopen.import_od``.
+
+The settings, COB-IDs and PDO layout are in :mod:`.cia402_config`, the power state
+machine in :mod:`.cia402_power`, the start-up chain and the EDS check in
+:mod:`.cia402_sdo`; their names are importable from here as well. This module (and
+:mod:`.cia402_sdo`) needs the optional package ``canopen`` (``pip install
+'eha-ctrl[canopen]'``); the daemon imports it only when ``inverter = "cia402"``.
 """
+
 
 from __future__ import annotations
 
 import math
 import struct
 from collections.abc import Callable
-from dataclasses import dataclass, field
-from enum import IntEnum
-from pathlib import Path
 from typing import Any
 
 import can
-import canopen
-from canopen.objectdictionary import ObjectDictionary, ODVariable
+from canopen.objectdictionary import ObjectDictionary
 
-from eha_ctrl.errors import ProtocolError
+from eha_ctrl.drives.base import DriveBackend, DriveFeedback, DriveIO, DriveSettings
+from eha_ctrl.drives.cia402_config import (
+    COB_ID_BASE,
+    MODES,
+    NMT_COB_ID,
+    REQUIRED_OBJECTS,
+    SYNC_COB_ID,
+    Cia402Config,
+    cob_ids,
+    default_eds,
+    pdo_layout,
+    project_ids,
+)
+from eha_ctrl.drives.cia402_power import (
+    CONTROLWORD_TABLE,
+    CW_DISABLE_VOLTAGE,
+    CW_ENABLE_OPERATION,
+    CW_FAULT_RESET,
+    CW_SHUTDOWN,
+    CW_SWITCH_ON,
+    STATUSWORD_OF,
+    STATUSWORD_TABLE,
+    PowerState,
+    controlword,
+    feedback_state,
+    power_state,
+)
+from eha_ctrl.drives.cia402_sdo import (
+    StartUp,
+    Step,
+    check_eds,
+    od_variable,
+    sdo_download,
+    sdo_upload,
+    startup_chain,
+)
+from eha_ctrl.errors import DriveError
 from eha_ctrl.types import Command
+from eha_ctrl.units import RPM
 
-RPM = 2.0 * math.pi / 60.0  # [rad/s] per rpm
-
-
-class DriveError(ProtocolError):
-    """A drive failed its start-up checks or its configuration (the object is named)."""
-
-
-def default_eds() -> Path:
-    """The EDS of the project's simulated inverter (``can_db/eds/eha_inverter.eds``)."""
-    import can_db
-
-    return Path(can_db.__file__).resolve().parent / "eds" / "eha_inverter.eds"
+__all__ = [
+    "COB_ID_BASE", "CONTROLWORD_TABLE", "CW_DISABLE_VOLTAGE", "CW_ENABLE_OPERATION",
+    "CW_FAULT_RESET", "CW_SHUTDOWN", "CW_SWITCH_ON", "MODES", "NMT_COB_ID", "REQUIRED_OBJECTS",
+    "RPM", "STATUSWORD_OF", "STATUSWORD_TABLE", "SYNC_COB_ID", "Cia402Config", "Cia402Inverter",
+    "DriveError", "PowerState", "StartUp", "Step", "check_eds", "cia402_factory", "cob_ids",
+    "controlword", "default_eds", "feedback_state", "pdo_layout", "power_state", "project_ids",
+]
 
 
-# ---------------------------------------------------------------- CiA 402 state machine
-class PowerState(IntEnum):
-    """CiA 402 power drive system states (from the statusword)."""
-
-    NOT_READY = 0
-    SWITCH_ON_DISABLED = 1
-    READY_TO_SWITCH_ON = 2
-    SWITCHED_ON = 3
-    OPERATION_ENABLED = 4
-    QUICK_STOP_ACTIVE = 5
-    FAULT_REACTION_ACTIVE = 6
-    FAULT = 7
-
-
-#: statusword (mask, value) -> state, first match wins (CiA 402-2, Table 30)
-STATUSWORD_TABLE: tuple[tuple[int, int, PowerState], ...] = (
-    (0x4F, 0x00, PowerState.NOT_READY),
-    (0x4F, 0x40, PowerState.SWITCH_ON_DISABLED),
-    (0x6F, 0x21, PowerState.READY_TO_SWITCH_ON),
-    (0x6F, 0x23, PowerState.SWITCHED_ON),
-    (0x6F, 0x27, PowerState.OPERATION_ENABLED),
-    (0x6F, 0x07, PowerState.QUICK_STOP_ACTIVE),
-    (0x4F, 0x0F, PowerState.FAULT_REACTION_ACTIVE),
-    (0x4F, 0x08, PowerState.FAULT),
-)
-
-#: the statusword a drive reports in each state (bits 0..6; bit 4 voltage enabled, bit 5
-#: quick stop inactive where the state allows)
-STATUSWORD_OF: dict[PowerState, int] = {
-    PowerState.NOT_READY: 0x00,
-    PowerState.SWITCH_ON_DISABLED: 0x40,
-    PowerState.READY_TO_SWITCH_ON: 0x21,
-    PowerState.SWITCHED_ON: 0x23,
-    PowerState.OPERATION_ENABLED: 0x37,
-    PowerState.QUICK_STOP_ACTIVE: 0x17,
-    PowerState.FAULT_REACTION_ACTIVE: 0x0F,
-    PowerState.FAULT: 0x08,
-}
-
-CW_DISABLE_VOLTAGE = 0x0000
-CW_SHUTDOWN = 0x0006
-CW_SWITCH_ON = 0x0007
-CW_ENABLE_OPERATION = 0x000F
-CW_FAULT_RESET = 0x0080
-
-#: bit of 0x6502 (supported drive modes) and value of 0x6060 per mode
-MODES = {"pv": (3, 1 << 2), "csv": (9, 1 << 8)}
-
-
-def power_state(statusword: int) -> PowerState:
-    """The power state a statusword reports.
-
-    >>> power_state(0x0237).name, power_state(0x0250).name, power_state(0x0218).name
-    ('OPERATION_ENABLED', 'SWITCH_ON_DISABLED', 'FAULT')
-    """
-    for mask, value, state in STATUSWORD_TABLE:
-        if statusword & mask == value:
-            return state
-    return PowerState.NOT_READY  # pragma: no cover - the table covers every pattern
-
-
-#: (state, enable wanted, reset wanted) guards -> controlword; first match wins.
-#: ``None`` matches anything. The fault reset is an edge: see :func:`controlword`.
-CONTROLWORD_TABLE: tuple[tuple[PowerState | None, bool | None, bool | None, int], ...] = (
-    (PowerState.FAULT, None, True, CW_FAULT_RESET),
-    (PowerState.FAULT, None, None, CW_DISABLE_VOLTAGE),
-    (PowerState.FAULT_REACTION_ACTIVE, None, None, CW_DISABLE_VOLTAGE),
-    (None, False, None, CW_SHUTDOWN),
-    (PowerState.NOT_READY, True, None, CW_DISABLE_VOLTAGE),
-    (PowerState.SWITCH_ON_DISABLED, True, None, CW_SHUTDOWN),
-    (PowerState.READY_TO_SWITCH_ON, True, None, CW_SWITCH_ON),
-    (PowerState.SWITCHED_ON, True, None, CW_ENABLE_OPERATION),
-    (PowerState.OPERATION_ENABLED, True, None, CW_ENABLE_OPERATION),
-    (PowerState.QUICK_STOP_ACTIVE, True, None, CW_SHUTDOWN),
-)
-
-
-def controlword(state: PowerState, enable: bool, reset: bool, last: int) -> int:
-    """The controlword of this period: one transition towards the wanted state.
-
-    A fault reset needs a rising edge of bit 7, so after a period with the bit set the
-    next one clears it (the drive sees 0 -> 1 -> 0 -> 1 while the reset is wanted).
-
-    >>> hex(controlword(PowerState.SWITCH_ON_DISABLED, True, False, 0))
-    '0x6'
-    >>> [hex(controlword(PowerState.FAULT, True, True, last)) for last in (0, 0x80)]
-    ['0x80', '0x0']
-    """
-    for st, en, rs, cw in CONTROLWORD_TABLE:
-        if (st is None or st == state) and (en is None or en == enable) and (
-                rs is None or rs == reset):
-            if cw == CW_FAULT_RESET and last & CW_FAULT_RESET:
-                return CW_DISABLE_VOLTAGE
-            return cw
-    return CW_DISABLE_VOLTAGE  # pragma: no cover - the table ends with catch-alls
-
-
-# ---------------------------------------------------------------- configuration
-@dataclass(frozen=True)
-class Cia402Config:
-    """Settings of the CiA 402 backend (units in brackets)."""
-
-    node_id: int = 5
-    eds: str = ""  #: EDS of the drive ('' = the simulated inverter's)
-    mode: str = "csv"  #: "csv" (cyclic synchronous velocity) or "pv" (profile velocity)
-    velocity_unit: float = 0.1  #: [rpm] per increment of 0x60FF / 0x606C
-    heartbeat_period: float = 0.01  #: [s] producer heartbeat time written to 0x1017
-    heartbeat_timeout: float = 0.05  #: [s] consumer: older heartbeat -> state 3
-    sdo_timeout: float = 0.5  #: [s] per SDO / NMT step of the start-up
-    sync_cob_id: int = 0x080
-    sync_producer: bool = False  #: send the SYNC after each RPDO (real time)
-    profile_acceleration: float = 4e5  #: [rpm/s] PV mode only
-    check_identity: bool = True  #: compare 0x1018 vendor ID / product code with the EDS
-    tpdo2_every: int = 10  #: TPDO2 (error code, DC voltage) every n-th SYNC
-    #: manufacturer object of the DC link current [10 mA, INTEGER16] mapped into TPDO2
-    #: (0: none; the simulated inverter has it at 0x2010)
-    dc_current_object: int = 0
-
-    def validate(self, taken_ids: dict[int, str] | None = None) -> None:
-        """Range checks; ``taken_ids`` (frame ID -> name) are IDs other nodes use."""
-        def bad(key: str, exp: str, got: object) -> DriveError:
-            return DriveError(f"cia402 key {key!r}: expected {exp}, but got {got!r}")
-
-        if not 1 <= self.node_id <= 127:
-            raise bad("node_id", "1 <= node_id <= 127", self.node_id)
-        if self.mode not in MODES:
-            raise bad("mode", f"one of {sorted(MODES)}", self.mode)
-        if not 0.0 < self.velocity_unit <= 100.0:
-            raise bad("velocity_unit", "0 < velocity_unit <= 100 rpm", self.velocity_unit)
-        if not 0.001 <= self.heartbeat_period <= 65.535:
-            raise bad("heartbeat_period", "0.001 <= value <= 65.535 s", self.heartbeat_period)
-        if not self.heartbeat_timeout > 1.5 * self.heartbeat_period:
-            raise bad("heartbeat_timeout", f"> 1.5 * heartbeat_period = "
-                      f"{1.5 * self.heartbeat_period:g} s", self.heartbeat_timeout)
-        if not 1 <= self.tpdo2_every <= 240:
-            raise bad("tpdo2_every", "1 <= value <= 240", self.tpdo2_every)
-        if self.dc_current_object and not 0x2000 <= self.dc_current_object <= 0x5FFF:
-            raise bad("dc_current_object", "0 or a manufacturer object 0x2000..0x5FFF",
-                      self.dc_current_object)
-        for name, cob in cob_ids(self.node_id, self.sync_cob_id).items():
-            if taken_ids and cob in taken_ids:
-                raise DriveError(
-                    f"cia402 node_id {self.node_id}: expected COB-IDs free on the bus, but got "
-                    f"{name} 0x{cob:03X} = {taken_ids[cob]} (choose another node_id)")
-
-
-def cob_ids(node_id: int, sync: int = 0x080) -> dict[str, int]:
-    """The COB-IDs the drive at ``node_id`` uses (predefined connection set).
-
-    >>> {k: hex(v) for k, v in cob_ids(5).items()}["RPDO1"]
-    '0x205'
-    """
-    return {"EMCY": 0x080 + node_id, "TPDO1": 0x180 + node_id, "RPDO1": 0x200 + node_id,
-            "TPDO2": 0x280 + node_id, "SDO tx": 0x580 + node_id, "SDO rx": 0x600 + node_id,
-            "heartbeat": 0x700 + node_id}
-
-
-#: objects the backend reads, writes or maps (index, sub-index, what for)
-REQUIRED_OBJECTS: tuple[tuple[int, int, str], ...] = (
-    (0x1000, 0, "device type"), (0x1005, 0, "COB-ID SYNC"),
-    (0x1017, 0, "producer heartbeat time"), (0x1018, 2, "identity"),
-    (0x1400, 2, "RPDO1 communication"), (0x1600, 3, "RPDO1 mapping"),
-    (0x1800, 2, "TPDO1 communication"), (0x1A00, 3, "TPDO1 mapping"),
-    (0x1801, 2, "TPDO2 communication"), (0x1A01, 2, "TPDO2 mapping"),
-    (0x603F, 0, "error code"), (0x6040, 0, "controlword"), (0x6041, 0, "statusword"),
-    (0x6060, 0, "modes of operation"), (0x6061, 0, "modes of operation display"),
-    (0x606C, 0, "velocity actual value"), (0x6072, 0, "max torque"),
-    (0x6076, 0, "motor rated torque"), (0x6077, 0, "torque actual value"),
-    (0x6079, 0, "DC link circuit voltage"), (0x60FF, 0, "target velocity"),
-    (0x6502, 0, "supported drive modes"),
-)
-
-
-def pdo_layout(cfg: Cia402Config) -> dict[str, tuple[int, int, int, int, tuple[int, ...]]]:
-    """The PDOs the backend configures: name -> (COB-ID, communication index, mapping
-    index, transmission type, mapping entries ``index << 16 | sub << 8 | bits``).
-
-    >>> [hex(e) for e in pdo_layout(Cia402Config())["TPDO1"][4]]
-    ['0x60410010', '0x606c0020', '0x60770010']
-    """
-    ids = cob_ids(cfg.node_id, cfg.sync_cob_id)
-    tpdo2 = (0x603F0010, 0x60790020) + (
-        (cfg.dc_current_object << 16 | 0x10,) if cfg.dc_current_object else ())
-    return {
-        "RPDO1": (ids["RPDO1"], 0x1400, 0x1600, 1, (0x60400010, 0x60FF0020, 0x60720010)),
-        "TPDO1": (ids["TPDO1"], 0x1800, 0x1A00, 1, (0x60410010, 0x606C0020, 0x60770010)),
-        "TPDO2": (ids["TPDO2"], 0x1801, 0x1A01, cfg.tpdo2_every, tpdo2),
-    }
-
-
-def feedback_state(ps: PowerState) -> int:
-    """The controller's inverter state for a power state: 1 enabled, 2 quick stop, 3 fault,
-    0 otherwise (a heartbeat loss is 3 as well, see :meth:`Cia402Inverter.feedback`)."""
-    if ps in (PowerState.FAULT, PowerState.FAULT_REACTION_ACTIVE):
-        return 3
-    return {PowerState.OPERATION_ENABLED: 1, PowerState.QUICK_STOP_ACTIVE: 2}.get(ps, 0)
-
-
-def project_ids(sync_cob_id: int = 0x080) -> dict[int, str]:
-    """Frame IDs of the project DBC other than HOST_Sync (which doubles as the SYNC)."""
-    import can_db
-
-    ids = {m.frame_id: m.name for m in can_db.load_database().messages}
-    ids.pop(sync_cob_id, None)
-    return ids
-
-
-def check_eds(cfg: Cia402Config, taken_ids: dict[int, str] | None = None) -> ObjectDictionary:
-    """Check the settings (COB-IDs against ``taken_ids``, default: the project DBC), load
-    the drive's EDS and check it has every object the backend uses."""
-    cfg.validate(project_ids(cfg.sync_cob_id) if taken_ids is None else taken_ids)
-    eds = cfg.eds or str(default_eds())
-    try:
-        od = canopen.import_od(eds, cfg.node_id)
-    except (OSError, ValueError, KeyError) as exc:
-        raise DriveError(f"cia402 eds: expected a readable EDS file, but got {eds!r}: "
-                         f"{exc}") from None
-    extra = ((cfg.dc_current_object, 0, "DC link current"),) if cfg.dc_current_object else ()
-    for index, sub, what in REQUIRED_OBJECTS + extra:
-        obj = od.get(index)
-        ok = obj is not None and (isinstance(obj, ODVariable) or sub in obj)
-        if not ok:
-            raise DriveError(f"cia402 eds {eds}: expected object 0x{index:04X}:{sub} ({what}), "
-                             f"but got none")
-    return od
-
-
-# ---------------------------------------------------------------- start-up chain
-@dataclass
-class Step:
-    """One start-up step: an NMT command, an SDO read or write, or a wait."""
-
-    kind: str  #: "nmt", "read", "write", "bootup", "operational"
-    what: str
-    index: int = 0
-    sub: int = 0
-    value: int = 0
-    check: Callable[[int], str | None] | None = None  #: read: None = ok, else the problem
-    store: str = ""  #: read: keep the value under this name
-
-
-@dataclass
-class StartUp:
-    """Progress of the start-up chain."""
-
-    steps: list[Step] = field(default_factory=list)
-    pos: int = 0
-    sent_at: float = 0.0
-    done: bool = False
-    error: str = ""
-    values: dict[str, int] = field(default_factory=dict)
-
-
-def _sdo_download(index: int, sub: int, data: bytes) -> bytes:
-    n = len(data)
-    cmd = 0x23 | ((4 - n) << 2)
-    return struct.pack("<BHB", cmd, index, sub) + data + bytes(4 - n)
-
-
-def _sdo_upload(index: int, sub: int) -> bytes:
-    return struct.pack("<BHB", 0x40, index, sub) + bytes(4)
-
-
-class Cia402Inverter:
+class Cia402Inverter(DriveBackend[DriveFeedback]):
     """The inverter backend (see module doc); construct with :func:`cia402_factory`."""
 
-    def __init__(self, io: Any, config: Cia402Config | None = None) -> None:
+    def __init__(self, io: DriveIO, config: Cia402Config | None = None) -> None:
         self.io = io
         self.cfg = config if config is not None else Cia402Config()
         taken = {m.frame_id: m.name for m in io.codec.db.messages}
@@ -337,7 +109,7 @@ class Cia402Inverter:
         self.ids = cob_ids(self.cfg.node_id, self.cfg.sync_cob_id)
         self._mine = {self.ids[k] for k in ("EMCY", "TPDO1", "TPDO2", "SDO tx", "heartbeat")}
         self.mode_value, self.mode_bit = MODES[self.cfg.mode]
-        self.su = StartUp(steps=self._chain())
+        self.su = StartUp(steps=startup_chain(self.cfg, self.od))
         self.started = False
         self.statusword = 0
         self.error_code = 0
@@ -357,76 +129,6 @@ class Cia402Inverter:
                        "bad_length": 0}
 
     # ---------------------------------------------------------------- the chain
-    def _var(self, index: int, sub: int = 0) -> ODVariable:
-        obj = self.od[index]
-        return obj if isinstance(obj, ODVariable) else obj[sub]
-
-    def _w(self, what: str, index: int, sub: int, value: int) -> Step:
-        return Step("write", what, index, sub, int(value))
-
-    def _chain(self) -> list[Step]:
-        c = self.cfg
-        vendor = int(self._var(0x1018, 1).default or 0)
-        product = int(self._var(0x1018, 2).default or 0)
-
-        def device_type(v: int) -> str | None:
-            if v & 0xFFFF == 402:
-                return None
-            return f"device profile 402 (0x1000 low word 0x0192), but got 0x{v:08X}"
-
-        def ident(exp: int, what: str) -> Callable[[int], str | None]:
-            def chk(v: int) -> str | None:
-                if not c.check_identity or v == exp:
-                    return None
-                return f"{what} 0x{exp:08X} (EDS), but got 0x{v:08X}"
-            return chk
-
-        def modes(v: int) -> str | None:
-            return None if v & self.mode_bit else (
-                f"drive mode {c.mode} supported (0x6502 bit {self.mode_bit.bit_length() - 1}), "
-                f"but got 0x{v:08X}")
-
-        def mode_shown(v: int) -> str | None:
-            v = v - 256 if v > 127 else v
-            return None if v == self.mode_value else f"mode {self.mode_value}, but got {v}"
-
-        def torque(v: int) -> str | None:
-            return None if v > 0 else f"a motor rated torque > 0 mN*m, but got {v}"
-
-        steps = [
-            Step("nmt", "NMT reset communication", value=0x82),
-            Step("bootup", "boot-up message"),
-            Step("read", "0x1000 device type", 0x1000, 0, check=device_type),
-            Step("read", "0x1018:1 vendor ID", 0x1018, 1, check=ident(vendor, "vendor ID")),
-            Step("read", "0x1018:2 product code", 0x1018, 2, check=ident(product, "product code")),
-            Step("read", "0x6502 supported drive modes", 0x6502, 0, check=modes),
-        ]
-        for name, (cob, com, mp, ttype, entries) in pdo_layout(c).items():
-            steps.append(self._w(f"{name} disable", com, 1, cob | 0x80000000))
-            steps.append(self._w(f"{name} transmission type", com, 2, ttype))
-            steps.append(self._w(f"{name} mapping count 0", mp, 0, 0))
-            for i, e in enumerate(entries):
-                steps.append(self._w(f"{name} mapping {i + 1}", mp, i + 1, e))
-            steps.append(self._w(f"{name} mapping count", mp, 0, len(entries)))
-            steps.append(self._w(f"{name} enable", com, 1, cob))
-        steps.append(self._w("0x1005 COB-ID SYNC", 0x1005, 0, c.sync_cob_id))
-        steps.append(self._w("0x1017 producer heartbeat time", 0x1017, 0,
-                             round(c.heartbeat_period * 1000)))
-        steps.append(self._w("0x6060 modes of operation", 0x6060, 0, self.mode_value & 0xFF))
-        if c.mode == "pv":
-            acc = round(c.profile_acceleration / c.velocity_unit)
-            steps.append(self._w("0x6083 profile acceleration", 0x6083, 0, acc))
-            steps.append(self._w("0x6084 profile deceleration", 0x6084, 0, acc))
-        steps += [
-            Step("read", "0x6061 modes of operation display", 0x6061, 0, check=mode_shown),
-            Step("read", "0x6076 motor rated torque", 0x6076, 0, check=torque,
-                 store="rated_torque"),
-            Step("read", "0x6041 statusword", 0x6041, 0, store="statusword"),
-            Step("nmt", "NMT start remote node", value=0x01),
-            Step("operational", "heartbeat in state OPERATIONAL"),
-        ]
-        return steps
-
     @property
     def ready(self) -> bool:
         """Start-up done: configured, checked and OPERATIONAL (the drive may be enabled)."""
@@ -437,6 +139,23 @@ class Cia402Inverter:
         """Why the start-up failed ('' while it runs or when it succeeded)."""
         return self.su.error
 
+    def startup_step(self) -> str:
+        """The start-up step in flight ('-' once the chain has run)."""
+        su = self.su
+        if su.pos >= len(su.steps):
+            return "-"
+        return str(su.steps[su.pos].what)
+
+    @classmethod
+    def from_settings(cls, settings: DriveSettings) -> Callable[[DriveIO], Cia402Inverter]:
+        """The factory for ``settings.cia402`` (the EDS is checked when it is built)."""
+        return cia402_factory(settings.cia402)
+
+    @classmethod
+    def check_settings(cls, settings: DriveSettings) -> None:
+        """Validate ``settings.cia402`` against the project DBC and check the drive's EDS."""
+        check_eds(settings.cia402)
+
     def _fail(self, msg: str) -> None:
         self.su.error = f"cia402 node {self.cfg.node_id}: {msg}"
 
@@ -446,15 +165,15 @@ class Cia402Inverter:
             st = su.steps[su.pos]
             su.sent_at = now
             if st.kind == "nmt":
-                self._send(0x000, bytes([st.value, self.cfg.node_id]))
+                self._send(NMT_COB_ID, bytes([st.value, self.cfg.node_id]))
                 su.pos += 1
                 continue
             if st.kind == "write":
-                size = max(1, len(self._var(st.index, st.sub)) // 8)
+                size = max(1, len(od_variable(self.od, st.index, st.sub)) // 8)
                 data = st.value.to_bytes(size, "little", signed=False)
-                self._send(self.ids["SDO rx"], _sdo_download(st.index, st.sub, data))
+                self._send(self.ids["SDO rx"], sdo_download(st.index, st.sub, data))
             elif st.kind == "read":
-                self._send(self.ids["SDO rx"], _sdo_upload(st.index, st.sub))
+                self._send(self.ids["SDO rx"], sdo_upload(st.index, st.sub))
             return  # wait for the answer (or the boot-up / heartbeat)
         if su.pos >= len(su.steps) and not su.error:
             su.done = True
@@ -521,7 +240,7 @@ class Cia402Inverter:
     def start(self, now: float) -> None:
         """Begin the start-up chain (answers are taken in :meth:`feed`)."""
         self._now = now
-        self.su = StartUp(steps=self._chain())
+        self.su = StartUp(steps=startup_chain(self.cfg, self.od))
         self._send_current(now)
 
     def poll(self, now: float) -> None:
@@ -595,9 +314,9 @@ class Cia402Inverter:
         v = st.get("MotReq_ResetHold", now, 0.1)
         return bool(v)
 
-    def feedback(self, now: float) -> Any:
-        from eha_ctrl.loop import DriveFeedback
-
+    def feedback(self, now: float) -> DriveFeedback:
+        """Speed [rad/s] and torque [N*m] of the last TPDO1, the controller's inverter state
+        (see module doc) and the TPDO1's age [s]."""
         self._now = now
         self.poll(now)
         if self.heartbeat_lost(now):
@@ -634,18 +353,18 @@ class Cia402Inverter:
             self._send(self.ids["RPDO1"], struct.pack("<HiH", CW_DISABLE_VOLTAGE, 0, 0))
             if self.cfg.sync_producer:
                 self._send(self.cfg.sync_cob_id, b"")
-            self._send(0x000, bytes([0x80, self.cfg.node_id]))  # to PRE-OPERATIONAL
+            self._send(NMT_COB_ID, bytes([0x80, self.cfg.node_id]))  # to PRE-OPERATIONAL
 
 
 def cia402_factory(config: Cia402Config | None = None,
-                   **kwargs: Any) -> Callable[[Any], Cia402Inverter]:
+                   **kwargs: Any) -> Callable[[DriveIO], Cia402Inverter]:
     """A ``BusIO`` backend factory: ``BusIO(bus, inverter=cia402_factory(node_id=5))``."""
     cfg = config if config is not None else Cia402Config(**kwargs)
     if config is not None and kwargs:
         raise DriveError(f"cia402_factory: expected config or keywords, but got both "
                          f"({sorted(kwargs)})")
 
-    def make(io: Any) -> Cia402Inverter:
+    def make(io: DriveIO) -> Cia402Inverter:
         return Cia402Inverter(io, cfg)
 
     return make

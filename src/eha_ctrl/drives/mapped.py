@@ -13,21 +13,22 @@ or Diff feedback. In lockstep the shortest-cycle feedback message completes a pe
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
 
 import can
 
+import can_db
+from eha_ctrl.drives.base import DriveBackend, DriveIO, DriveSettings, ValveFeedback
 from eha_ctrl.drives.mapping import ValveMapping, load_mapping
+from eha_ctrl.errors import ParamError
 from eha_ctrl.types import Command
 
 
-class MappedValves:
+class MappedValves(DriveBackend[ValveFeedback]):
     """The valve backend (see module doc)."""
 
-    def __init__(self, io: Any, mapping: ValveMapping, period: float = 1e-3) -> None:
+    def __init__(self, io: DriveIO, mapping: ValveMapping, period: float = 1e-3) -> None:
         self.io = io
         self.map = mapping
         self.period = period
@@ -44,17 +45,20 @@ class MappedValves:
         self._rx_counter: dict[str, int] = {}
         self._own = {m.frame_id for m in mapping.messages.values() if m.direction == "command"}
         self.drops = {"length": 0, "repeat": 0, "jump": 0}
-        self.ready = True
-        self.error = ""
         own = {m.frame_id for m in io.codec.db.messages} if hasattr(io.codec, "db") else set()
         clash = [m.name for m in mapping.messages.values() if m.frame_id in own]
         if clash:
-            from eha_ctrl.errors import ParamError
-
             raise ParamError(f"ValveMapping: {mapping.source}: expected frame IDs not used by "
                              f"the project DBC, but got {clash}")
 
+    @classmethod
+    def from_settings(cls, settings: DriveSettings) -> Callable[[DriveIO], MappedValves]:
+        """The factory for ``settings.valve_mapping`` (loaded and validated now)."""
+        return mapped_factory(settings.valve_mapping, period=settings.period)
+
     def feed(self, msg: can.Message, now: float) -> bool | str:
+        """Decode a feedback frame of the mapping (alive counter checked); True for the
+        mapping's frames, "VALVE_Status" for the one that completes a period."""
         self._now = now
         spec = self._by_id.get(msg.arbitration_id)
         if spec is None or msg.is_extended_id != spec.is_extended:
@@ -84,9 +88,9 @@ class MappedValves:
         self.drops["repeat" if ctr == last else "jump"] += 1
         return False
 
-    def feedback(self, now: float) -> Any:
-        from eha_ctrl.loop import ValveFeedback
-
+    def feedback(self, now: float) -> ValveFeedback:
+        """Diff states, currents [A], fault and the age [s] of the oldest feedback message
+        (see module doc)."""
         self._now = now
         fb = self.map.feedback
         used = {sm.message for sm in fb.values()}
@@ -154,21 +158,20 @@ class MappedValves:
         return out
 
     def send(self, cmd: Command, now: float) -> None:
+        """The command frames due this period, on the valve bus."""
         for f in self.frames(cmd):
             self.io.valve_bus.send(f)
 
     def start(self, now: float) -> None:
+        """Restart the period count (the command messages' cycles)."""
         self._steps = 0
 
-    def stop(self) -> None:
-        return None
 
-
-def mapped_factory(path: str | Path, period: float = 1e-3) -> Callable[[Any], MappedValves]:
+def mapped_factory(path: str | Path, period: float = 1e-3) -> Callable[[DriveIO], MappedValves]:
     """A ``BusIO`` valve-backend factory; the mapping is loaded and validated now."""
     mapping = load_mapping(path, period=period)
 
-    def make(io: Any) -> MappedValves:
+    def make(io: DriveIO) -> MappedValves:
         return MappedValves(io, mapping, period)
 
     return make
@@ -176,9 +179,5 @@ def mapped_factory(path: str | Path, period: float = 1e-3) -> Callable[[Any], Ma
 
 def example_mapping() -> Path:
     """The shipped example: ``can_db/vendor/valve_j1939.toml``."""
-    import can_db
-
     return Path(can_db.__file__).resolve().parent / "vendor" / "valve_j1939.toml"
 
-
-del math

@@ -1,0 +1,53 @@
+"""Process set-up of the controller daemon: real-time scheduling and systemd notification.
+
+:func:`realtime_setup` asks for SCHED_FIFO, locked memory and CPU affinity and reports what
+was not granted (a warning each, the daemon runs on); :func:`sd_notify` sends READY=1,
+WATCHDOG=1, STOPPING=1 to systemd (``Type=notify``).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import ctypes.util
+import logging
+import os
+import socket
+
+log = logging.getLogger("eha_ctrl.loop")
+
+
+def realtime_setup(cpu: int | None = None, priority: int = 50) -> list[str]:
+    """SCHED_FIFO, mlockall and CPU affinity where permitted; returns what was not granted."""
+    missing = []
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except (PermissionError, OSError, AttributeError) as exc:
+        missing.append(f"SCHED_FIFO({priority}): {exc}")
+    libc_name = ctypes.util.find_library("c")
+    try:
+        libc = ctypes.CDLL(libc_name, use_errno=True)
+        if libc.mlockall(3) != 0:  # MCL_CURRENT | MCL_FUTURE
+            missing.append(f"mlockall: {os.strerror(ctypes.get_errno())}")
+    except OSError as exc:
+        missing.append(f"mlockall: {exc}")
+    if cpu is not None:
+        try:
+            os.sched_setaffinity(0, {cpu})
+        except OSError as exc:
+            missing.append(f"CPU affinity {cpu}: {exc}")
+    for m in missing:
+        log.warning("real-time set-up not granted: %s", m)
+    return missing
+
+
+def sd_notify(state: str) -> bool:
+    """Send a systemd notification (READY=1, WATCHDOG=1, STOPPING=1); False if not under systemd."""
+    addr = os.environ.get("NOTIFY_SOCKET")
+    if not addr:
+        return False
+    if addr.startswith("@"):
+        addr = "\0" + addr[1:]
+    with socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM) as s:
+        s.connect(addr)
+        s.sendall(state.encode())
+    return True
