@@ -33,8 +33,10 @@ A switch runs a chain of timed phases; the new quadrant is live only at its end:
 
 Diff valves always break before they make: both are never commanded open together.
 A phase that does not finish within ``prepress_timeout`` falls back to HOLD
-(SYNC_TIMEOUT). Phase changes are the rows of ``NEXT``: (phase, guard, next), first
-match wins.
+(SYNC_TIMEOUT). Every phase change is a row of :data:`TRANSITIONS`, an ordered table of
+guarded transitions (from phases, guard, action), first match wins: the supervisor's
+HOLD and its release, the start of a switch from IDLE or LIVE, each step of a switch's
+chain and the timeout. A period in which no row fires only ages the state's timers.
 """
 
 from __future__ import annotations
@@ -43,6 +45,7 @@ from collections.abc import Callable
 from typing import Any, NamedTuple
 
 from eha_ctrl.params import ControllerParams
+from eha_ctrl.speed_lead import early_switches, speed_lead_for
 from eha_ctrl.types import (
     M_FOLLOW,
     M_PREPRESS,
@@ -59,12 +62,9 @@ from eha_ctrl.types import (
     P_PRESET,
     Q_NONE,
     Q_Q1,
-    Q_Q2,
     Q_Q3,
-    Q_Q4,
     V_CLOSED,
     V_FIELD,
-    V_METER,
     V_OPEN,
     V_PRESET,
     Event,
@@ -75,34 +75,23 @@ from eha_ctrl.types import (
     Sensors,
     Valve,
 )
+from eha_ctrl.valve_table import (
+    TABLE,
+    ValveSet,
+    direction,
+    is_pump,
+    loaded,
+    may_open,
+    prepressed,
+)
 
-Q = Quadrant
-C, O, M = V_CLOSED, V_OPEN, V_METER  # short names for the valve tables
+__all__ = [
+    "TABLE", "TRANSITIONS", "Kind", "SyncInputs", "SyncOutputs", "SyncState", "Transition",
+    "ValveSet", "direction", "is_pump", "kind_of", "loaded", "may_open", "prepressed",
+    "speed_lead_for", "step", "transition",
+]
 
-
-class ValveSet(NamedTuple):
-    lh_pist: Valve
-    lh_rod: Valve
-    diff_pist: bool
-    diff_rod: bool
-
-
-TABLE: dict[Quadrant, ValveSet] = {
-    Q_NONE: ValveSet(C, C, False, False),
-    Q_Q1: ValveSet(C, M, False, True),
-    Q_Q2: ValveSet(O, O, True, False),
-    Q_Q3: ValveSet(M, C, True, False),
-    Q_Q4: ValveSet(O, O, False, True),
-}
-
-
-def direction(q: Quadrant) -> int:
-    """+1 extending (Q1, Q2), -1 retracting (Q3, Q4), 0 NONE."""
-    return 0 if q == Q_NONE else (1 if q in (Q_Q1, Q_Q2) else -1)
-
-
-def is_pump(q: Quadrant) -> bool:
-    return q in (Q_Q1, Q_Q3)
+C, O = V_CLOSED, V_OPEN  # short names for the valve modes
 
 
 class Kind:
@@ -155,25 +144,6 @@ class SyncOutputs(NamedTuple):
     p_target: float  # [Pa] PREPRESS target
     meter_quadrant: Quadrant  # which pump quadrant's throttle set-point METER/PRESET use
     fault: int  # Fault bits raised here (SYNC_TIMEOUT)
-
-
-# ---------------------------------------------------------------- chamber bookkeeping
-def loaded(s: Sensors, pist: bool, params: ControllerParams) -> bool:
-    """The chamber holds load: its pressure exceeds the accumulator by loaded_dp."""
-    p = s.p_pist if pist else s.p_rod
-    return p - s.p_acc > params.sync.loaded_dp
-
-
-def prepressed(s: Sensors, pist: bool, params: ControllerParams) -> bool:
-    """The chamber's pump port is within tolerance of (or above) the chamber pressure."""
-    if pist:
-        return s.p_a >= s.p_pist - params.sync.prepress_tolerance
-    return s.p_b >= s.p_rod - params.sync.prepress_tolerance
-
-
-def may_open(s: Sensors, pist: bool, params: ControllerParams) -> bool:
-    """Opening an LH valve is allowed: chamber unloaded or its port pre-pressurised."""
-    return (not loaded(s, pist, params)) or prepressed(s, pist, params)
 
 
 def kind_of(a: Quadrant, b: Quadrant, params: ControllerParams) -> int:
@@ -235,24 +205,6 @@ def _after_opening(st: SyncState) -> Phase:
     return P_LIVE
 
 
-# (phase, guard, next phase or a function of the state); first match wins.
-NEXT: tuple[tuple[Phase, Guard, Callable[..., Phase]], ...] = (
-    (P_PRESET, lambda st, i, p: st.t_phase >= p.sync.preset_time,
-     lambda st, i, p: P_BREAK if _diff_changes(st) else P_LIVE),
-    (P_BREAK, _diff_closed,
-     lambda st, i, p: _rest_after_break(st, i, p) if st.kind == Kind.REST else P_MAKE),
-    (P_PREPRESS, lambda st, i, p: _needs_prepress(st, i.sensors, p) == 0,
-     lambda st, i, p: P_OPENING),
-    (P_OPENING, _opened, lambda st, i, p: _after_opening(st)),
-    (P_MAKE, _diff_made,
-     lambda st, i, p: P_OPENING if st.kind == Kind.TO_MOTOR else P_LIVE),
-    (P_CLOSING, lambda st, i, p: st.t_phase >= p.sync.close_time,
-     lambda st, i, p: P_IDLE),
-)
-
-TRANSIENT = frozenset({P_PRESET, P_BREAK, P_PREPRESS, P_OPENING, P_MAKE})
-
-
 def _begin(st: SyncState, target: Quadrant, i: SyncInputs, p: ControllerParams) -> SyncState:
     """Start a switch from st.live to target: the first phase of its chain."""
     k = kind_of(st.live, target, p)
@@ -279,6 +231,112 @@ def _begin(st: SyncState, target: Quadrant, i: SyncInputs, p: ControllerParams) 
 
 def _replace(st: SyncState, **kw: Any) -> SyncState:
     return st._replace(**kw)
+
+
+# ---------------------------------------------------------------- the transition table
+Outcome = tuple[SyncState, int, tuple[Event, ...]]  # (new state, Fault bits, events)
+Action = Callable[[SyncState, SyncInputs, ControllerParams], Outcome]
+
+
+class Transition(NamedTuple):
+    """One row of :data:`TRANSITIONS`: from any of ``phases``, if ``guard``, do ``action``."""
+
+    phases: frozenset[Phase]
+    guard: Guard
+    action: Action
+
+
+def _to_hold(st: SyncState, i: SyncInputs, p: ControllerParams) -> Outcome:
+    """The supervisor holds: everything to the safe state (its hold seen)."""
+    return (_replace(st, phase=P_HOLD, live=Q_NONE, target=Q_NONE, t_phase=0.0, held=True),
+            0, NO_EVENTS)
+
+
+def _released(st: SyncState, i: SyncInputs, p: ControllerParams) -> Outcome:
+    """The supervisor held and has released (reset): start again at rest."""
+    return _replace(st, phase=P_IDLE, t_phase=0.0, held=False), 0, NO_EVENTS
+
+
+def _switch(st: SyncState, i: SyncInputs, p: ControllerParams) -> Outcome:
+    """A new quadrant is requested: begin its switch."""
+    return _begin(st, i.requested, i, p), 0, NO_EVENTS
+
+
+def _enter(nxt: Callable[[SyncState, SyncInputs, ControllerParams], Phase]) -> Action:
+    """The action of a chain step: enter the phase ``nxt`` gives (LIVE: the target is
+    live; IDLE: none is)."""
+    def act(st: SyncState, i: SyncInputs, p: ControllerParams) -> Outcome:
+        new = nxt(st, i, p)
+        if new == P_LIVE:
+            return _replace(st, phase=P_LIVE, live=st.target, t_phase=0.0), 0, NO_EVENTS
+        if new == P_IDLE:
+            return _replace(st, phase=P_IDLE, live=Q_NONE, t_phase=0.0), 0, NO_EVENTS
+        return _replace(st, phase=new, t_phase=0.0), 0, NO_EVENTS
+    return act
+
+
+def _timed_out(st: SyncState, i: SyncInputs, p: ControllerParams) -> Outcome:
+    """A phase of the chain took longer than ``prepress_timeout``: HOLD (SYNC_TIMEOUT),
+    left once the supervisor has held on the fault and been reset."""
+    ev = Event(i.t, "sync_timeout", f"{st.phase.name} of {st.live.name} -> {st.target.name} "
+               f"not done after {p.sync.prepress_timeout} s")
+    return (_replace(st, phase=P_HOLD, live=Q_NONE, target=Q_NONE, t_phase=0.0, held=False),
+            int(Fault.SYNC_TIMEOUT), (ev,))
+
+
+def _after_preset(st: SyncState, i: SyncInputs, p: ControllerParams) -> Phase:
+    return P_BREAK if _diff_changes(st) else P_LIVE
+
+
+def _after_break(st: SyncState, i: SyncInputs, p: ControllerParams) -> Phase:
+    return _rest_after_break(st, i, p) if st.kind == Kind.REST else P_MAKE
+
+
+def _after_make(st: SyncState, i: SyncInputs, p: ControllerParams) -> Phase:
+    return P_OPENING if st.kind == Kind.TO_MOTOR else P_LIVE
+
+
+def _one(ph: Phase) -> frozenset[Phase]:
+    return frozenset({ph})
+
+
+TRANSIENT = frozenset({P_PRESET, P_BREAK, P_PREPRESS, P_OPENING, P_MAKE})
+
+#: (from phases, guard, action); the rows of the state's phase are tried in order, the
+#: first whose guard holds fires (at most one per period)
+TRANSITIONS: tuple[Transition, ...] = (
+    Transition(frozenset(Phase) - {P_HOLD}, lambda st, i, p: i.hold, _to_hold),
+    Transition(_one(P_HOLD), lambda st, i, p: i.hold and not st.held, _to_hold),
+    Transition(_one(P_HOLD), lambda st, i, p: st.held and not i.hold, _released),
+    Transition(_one(P_IDLE), lambda st, i, p: i.requested != Q_NONE, _switch),
+    Transition(_one(P_LIVE), lambda st, i, p: i.requested != st.live, _switch),
+    Transition(_one(P_PRESET), lambda st, i, p: st.t_phase >= p.sync.preset_time,
+               _enter(_after_preset)),
+    Transition(_one(P_BREAK), _diff_closed, _enter(_after_break)),
+    Transition(_one(P_PREPRESS), lambda st, i, p: _needs_prepress(st, i.sensors, p) == 0,
+               _enter(lambda st, i, p: P_OPENING)),
+    Transition(_one(P_OPENING), _opened, _enter(lambda st, i, p: _after_opening(st))),
+    Transition(_one(P_MAKE), _diff_made, _enter(_after_make)),
+    Transition(_one(P_CLOSING), lambda st, i, p: st.t_phase >= p.sync.close_time,
+               _enter(lambda st, i, p: P_IDLE)),
+    Transition(TRANSIENT, lambda st, i, p: st.t_phase > p.sync.prepress_timeout, _timed_out),
+)
+
+#: the rows of :data:`TRANSITIONS` per phase, in table order (indexed by the phase's
+#: value: an Enum member hashes slowly, a tuple index is quick)
+ROWS: tuple[tuple[Transition, ...], ...] = tuple(
+    tuple(r for r in TRANSITIONS if ph in r.phases) for ph in sorted(Phase))
+#: whether a phase is TRANSIENT, by its value
+_IS_TRANSIENT: tuple[bool, ...] = tuple(ph in TRANSIENT for ph in sorted(Phase))
+assert [int(ph) for ph in sorted(Phase)] == list(range(len(Phase)))
+
+
+def transition(st: SyncState, i: SyncInputs, p: ControllerParams) -> Outcome:
+    """The first row of the phase's rows whose guard holds, applied; else the state as is."""
+    for row in ROWS[st.phase]:
+        if row.guard(st, i, p):
+            return row.action(st, i, p)
+    return st, 0, NO_EVENTS
 
 
 # ---------------------------------------------------------------- valve commands
@@ -362,7 +420,7 @@ def _motor(st: SyncState, i: SyncInputs, p: ControllerParams,
     # force switches: the pump speed changes where the differential flow has a way out.
     # In the ``speed_early`` switches at once; otherwise the speed change starts
     # ``speed_lead_for`` before the new Diff valve opens (see there).
-    switch_early = (st.live, st.target) in _early(p)
+    switch_early = (st.live, st.target) in early_switches(p)
     lead_ok = ph == P_BREAK and st.t_phase >= (
         p.actuator.diff_switch_time + p.sync.diff_margin
         - speed_lead_for(st.live, st.target, i.v_req, p))
@@ -372,141 +430,55 @@ def _motor(st: SyncState, i: SyncInputs, p: ControllerParams,
     return M_FOLLOW, st.target, i.v_req, True, 0.0
 
 
-def speed_lead_for(a: Quadrant, b: Quadrant, v: float, p: ControllerParams) -> float:
-    """How long [s] before the new Diff valve is commanded open the pump speed of a force
-    switch a -> b starts to change (at most the whole BREAK: the speed changes at once).
-
-    The Diff valves swap the chamber the pump serves: at the same velocity the speed must
-    change by the area ratio 1/alpha, which the drive (rotor inertia, 6 kW) needs tens of
-    ms for (J*|w1^2 - w0^2|/(2*P), ~28 ms at 0.15 m/s). Until the swap the velocity the
-    pump stands for is D*w/A_old, after it D*w/A_new: the swap should fall inside the speed
-    ramp so that neither error is the whole step. The ramp grows with the velocity; the
-    lead is a table over |v| (``lead_velocities``, linear in between, constant beyond)
-    per switch (``speed_lead_q1_q2`` ...), measured on the reference rig with its
-    force-controlled load.
-    """
-    sy = p.sync
-    if a == Q_Q1:
-        tab = sy.speed_lead_q1_q2
-    elif a == Q_Q2:
-        tab = sy.speed_lead_q2_q1
-    elif a == Q_Q3:
-        tab = sy.speed_lead_q3_q4
-    else:
-        tab = sy.speed_lead_q4_q3
-    vs = sy.lead_velocities
-    av = v if v >= 0.0 else -v
-    if av <= vs[0]:
-        lead = tab[0]
-    elif av >= vs[2]:
-        lead = tab[2]
-    else:
-        k = 0 if av < vs[1] else 1
-        lead = tab[k] + (av - vs[k]) / (vs[k + 1] - vs[k]) * (tab[k + 1] - tab[k])
-    hi = p.actuator.diff_switch_time + sy.diff_margin
-    return hi if lead > hi else lead
+def _aged(s0: SyncState, dt: float) -> SyncState:
+    """The state one period on: its timers advanced by ``dt`` [s]."""
+    return SyncState(s0.phase, s0.live, s0.target, s0.kind, s0.t_phase + dt, s0.lhp, s0.lhr,
+                     s0.diff_pist, s0.diff_rod, s0.t_lhp + dt, s0.t_lhr + dt,
+                     s0.t_switch + dt, s0.held)
 
 
-_EARLY_CACHE: dict[tuple[str, ...], frozenset[tuple[Quadrant, Quadrant]]] = {}
+def _live_events(st: SyncState, s0: SyncState, t: float) -> tuple[Event, ...]:
+    """A quadrant gone live, or the standstill reached, this period."""
+    if st.live != s0.live and st.phase == P_LIVE:
+        return (Event(t, "quadrant_live", f"{s0.live.name} -> {st.live.name} live"),)
+    if st.phase != s0.phase and st.phase == P_IDLE:
+        return (Event(t, "quadrant_live", f"{s0.live.name} -> NONE"),)
+    return NO_EVENTS
 
 
-def _early(p: ControllerParams) -> frozenset[tuple[Quadrant, Quadrant]]:
-    key = p.sync.speed_early
-    got = _EARLY_CACHE.get(key)
-    if got is None:
-        got = frozenset((Q(int(t[1])), Q(int(t[4]))) for t in key)
-        _EARLY_CACHE[key] = got
-    return got
+def _interlocked(st: SyncState, i: SyncInputs, p: ControllerParams,
+                 ) -> tuple[Valve, Valve, bool, bool]:
+    """The phase's valve commands after the interlocks: a closed LH valve opens on a loaded
+    chamber only when pre-pressurised; Diff valves never both, break before make."""
+    s = i.sensors
+    lhp, lhr = _lh_modes(st, i, p)
+    if st.lhp == C and lhp != C and not may_open(s, True, p):
+        lhp = C
+    if st.lhr == C and lhr != C and not may_open(s, False, p):
+        lhr = C
+    dp, dr = _diffs(st)
+    if dp and dr:  # never both; keep the one that was already open
+        dp, dr = st.diff_pist and not st.diff_rod, st.diff_rod
+    if (dp and not st.diff_pist and st.diff_rod) or (dr and not st.diff_rod and st.diff_pist):
+        dp, dr = False, False  # break before make
+    return lhp, lhr, dp, dr
 
 
 def step(
     state: SyncState, inp: SyncInputs, params: ControllerParams, dt: float
 ) -> tuple[SyncState, SyncOutputs, tuple[Event, ...]]:
-    """One period of the synchroniser."""
-    s0 = state
-    events: tuple[Event, ...] = NO_EVENTS
-    fault = 0
-    ph0, live0 = s0.phase, s0.live
-    # steady in a live quadrant (the common period): no phase logic, no timer-advanced copy
-    steady = ph0 == P_LIVE and not inp.hold and inp.requested == live0
-    tick = dt if steady else 0.0  # timers still to advance when the state is rebuilt
-    if steady:
-        st = s0
-    else:
-        st = SyncState(s0.phase, s0.live, s0.target, s0.kind, s0.t_phase + dt, s0.lhp, s0.lhr,
-                       s0.diff_pist, s0.diff_rod, s0.t_lhp + dt, s0.t_lhr + dt,
-                       s0.t_switch + dt, s0.held)
-    if steady:
-        pass
-    elif inp.hold:
-        if st.phase != P_HOLD or not st.held:
-            st = _replace(st, phase=P_HOLD, live=Q_NONE, target=Q_NONE, t_phase=0.0,
-                          held=True)
-    elif st.phase == P_HOLD:
-        if st.held:  # the supervisor held and has released (reset): start again at rest
-            st = _replace(st, phase=P_IDLE, t_phase=0.0, held=False)
-    elif st.phase == P_IDLE:
-        if inp.requested != Q_NONE:
-            st = _begin(st, inp.requested, inp, params)
-    elif st.phase == P_LIVE:
-        if inp.requested != st.live:
-            st = _begin(st, inp.requested, inp, params)
-    else:
-        for ph, guard, nxt in NEXT:
-            if st.phase == ph and guard(st, inp, params):
-                new = nxt(st, inp, params)
-                if new == P_LIVE:
-                    st = _replace(st, phase=P_LIVE, live=st.target, t_phase=0.0)
-                elif new == P_IDLE:
-                    st = _replace(st, phase=P_IDLE, live=Q_NONE, t_phase=0.0)
-                else:
-                    st = _replace(st, phase=new, t_phase=0.0)
-                break
-        else:
-            if st.phase in TRANSIENT and st.t_phase > params.sync.prepress_timeout:
-                fault = int(Fault.SYNC_TIMEOUT)
-                events = (Event(inp.t, "sync_timeout",
-                                f"{st.phase.name} of {st.live.name} -> {st.target.name} "
-                                f"not done after {params.sync.prepress_timeout} s"),)
-                st = _replace(st, phase=P_HOLD, live=Q_NONE, target=Q_NONE, t_phase=0.0,
-                              held=False)
-    if st.live != live0 and st.phase == P_LIVE:
-        events = events + (Event(inp.t, "quadrant_live",
-                                 f"{live0.name} -> {st.live.name} live"),)
-    elif st.phase != ph0 and st.phase == P_IDLE:
-        events = events + (Event(inp.t, "quadrant_live", f"{live0.name} -> NONE"),)
-    s = inp.sensors
-    if steady:  # the live quadrant's row (what _lh_modes, _diffs and _motor give in LIVE)
-        row = TABLE[live0]
-        lhp, lhr = row.lh_pist, row.lh_rod
-        v_req = inp.v_req
-        if (v_req if v_req >= 0.0 else -v_req) < params.sync.anticipate_velocity:
-            lhp, lhr = _lh_modes(st, inp, params)
-    else:
-        lhp, lhr = _lh_modes(st, inp, params)
-    # interlock: a closed valve opens on a loaded chamber only when pre-pressurised
-    if st.lhp == C and lhp != C and not may_open(s, True, params):
-        lhp = C
-    if st.lhr == C and lhr != C and not may_open(s, False, params):
-        lhr = C
-    t_lhp = 0.0 if (st.lhp == C and lhp != C) else st.t_lhp + tick
-    t_lhr = 0.0 if (st.lhr == C and lhr != C) else st.t_lhr + tick
-    if steady:
-        dp, dr = row.diff_pist, row.diff_rod
-    else:
-        dp, dr = _diffs(st)
-    if dp and dr:  # never both; keep the one that was already open
-        dp, dr = st.diff_pist and not st.diff_rod, st.diff_rod
-    if (dp and not st.diff_pist and st.diff_rod) or (dr and not st.diff_rod and st.diff_pist):
-        dp, dr = False, False  # break before make
-    if steady:
-        mode, mq, v_m, port_a, p_t = M_FOLLOW, live0, inp.v_req, True, 0.0
-        meter_q = live0
-    else:
-        mode, mq, v_m, port_a, p_t = _motor(st, inp, params)
-        meter_q = st.target if st.phase in TRANSIENT else st.live
-    st = SyncState(st.phase, st.live, st.target, st.kind, st.t_phase + tick, lhp, lhr, dp, dr,
-                   t_lhp, t_lhr, st.t_switch + tick, st.held)
+    """One period of the synchroniser: age the timers, fire the first matching row of
+    :data:`TRANSITIONS`, then command the valves and the motor for the phase."""
+    st, fault, events = transition(_aged(state, dt), inp, params)
+    if st.live != state.live or st.phase != state.phase:
+        events = events + _live_events(st, state, inp.t)
+    lhp, lhr, dp, dr = _interlocked(st, inp, params)
+    t_lhp = 0.0 if (st.lhp == C and lhp != C) else st.t_lhp
+    t_lhr = 0.0 if (st.lhr == C and lhr != C) else st.t_lhr
+    mode, mq, v_m, port_a, p_t = _motor(st, inp, params)
+    meter_q = st.target if _IS_TRANSIENT[st.phase] else st.live
+    st = SyncState(st.phase, st.live, st.target, st.kind, st.t_phase, lhp, lhr, dp, dr,
+                   t_lhp, t_lhr, st.t_switch, st.held)
     pt = params.sync.peak_time
     out = SyncOutputs(
         st.live, st.phase, lhp, lhr, lhp == O and t_lhp < pt, lhr == O and t_lhr < pt,
