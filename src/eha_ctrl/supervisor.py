@@ -83,10 +83,8 @@ def stroke_limit(v: float, x: float, params: ControllerParams) -> float:
     return v
 
 
-def step(
-    state: SupervisorState, inp: SupervisorInputs, params: ControllerParams, dt: float
-) -> tuple[SupervisorState, SupervisorOutputs, tuple[Event, ...]]:
-    """One period of the supervisor."""
+def _stale(inp: SupervisorInputs, params: ControllerParams) -> int:
+    """The other blocks' faults and a STALE bit for every stream older than its limit."""
     sp = params.supervisor
     s, r = inp.sensors, inp.request
     f = int(inp.extra)
@@ -100,6 +98,33 @@ def step(
         f |= _STALE_V
     if r.age > sp.age_request:
         f |= _STALE_R
+    return f
+
+
+def _latch(state: SupervisorState, f: int, reset: bool, t: float,
+           ) -> tuple[bool, int, tuple[Event, ...]]:
+    """(hold, latched causes, events): any cause holds; HOLD is left only on a reset
+    request while no cause is active."""
+    events = NO_EVENTS
+    hold, latched = state.hold, state.latched
+    if f and not hold:
+        hold, latched = True, f
+        events = (Event(t, "hold", f"HOLD: {Fault(f)!r}"),)
+    elif hold:
+        latched |= f
+        if reset and not f:
+            hold, latched = False, 0
+            events = (Event(t, "reset", "HOLD left on reset"),)
+    return hold, latched, events
+
+
+def step(
+    state: SupervisorState, inp: SupervisorInputs, params: ControllerParams, dt: float
+) -> tuple[SupervisorState, SupervisorOutputs, tuple[Event, ...]]:
+    """One period of the supervisor."""
+    sp = params.supervisor
+    s, r = inp.sensors, inp.request
+    f = _stale(inp, params)
     t_over, t_lo, t_hi = state.t_over, state.t_acc_low, state.t_acc_high
     p_last, t_frz, t_con = state.p_last, state.t_frozen, state.t_contra
     # an LH valve is taken as open once commanded at (nearly) full current for lh_open_time
@@ -161,16 +186,7 @@ def step(
         f |= _VALVE
     if s.oil_temp > sp.t_oil_max:  # NaN (not fitted) compares False
         f |= _TEMP
-    events = NO_EVENTS
-    hold, latched = state.hold, state.latched
-    if f and not hold:
-        hold, latched = True, f
-        events = (Event(inp.t, "hold", f"HOLD: {Fault(f)!r}"),)
-    elif hold:
-        latched |= f
-        if r.reset and not f:
-            hold, latched = False, 0
-            events = (Event(inp.t, "reset", "HOLD left on reset"),)
+    hold, latched, events = _latch(state, f, r.reset, inp.t)
     v = 0.0 if hold else stroke_limit(r.v, s.x, params)
     return (
         SupervisorState(hold, latched, t_over, t_lo, t_hi, p_last, t_frz, t_op, t_or, t_con,
