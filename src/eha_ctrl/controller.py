@@ -26,27 +26,24 @@ from eha_ctrl.boundaries import speed_max_power, v_max_power
 from eha_ctrl.params import ControllerParams, load_params
 from eha_ctrl.types import (
     NO_EVENTS,
+    P_HOLD,
+    Q_NONE,
+    Q_Q1,
+    Q_Q3,
+    Q_Q4,
+    V_CLOSED,
+    V_FIELD,
+    V_METER,
+    V_OPEN,
+    V_PRESET,
     Command,
     Event,
-    Phase,
-    Quadrant,
     Request,
     Sensors,
     Status,
     Valve,
 )
 
-# enum members as module constants: an attribute lookup on an Enum class is slow
-P_HOLD = Phase.HOLD
-V_CLOSED = Valve.CLOSED
-V_OPEN = Valve.OPEN
-V_METER = Valve.METER
-V_FIELD = Valve.FIELD
-V_PRESET = Valve.PRESET
-Q_NONE = Quadrant.NONE
-Q_Q1 = Quadrant.Q1
-Q_Q3 = Quadrant.Q3
-Q_Q4 = Quadrant.Q4
 _METERING = (V_METER, V_FIELD, V_PRESET)
 
 

@@ -23,6 +23,7 @@ from pathlib import Path
 from eha_ctrl.errors import ParamError
 from eha_ctrl.paramfile import load_toml, param
 from eha_ctrl.types import Quadrant
+from eha_ctrl.units import RPM
 
 TRANSITIONS = tuple(f"Q{a}>Q{b}" for a in range(1, 5) for b in range(1, 5) if a != b)
 
@@ -80,7 +81,7 @@ class Actuator:
     @cached_property
     def max_speed_rad(self) -> float:
         """[rad/s]"""
-        return self.max_speed * math.pi / 30.0
+        return self.max_speed * RPM
 
     @cached_property
     def lh_k(self) -> float:

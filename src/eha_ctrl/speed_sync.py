@@ -29,15 +29,11 @@ from typing import NamedTuple
 
 from eha_ctrl.boundaries import compression, pump_torque, speed_max_power
 from eha_ctrl.params import ControllerParams
-from eha_ctrl.types import Motor
+from eha_ctrl.types import M_FOLLOW, M_PREPRESS, Motor
 
 LIMIT_SPEED = 1
 LIMIT_POWER = 2
 PREPRESS_MAX_SPEED = 150.0  # [rad/s] pre-pressurisation moves tiny volumes
-
-# enum members as module constants: an attribute lookup on an Enum class is slow
-M_FOLLOW = Motor.FOLLOW
-M_PREPRESS = Motor.PREPRESS
 
 
 class SpeedState(NamedTuple):

@@ -43,10 +43,7 @@ import math
 from typing import NamedTuple
 
 from eha_ctrl.params import Actuator, ControllerParams
-from eha_ctrl.types import Quadrant
-
-# enum members as module constants: an attribute lookup on an Enum class is slow
-Q_Q1 = Quadrant.Q1
+from eha_ctrl.types import Q_Q1, Quadrant
 
 
 def field_opening(a: Actuator, q: float, dp: float) -> float:
