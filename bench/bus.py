@@ -54,8 +54,10 @@ import numpy as np
 import can_db
 from eha_ctrl.io.busload import bus_load
 from eha_ctrl.io.codec import Codec, si_unit
+from eha_ctrl.io.host import MOTION_REQ, motion_request_signals
 from eha_ctrl.io.rx import Receiver
 from eha_ctrl.io.tx import Transmitter
+from eha_ctrl.types import Request
 
 STAND_IN = "trivial stand-in responder (valve current = f(p_pist)), not the controller"
 NETNS_SETUP = "ip link set lo up && ip link set lo multicast on && ip route add 224.0.0.0/4 dev lo"
@@ -212,8 +214,7 @@ def loop_inner(seconds: float) -> dict[str, object]:
         while ctl.poll() is None and time.monotonic() - t0 < seconds + 10:
             t = time.monotonic() - t0
             v = 0.05 * math.sin(2 * math.pi * 0.25 * t)  # a slow extend/retract
-            tx.send("HOST_MotionReq", {"MotReq_Mode": 0, "MotReq_Enable": 1, "MotReq_ResetHold": 0,
-                                       "MotReq_Velocity": v, "MotReq_Position": 0.0})
+            tx.send(MOTION_REQ, motion_request_signals(Request(v=v)))
             tx.send("HOST_RigForceReq", {"RigForce_Enable": 1, "RigForce_Force": -10e3})
             due += 0.01
             time.sleep(max(0.0, due - time.monotonic()))

@@ -47,7 +47,9 @@ def inner(minutes: float) -> dict[str, object]:
     from can.interfaces.udp_multicast import UdpMulticastBus
 
     from eha_ctrl.io.codec import Codec
+    from eha_ctrl.io.host import HostSender
     from eha_ctrl.io.tx import Transmitter
+    from eha_ctrl.types import Request
 
     seconds = minutes * 60.0
     group = UdpMulticastBus.DEFAULT_GROUP_IPv4
@@ -67,6 +69,7 @@ def inner(minutes: float) -> dict[str, object]:
     bus = can.Bus(interface="udp_multicast", channel=group, fd=True)
     codec = Codec()
     tx = Transmitter(bus, codec)
+    host = HostSender(tx)
     id_status = codec.message("CTRL_Status").frame_id
     id_motion = codec.message("SENS_Motion").frame_id
     samples: list[tuple[float, int, int, int]] = []  # t, rss ctl, rss rig, daemon overruns
@@ -84,9 +87,7 @@ def inner(minutes: float) -> dict[str, object]:
                 break
             if now >= next_tx:
                 v = 0.05 * math.sin(2 * math.pi * t / 8.0)
-                tx.send("HOST_MotionReq", {"MotReq_Mode": 0, "MotReq_Enable": 1,
-                                           "MotReq_ResetHold": int(t < reset_until),
-                                           "MotReq_Velocity": v, "MotReq_Position": 0.0})
+                host.send(Request(v=v, reset=t < reset_until))
                 tx.send("HOST_RigForceReq", {"RigForce_Enable": 1, "RigForce_Force": -20e3})
                 next_tx += 0.005
             if now >= next_sample:

@@ -11,12 +11,13 @@ import can
 
 from eha_ctrl.cli import DaemonConfig, make_io, make_step
 from eha_ctrl.io.codec import Codec
+from eha_ctrl.io.host import HostSender
 from eha_ctrl.io.tx import Transmitter
 from eha_ctrl.loop import ControlLoop
 from eha_ctrl.paramfile import load
+from eha_ctrl.types import Request
 
-REQ = {"MotReq_Mode": 0, "MotReq_Enable": 1, "MotReq_ResetHold": 0, "MotReq_Velocity": 0.05,
-       "MotReq_Position": 0.0}
+REQ = Request(v=0.05)
 
 
 class _Sink:
@@ -38,17 +39,16 @@ def _daemon(**cfg: object) -> tuple[ControlLoop, _Sink]:
 
 def test_one_sender_is_used_a_second_one_makes_the_request_absent():
     loop, _ = _daemon()
-    host = Transmitter(_Sink())
-    spoofer = Transmitter(_Sink())
+    host = HostSender(Transmitter(_Sink()))
+    spoofer = HostSender(Transmitter(_Sink()))
     for k in range(5):
-        loop.io.feed(host.frame("HOST_MotionReq", REQ), k * 1e-3)
+        loop.io.feed(host.frame(REQ), k * 1e-3)
         loop._do_step(k * 1e-3, k * 1e-3)
     r = loop.io.request(5e-3)
     assert r.v == 0.05 and math.isfinite(r.age)
     for k in range(5, 10):  # a second node sends well-formed requests of its own
-        loop.io.feed(host.frame("HOST_MotionReq", REQ), k * 1e-3)
-        loop.io.feed(spoofer.frame("HOST_MotionReq", {**REQ, "MotReq_Velocity": -0.2}),
-                     k * 1e-3)
+        loop.io.feed(host.frame(REQ), k * 1e-3)
+        loop.io.feed(spoofer.frame(Request(v=-0.2)), k * 1e-3)
         loop._do_step(k * 1e-3, k * 1e-3)
     r = loop.io.request(10e-3)
     assert r.v != -0.2 and math.isinf(r.age)
@@ -57,9 +57,9 @@ def test_one_sender_is_used_a_second_one_makes_the_request_absent():
 
 def test_own_frames_echoed_by_udp_multicast_are_not_impersonation():
     loop, bus = _daemon(interface="udp_multicast", channel="239.74.163.2")
-    host = Transmitter(_Sink())
+    host = HostSender(Transmitter(_Sink()))
     for k in range(30):
-        loop.io.feed(host.frame("HOST_MotionReq", REQ), k * 1e-3)
+        loop.io.feed(host.frame(REQ), k * 1e-3)
         loop._do_step(k * 1e-3, k * 1e-3)
         for m in bus.sent:  # the bus hands the daemon its own frames back
             loop.io.feed(m, k * 1e-3)

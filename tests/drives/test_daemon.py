@@ -11,7 +11,9 @@ import can
 from eha_ctrl.cli import main
 from eha_ctrl.drives.mapped import example_mapping
 from eha_ctrl.io.codec import Codec
+from eha_ctrl.io.host import MOTION_REQ, motion_request_signals
 from eha_ctrl.io.tx import Transmitter
+from eha_ctrl.types import Request
 from hil.harness.rig_process import RigProcess, make_nodes
 from hil.plant import Plant
 
@@ -36,9 +38,7 @@ def test_daemon_starts_the_drives_and_runs_lockstep(tmp_path) -> None:
                 if m.arbitration_id == 0 and bytes(m.data) == b"\x01\x05":
                     break
             for k in range(N):
-                tx.send("HOST_MotionReq", {"MotReq_Mode": 0, "MotReq_Enable": 1,
-                                           "MotReq_ResetHold": 0, "MotReq_Velocity": 0.03,
-                                           "MotReq_Position": 0.0})
+                tx.send(MOTION_REQ, motion_request_signals(Request(v=0.03)))
                 tx.send("HOST_RigForceReq", {"RigForce_Enable": 1, "RigForce_Force": -20e3})
                 tx.send("HOST_Sync", {"Sync_Counter": k})
                 while True:

@@ -20,7 +20,9 @@ import harness as H  # noqa: E402
 
 from eha_ctrl.drives.mapped import example_mapping  # noqa: E402
 from eha_ctrl.io.codec import Codec  # noqa: E402
+from eha_ctrl.io.host import MOTION_REQ, motion_request_signals  # noqa: E402
 from eha_ctrl.io.tx import Transmitter  # noqa: E402
+from eha_ctrl.types import Request  # noqa: E402
 
 N = 200
 IDS = {0x205, 0x185, 0x285, 0x0CEF8027, 0x0CFF2080, 0x220, 0x230, 0x300}
@@ -57,9 +59,7 @@ def test_processes_over_vcan_give_the_direct_frames(tmp_path: Path) -> None:
         assert ctl.stdout.readline().strip() == "controller ready"  # drives started
         tx = Transmitter(bus, Codec())
         for k in range(N):
-            tx.send("HOST_MotionReq", {"MotReq_Mode": 0, "MotReq_Enable": 1,
-                                       "MotReq_ResetHold": 0, "MotReq_Velocity": v_of(k * 1e-3),
-                                       "MotReq_Position": 0.0})
+            tx.send(MOTION_REQ, motion_request_signals(Request(v=v_of(k * 1e-3))))
             tx.send("HOST_RigForceReq", {"RigForce_Enable": 1, "RigForce_Force": -20e3})
             tx.send("HOST_Sync", {"Sync_Counter": k})
             while True:

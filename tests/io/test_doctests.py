@@ -8,7 +8,7 @@ import importlib
 import pytest
 
 MODULES = ["can_db", "eha_ctrl.io", "eha_ctrl.io.codec", "eha_ctrl.io.e2e", "eha_ctrl.io.store",
-           "eha_ctrl.io.busload"]
+           "eha_ctrl.io.busload", "eha_ctrl.io.host"]
 
 
 @pytest.mark.parametrize("name", MODULES)

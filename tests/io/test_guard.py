@@ -10,7 +10,9 @@ import pytest
 from eha_ctrl.io.codec import Codec
 from eha_ctrl.io.e2e import E2E
 from eha_ctrl.io.guard import MOTION_REQ, GuardParams, RequestGuard
+from eha_ctrl.io.host import motion_request_signals
 from eha_ctrl.io.rx import Receiver
+from eha_ctrl.types import Request
 
 CODEC = Codec()
 E2E_ = E2E(CODEC)
@@ -18,9 +20,7 @@ REQ_ID = CODEC.message(MOTION_REQ).frame_id
 
 
 def _req(counter: int, v: float = 0.05) -> can.Message:
-    data = E2E_.protect(MOTION_REQ, {"MotReq_Mode": 0, "MotReq_Enable": 1,
-                                     "MotReq_ResetHold": 0, "MotReq_Velocity": v,
-                                     "MotReq_Position": 0.0}, counter % 16)
+    data = E2E_.protect(MOTION_REQ, motion_request_signals(Request(v=v)), counter % 16)
     return can.Message(arbitration_id=REQ_ID, is_extended_id=False, is_fd=True, data=data)
 
 

@@ -8,6 +8,7 @@ contains no control logic. Modules:
 * :mod:`.store`   latest value and receive time per signal, "fresh within max_age or absent";
 * :mod:`.rx`      frame → E2E check → decode → store, with drop counters;
 * :mod:`.tx`      encode + protect + send, periodic where the backend offers it;
+* :mod:`.host`    the host's motion request frame from a :class:`~eha_ctrl.types.Request`;
 * :mod:`.bus`     :func:`open_bus` around ``can.Bus`` with clear errors;
 * :mod:`.busload` worst-case bus load from the DBC and its cycle times.
 
@@ -37,6 +38,7 @@ True
 from eha_ctrl.io.bus import BusError, open_bus
 from eha_ctrl.io.codec import Codec
 from eha_ctrl.io.e2e import E2E, E2EReceiver, Verdict
+from eha_ctrl.io.host import HostSender, motion_request_signals
 from eha_ctrl.io.rx import Receiver
 from eha_ctrl.io.store import RxStore
 from eha_ctrl.io.tx import PeriodicFrame, Transmitter
@@ -46,10 +48,12 @@ __all__ = [
     "Codec",
     "E2E",
     "E2EReceiver",
+    "HostSender",
     "PeriodicFrame",
     "Receiver",
     "RxStore",
     "Transmitter",
     "Verdict",
+    "motion_request_signals",
     "open_bus",
 ]
