@@ -8,7 +8,8 @@
 script (with the arguments listed in :data:`BENCHES`), takes the JSON object on the last
 line of its stdout and saves it to ``bench/results/NAME.json`` together with the date and
 time (UTC), the machine (CPU model from ``/proc/cpuinfo``, core count, memory), the 1-min
-load average before and after, the exact command, the exit status and the wall time. A
+load average before and after, the exact command, the git revision, the exit status and
+the wall time. A
 bench whose last line is not a JSON object is reported and nothing is saved for it.
 
 ``docs/results.md`` is generated from the saved files alone (no clock, no machine probe),
@@ -202,6 +203,16 @@ def machine() -> dict[str, Any]:
     return {"cpu": cpu, "cores": os.cpu_count(), "memory_gib": mem_gib}
 
 
+def revision() -> str:
+    """The checked-out commit, with ``-dirty`` if the working tree differs ("" without git)."""
+    try:
+        out = subprocess.run(["git", "describe", "--always", "--dirty"], cwd=ROOT,
+                             capture_output=True, text=True, timeout=10)
+    except (OSError, subprocess.SubprocessError):
+        return ""
+    return out.stdout.strip() if out.returncode == 0 else ""
+
+
 def _load() -> float | None:
     return round(os.getloadavg()[0], 2) if hasattr(os, "getloadavg") else None
 
@@ -238,6 +249,7 @@ def run_bench(name: str, results_dir: Path = RESULTS_DIR) -> Path:
     record = {
         "bench": name,
         "command": shown,
+        "revision": revision(),
         "started_utc": started.isoformat(),
         "wall_s": round(wall, 1),
         "exit_status": proc.returncode,
@@ -344,7 +356,8 @@ def _context(rec: dict[str, Any]) -> list[str]:
         f"- machine: {mach}",
         f"- load average (1 min): {_fmt(rec.get('load_1min_before'))} before, "
         f"{_fmt(rec.get('load_1min_after'))} after",
-        f"- command: `{rec.get('command', '?')}`",
+        f"- command: `{rec.get('command', '?')}`"
+        + (f" at revision `{rec['revision']}`" if rec.get("revision") else ""),
     ]
 
 

@@ -36,8 +36,10 @@ def test_render_from_fixture(tmp_path: Path, results: ModuleType) -> None:
     (tmp_path / "controller.json").write_text(json.dumps(_record(
         "controller", {"p50_us": 15.5, "p99_us": 41.25, "p99_us_per_repeat": [40.0, 42.5],
                        "surprise_key": 7})))
-    (tmp_path / "plant.json").write_text(json.dumps(_record(
-        "plant", {"realtime_factor": 81.5, "nrmse_pct": {"p_pist": 0.002, "p_rod": 0.0008}})))
+    plant = _record("plant", {"realtime_factor": 81.5,
+                              "nrmse_pct": {"p_pist": 0.002, "p_rod": 0.0008}})
+    plant["revision"] = "abc1234-dirty"
+    (tmp_path / "plant.json").write_text(json.dumps(plant))
     (tmp_path / "suite.json").write_text(json.dumps(_record(
         "suite", {"passed": 3, "total": 4, "groups": {
             "vr_v+50": {"passed": 2, "total": 2, "worst_peak_dev_mm_s": 16.0,
@@ -58,6 +60,8 @@ def test_render_from_fixture(tmp_path: Path, results: ModuleType) -> None:
     assert "2030-01-02T03:04:05+00:00" in text
     assert "Test CPU 9000, 2 cores, 3.5 GiB memory" in text
     assert "1.25 before, 2.5 after" in text
+    assert "`python bench/plant.py` at revision `abc1234-dirty`" in text
+    assert "`python bench/controller.py`\n" in text  # no revision recorded: none shown
     assert "Goal: p99 ≤ 50 µs." in text
     for missing in ("closed_loop", "load_cycle", "faults", "diagnose", "bus", "soak", "fuzz"):
         assert (f"Not measured yet in this file: run `python bench/results.py --run {missing}`"
