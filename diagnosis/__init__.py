@@ -4,7 +4,9 @@
 * :mod:`diagnosis.effects` — the library of candidate effects;
 * :mod:`diagnosis.emps` — the EMPS electro-mechanical axis model (closed loop);
 * :mod:`diagnosis.locate` — residuals, windows, regime table, unused-channel check;
-* :mod:`diagnosis.fit` — fitting, selection and the scikit-learn-shaped estimator;
+* :mod:`diagnosis.fit` — the problem (split, weights), one fit and the screening step;
+* :mod:`diagnosis.selection` — the selection rule over all fits;
+* :mod:`diagnosis.diagnosis` — one diagnosis run and the scikit-learn-shaped estimator;
 * :mod:`diagnosis.report` — plots, Markdown, TOML and JSON outputs;
 * :mod:`diagnosis.cli` — ``diagnose RECORDING [--model ...]``.
 """

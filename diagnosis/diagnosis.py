@@ -10,16 +10,9 @@ import numpy as np
 
 from diagnosis import locate as loc
 from diagnosis.effects import REGISTRY
-from diagnosis.fit import (
-    HOLDOUT_FRACTION,
-    NOMINAL,
-    Problem,
-    Selection,
-    make_problem,
-    marginal_gain,
-    select,
-)
+from diagnosis.fit import HOLDOUT_FRACTION, NOMINAL, Problem, make_problem
 from diagnosis.model import Model, compose, full_vector
+from diagnosis.selection import Selection, marginal_gain, select
 from recordings import Recording
 
 

@@ -21,7 +21,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from diagnosis.diagnosis import Diagnosis, Located  # noqa: E402
-from diagnosis.fit import MIN_BIC_DROP, MIN_GAIN_PCT, TIE_BAND_PCT  # noqa: E402
+from diagnosis.selection import MIN_BIC_DROP, MIN_GAIN_PCT, TIE_BAND_PCT  # noqa: E402
 from eha_ctrl.paramfile import write_atomic  # noqa: E402
 
 PLOTS = ("residuals_before.png", "overlay.png", "regimes.png")
