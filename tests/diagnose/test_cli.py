@@ -9,6 +9,7 @@ import pytest
 
 from diagnosis.cli import diagnose_main
 from diagnosis.synth import MoveProfile, synthesise
+from hil.rigmodel.cli import diagnose_main as hil_diagnose_main
 from recordings.csvfile import to_csv_text
 
 
@@ -54,7 +55,7 @@ def test_json_and_report(csv_recording: Path, tmp_path: Path) -> None:
         (["nope.mat"], "does not exist"),
         (["x.txt"], "expected a suffix"),
         ([], "required"),
-        (["a.csv", "--model", "nosuch"], "expected emps, rig or a model file"),
+        (["a.csv", "--model", "nosuch"], "expected emps or a model file"),
     ],
 )
 def test_bad_input_exits_2_with_one_line(args: list[str], fragment: str, tmp_path: Path,
@@ -67,6 +68,12 @@ def test_bad_input_exits_2_with_one_line(args: list[str], fragment: str, tmp_pat
     assert not out.exists()
 
 
+def test_hil_command_knows_the_rig_model(tmp_path: Path,
+                                         capsys: pytest.CaptureFixture[str]) -> None:
+    assert hil_diagnose_main(["a.csv", "--model", "nosuch"]) == 2
+    assert "expected emps, rig or a model file" in capsys.readouterr().err
+
+
 def test_truncated_csv_names_the_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     f = tmp_path / "t.csv"
     f.write_text("t [s],qg [m],qm [m],vir [V]\n0,0,0,0\n0.001,0,0\n")
@@ -76,6 +83,6 @@ def test_truncated_csv_names_the_line(tmp_path: Path, capsys: pytest.CaptureFixt
 
 def test_rig_model_on_a_recording_without_rig_channels(
         csv_recording: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    assert diagnose_main([str(csv_recording), "--model", "rig"]) == 2
+    assert hil_diagnose_main([str(csv_recording), "--model", "rig"]) == 2
     err = capsys.readouterr().err
     assert "expected some of the model outputs" in err and str(csv_recording) in err
