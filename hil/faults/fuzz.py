@@ -282,32 +282,34 @@ def _log_strategy(formats: tuple[str, ...] = LOG_FORMATS) -> st.SearchStrategy[t
         lambda sfx: st.tuples(st.just(sfx), _mutated_bytes(_valid_log(sfx))))
 
 
+def _load_file(stem: str, arg: tuple[str, bytes], load: Callable[[Path], object]) -> str:
+    """Write ``arg``'s bytes to a scratch file ``stem + suffix`` and ``load`` it: "" if it
+    loads, else the RecordingError's message, which must name the file."""
+    sfx, data = arg
+    p = _scratch() / f"{stem}{sfx}"
+    p.write_bytes(data)
+    try:
+        load(p)
+    except RecordingError as exc:
+        msg = str(exc)
+        assert str(p) in msg, msg
+        return msg
+    return ""
+
+
 def run_read_log(arg: tuple[str, bytes]) -> None:
     """read_log: frames or RecordingError naming the file (and the frame if malformed)."""
     from recordings.recorder import read_log
 
-    sfx, data = arg
-    p = _scratch() / f"r{sfx}"
-    p.write_bytes(data)
-    try:
-        read_log(p)
-    except RecordingError as exc:
-        msg = str(exc)
-        assert str(p) in msg, msg
-        assert "malformed" not in msg or re.search(r"frame \d+", msg), msg
+    msg = _load_file("r", arg, read_log)
+    assert "malformed" not in msg or re.search(r"frame \d+", msg), msg
 
 
 def run_can_recording(arg: tuple[str, bytes]) -> None:
     """load_can_recording: a Recording or RecordingError naming the file."""
     from recordings.drives import load_can_recording
 
-    sfx, data = arg
-    p = _scratch() / f"c{sfx}"
-    p.write_bytes(data)
-    try:
-        load_can_recording(p)
-    except RecordingError as exc:
-        assert str(p) in str(exc), exc
+    _load_file("c", arg, load_can_recording)
 
 
 @lru_cache(maxsize=1)
@@ -329,16 +331,9 @@ def run_recording(arg: tuple[str, bytes]) -> None:
     """recordings.load: a Recording or RecordingError; CSV errors name the line."""
     from recordings.load import load
 
-    sfx, data = arg
-    p = _scratch() / f"rec{sfx}"
-    p.write_bytes(data)
-    try:
-        load(p)
-    except RecordingError as exc:
-        msg = str(exc)
-        assert str(p) in msg, msg
-        if sfx == ".csv" and "UTF-8" not in msg and "samples" not in msg:
-            assert _WHERE.search(msg), msg
+    msg = _load_file("rec", arg, load)
+    if msg and arg[0] == ".csv" and "UTF-8" not in msg and "samples" not in msg:
+        assert _WHERE.search(msg), msg
 
 
 def targets(log_formats: tuple[str, ...] = LOG_FORMATS) -> dict[str, Target]:
