@@ -26,7 +26,6 @@ heartbeat producer (the test of the master's heartbeat consumer).
 
 from __future__ import annotations
 
-import math
 import struct
 from collections.abc import Sequence
 from pathlib import Path
@@ -38,11 +37,12 @@ import numpy as np
 from canopen.objectdictionary import ODVariable
 from canopen.sdo import SdoAbortedError
 
-from eha_ctrl.drives.cia402 import STATUSWORD_OF, PowerState, default_eds
+from eha_ctrl.drives.cia402_config import COB_ID_BASE, NMT_COB_ID, default_eds
+from eha_ctrl.drives.cia402_power import STATUSWORD_OF, PowerState
+from eha_ctrl.units import RPM
 from firmware_model import slots as L
 from firmware_model.nodes import RigNodes
 
-RPM = 2.0 * math.pi / 60.0
 S = PowerState
 
 #: device-side transitions: (from states, controlword mask, value, to) -- first match wins.
@@ -123,7 +123,7 @@ class Cia402Drive:
         self._tx_maps: list[tuple[int, int, list[tuple[int, int, int]]]] = []
         self.counts = {"rpdo": 0, "sync": 0, "sdo": 0, "nmt": 0, "emcy": 0}
         if bus is not None:  # power-on: boot-up message, then PRE-OPERATIONAL
-            self._send(0x700 + node_id, b"\x00")
+            self._send(COB_ID_BASE["heartbeat"] + node_id, b"\x00")
 
     # ---------------------------------------------------------------- object dictionary
     def _var(self, index: int, sub: int) -> ODVariable:
@@ -207,13 +207,13 @@ class Cia402Drive:
         self.counts["nmt"] += 1
         if cmd in (0x81, 0x82):  # reset node / reset communication
             self.nmt = 0
-            self._send(0x700 + self.node_id, b"\x00")  # boot-up
+            self._send(COB_ID_BASE["heartbeat"] + self.node_id, b"\x00")  # boot-up
             self.nmt = 127
             self.periods = 0
         elif cmd == 0x01:
             self._configure_pdos()
             self.nmt = 5
-            self._send(0x700 + self.node_id, bytes([self.nmt]))
+            self._send(COB_ID_BASE["heartbeat"] + self.node_id, bytes([self.nmt]))
         elif cmd == 0x02:
             self.nmt = 4
         elif cmd == 0x80:
@@ -225,10 +225,10 @@ class Cia402Drive:
             return False
         cid = msg.arbitration_id
         data = bytes(msg.data)
-        if cid == 0x000:
+        if cid == NMT_COB_ID:
             self._on_nmt(data)
             return True
-        if cid == 0x600 + self.node_id:
+        if cid == COB_ID_BASE["SDO rx"] + self.node_id:
             if self.nmt in (127, 5):
                 self.net.notify(cid, bytearray(data), 0.0)  # canopen's SDO server answers
             return True
@@ -280,7 +280,7 @@ class Cia402Drive:
         self.state = S.FAULT
         self.error_code = code
         self.counts["emcy"] += 1
-        self._send(0x080 + self.node_id, struct.pack("<HB5s", code, 0x01, bytes(5)))
+        self._send(COB_ID_BASE["EMCY"] + self.node_id, struct.pack("<HB5s", code, 0x01, bytes(5)))
 
     def apply(self, c: np.ndarray) -> None:
         """Overwrite the plant's inverter command columns for the period that starts."""
@@ -324,7 +324,7 @@ class Cia402Drive:
         if hb_ms and self.heartbeat_enabled and self.nmt != 0:
             every = max(1, round(hb_ms * 1e-3 / self.period))
             if self.periods % every == 0:
-                out.append(can.Message(arbitration_id=0x700 + self.node_id,
+                out.append(can.Message(arbitration_id=COB_ID_BASE["heartbeat"] + self.node_id,
                                        is_extended_id=False, is_fd=False,
                                        data=bytes([self.nmt])))
         return out

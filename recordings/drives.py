@@ -70,7 +70,9 @@ class DriveChannels:
                  period: float = 1e-3) -> None:
         """``cia402``: a :class:`eha_ctrl.drives.Cia402Config` (None: no CiA 402 frames);
         ``mapping``: a valve mapping TOML (None: no vendor frames)."""
-        from eha_ctrl.drives.cia402 import RPM, default_eds, feedback_state, pdo_layout, power_state
+        from eha_ctrl.drives.cia402_config import default_eds, pdo_layout
+        from eha_ctrl.drives.cia402_power import feedback_state, power_state
+        from eha_ctrl.units import RPM
 
         self._pdos: dict[int, list[tuple[Any, Callable[[int], dict[str, float]]]]] = {}
         if cia402 is not None:
@@ -116,7 +118,7 @@ class DriveChannels:
     @classmethod
     def shipped(cls) -> DriveChannels:
         """The simulated inverter and the example valve driver (see module doc)."""
-        from eha_ctrl.drives.cia402 import Cia402Config
+        from eha_ctrl.drives.cia402_config import Cia402Config
         from eha_ctrl.drives.mapped import example_mapping
 
         return cls(Cia402Config(dc_current_object=SIM_DC_CURRENT_OBJECT), example_mapping())
