@@ -30,7 +30,9 @@ from typing import IO
 import can
 
 from eha_ctrl.io.codec import Codec
+from eha_ctrl.io.host import MOTION_REQ, motion_request_signals
 from eha_ctrl.io.tx import Transmitter
+from eha_ctrl.types import Request
 
 NETNS_SETUP = ("ip link set lo up && ip link set lo multicast on && "
                "ip route add 224.0.0.0/4 dev lo")
@@ -134,9 +136,7 @@ class _Host:
         self.expect_cmd = False  # lockstep: also wait for the controller's command
 
     def request(self, v: float, reset: bool) -> None:
-        self.tx.send("HOST_MotionReq", {"MotReq_Mode": 0, "MotReq_Enable": 1,
-                                        "MotReq_ResetHold": int(reset), "MotReq_Velocity": v,
-                                        "MotReq_Position": 0.0})
+        self.tx.send(MOTION_REQ, motion_request_signals(Request(v=v, reset=reset)))
         self.tx.send("HOST_RigForceReq", {"RigForce_Enable": 1, "RigForce_Force": FORCE})
 
     def run(self, periods: int, v: float, reset_periods: int = 0,
@@ -259,7 +259,7 @@ class _Threads:
     def start_controller(self) -> None:
         from eha_ctrl.controller import Controller
         from eha_ctrl.loop import BusIO, ControlLoop
-        from eha_ctrl.types import Command, Request, Sensors, Status
+        from eha_ctrl.types import Command, Sensors, Status
 
         ctl = Controller()
         state = [ctl.initial_state()]

@@ -32,7 +32,9 @@ import numpy as np
 
 from eha_ctrl.io.codec import Codec
 from eha_ctrl.io.e2e import E2E
+from eha_ctrl.io.host import motion_request_signals
 from eha_ctrl.params import ControllerParams, load_params
+from eha_ctrl.types import HOLD_TORQUE_LIMIT, Request
 from firmware_model import slots as L
 from firmware_model.faults import Injection
 from hil.faults.runner import Scenario, Trace, run_scenario
@@ -75,13 +77,13 @@ class CommandSpoofer:
 
     def _forged(self, name: str) -> bytes:
         if name == "CTRL_InverterCmd":
-            sig = {"InvCmd_Enable": 1, "InvCmd_SpeedReq": 500.0, "InvCmd_TorqueLimit": 30.0}
+            sig = {"InvCmd_Enable": 1, "InvCmd_SpeedReq": 500.0,
+                   "InvCmd_TorqueLimit": HOLD_TORQUE_LIMIT}
         elif name == "CTRL_ValveCmd":
             sig = {"ValveCmd_DiffPist": 0, "ValveCmd_DiffRod": 0, "ValveCmd_LhPist": 1.5,
                    "ValveCmd_LhRod": 1.5}
         else:
-            sig = {"MotReq_Mode": 0, "MotReq_Enable": 1, "MotReq_ResetHold": 1,
-                   "MotReq_Velocity": -0.2, "MotReq_Position": 0.0}
+            sig = motion_request_signals(Request(v=-0.2, reset=True))
         return self.e2e.protect(name, sig, self.rng.randrange(16))
 
     def __call__(self, k: int, t: float) -> list[can.Message]:

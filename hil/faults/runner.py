@@ -28,9 +28,10 @@ import numpy as np
 from eha_ctrl.controller import Controller
 from eha_ctrl.io.codec import Codec
 from eha_ctrl.io.e2e import E2EReceiver, Verdict
+from eha_ctrl.io.host import MOTION_REQ, motion_request_signals
 from eha_ctrl.io.tx import Transmitter
 from eha_ctrl.params import ControllerParams, load_params
-from eha_ctrl.types import Sensors
+from eha_ctrl.types import Request, Sensors
 from firmware_model import slots as L
 from firmware_model.faults import GuardedRigNodes, GuardParams, Injection
 from hil.faults.guard import GuardedBusIO
@@ -242,9 +243,7 @@ def run_scenario(sc: Scenario, *, params: ControllerParams | None = None,
         if abs(t - sc.refill_at) < 0.5 * dt:
             plant.y[[L.OIL_A, L.OIL_B, L.OIL_LP]] = y_lp0
         reset = sc.reset_at <= t < sc.reset_at + 0.05
-        host.send("HOST_MotionReq", {"MotReq_Mode": 0, "MotReq_Enable": 1,
-                                     "MotReq_ResetHold": int(reset), "MotReq_Velocity": v,
-                                     "MotReq_Position": 0.0})
+        host.send(MOTION_REQ, motion_request_signals(Request(v=v, reset=reset)))
         host.send("HOST_RigForceReq", {"RigForce_Enable": 1, "RigForce_Force": force})
         host.send("HOST_Sync", {"Sync_Counter": k})
         for m in host_out.frames:

@@ -15,7 +15,6 @@ so the recording holds both buses.
 
 from __future__ import annotations
 
-import math
 import threading
 import time
 from collections.abc import Mapping, Sequence
@@ -27,7 +26,9 @@ import numpy as np
 
 from eha_ctrl.errors import EhaError
 from eha_ctrl.io.codec import Codec
+from eha_ctrl.io.host import MOTION_REQ, motion_request_signals
 from eha_ctrl.io.tx import Transmitter
+from eha_ctrl.types import Request
 
 #: the controller's answer to one SYNC in lockstep (it sends its status every period there)
 COMMAND_FRAMES = ("CTRL_InverterCmd", "CTRL_ValveCmd", "CTRL_Status")
@@ -41,14 +42,11 @@ def period_frames(v: float, x: float, force: float, k: int,
     ``v`` [m/s]; position ``x`` [m], NaN: velocity mode), the rig force set-point
     ``force`` [N] and ``HOST_Sync(k)``.
 
-    >>> [name for name, _ in period_frames(0.1, math.nan, -2e4, 7)]
+    >>> [name for name, _ in period_frames(0.1, float("nan"), -2e4, 7)]
     ['HOST_MotionReq', 'HOST_RigForceReq', 'HOST_Sync']
     """
-    pos = not math.isnan(x)
     return [
-        ("HOST_MotionReq", {"MotReq_Mode": int(pos), "MotReq_Enable": 1,
-                            "MotReq_ResetHold": int(reset), "MotReq_Velocity": float(v),
-                            "MotReq_Position": float(x) if pos else 0.0}),
+        (MOTION_REQ, motion_request_signals(Request(v=float(v), x_ref=float(x), reset=reset))),
         ("HOST_RigForceReq", {"RigForce_Enable": 1, "RigForce_Force": float(force)}),
         ("HOST_Sync", {"Sync_Counter": int(k)}),
     ]

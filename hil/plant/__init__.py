@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from eha_ctrl.errors import ParamError, SimulationError
+from eha_ctrl.types import HOLD_TORQUE_LIMIT
 from firmware_model import slots as L
 from hil.plant.core import NAUX_ALL, advance, run_profile, stored_energy
 from hil.plant.pack import MODE_DRIVES, MODE_REPLAY, MODE_RIG, pack
@@ -29,7 +30,7 @@ class Command:
 
     speed: float = 0.0  # motor speed request [rad/s]
     enable: bool = False  # inverter enable
-    torque_limit: float = 30.0  # [N*m]
+    torque_limit: float = HOLD_TORQUE_LIMIT  # [N*m]
     i_lh_pist: float = 0.0  # [A]
     i_lh_rod: float = 0.0  # [A]
     diff_pist: bool = False
