@@ -60,7 +60,7 @@ def answer_frames(codec: Codec, *, inverter: str = "own", valves: str = "own",
     if inverter == "own":
         ids[codec.message("CTRL_InverterCmd").frame_id] = "CTRL_InverterCmd"
     else:
-        from eha_ctrl.drives.cia402 import cob_ids
+        from eha_ctrl.drives.cia402_config import cob_ids
 
         ids[cob_ids(node_id)["RPDO1"]] = f"RPDO1 of node {node_id}"
     if valves == "own":
