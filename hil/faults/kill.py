@@ -33,6 +33,7 @@ from eha_ctrl.io.codec import Codec
 from eha_ctrl.io.host import MOTION_REQ, motion_request_signals
 from eha_ctrl.io.tx import Transmitter
 from eha_ctrl.types import Request
+from hil.harness.processes import DAEMON_READY, RIG_READY, await_ready, spawn
 
 NETNS_SETUP = ("ip link set lo up && ip link set lo multicast on && "
                "ip route add 224.0.0.0/4 dev lo")
@@ -93,7 +94,7 @@ def serve_rig(interface: str, channel: str, x0: float, force0: float) -> int:
     proc = RigProcess(bus, plant)
     signal.signal(signal.SIGTERM, lambda *_: proc.stop_event.set())
     plant.step(proc.nodes.command())  # compiled code loaded before "ready"
-    print("rig ready", flush=True)
+    print(RIG_READY, flush=True)
     try:
         rig_loop(proc, bus)
     finally:
@@ -103,18 +104,9 @@ def serve_rig(interface: str, channel: str, x0: float, force0: float) -> int:
 
 def _spawn(args: list[str], ready: str, err: int | IO[str] = subprocess.DEVNULL
            ) -> subprocess.Popen[str]:
-    p = subprocess.Popen([sys.executable, *args], stdout=subprocess.PIPE, stderr=err, text=True)
-    assert p.stdout is not None
-    line = p.stdout.readline()
-    if ready not in line:
-        p.kill()
-        p.wait(timeout=10)
-        tail = ""
-        if not isinstance(err, int):
-            err.seek(0)
-            tail = " | ".join(ln.rstrip() for ln in err.readlines()[-5:])
-        raise RuntimeError(f"{args[:3]}: expected {ready!r} on stdout, but got {line!r} "
-                           f"(exit status {p.returncode}; stderr: {tail or '-'})")
+    """``python ARGS`` started and ready (its stderr to ``err``, by default discarded)."""
+    p = spawn(args, stderr=err)
+    await_ready(p, ready, " ".join(args[:3]), None if isinstance(err, int) else err)
     return p
 
 
@@ -153,15 +145,7 @@ class _Host:
             msg = self.bus.recv(timeout=2.0)
             if msg is None:
                 raise RuntimeError(f"no frame for 2 s at rig period {self.k}")
-            fid = msg.arbitration_id
-            if fid == self.id_cmd:
-                self.last_cmd_k = self.k
-            elif fid == self.id_inv:
-                self.inv_state = int(self.codec.decode(fid, msg.data)[1]["InvSt_State"])
-            elif fid == self.id_status:
-                self.hold = bool(self.codec.decode(fid, msg.data)[1]["CtrlSt_Hold"])
-            elif fid == self.id_motion:
-                self.x = float(self.codec.decode(fid, msg.data)[1]["Motion_RodPosition"])
+            if _feed(self, msg):
                 self.k += 1
                 if callable(on_period):
                     on_period(self)
@@ -204,11 +188,11 @@ class _Processes:
         self.common = ["--interface", interface, "--channel", channel]
         self.daemon_args = [*self.common, "--params", params]
         self.errlog = tempfile.TemporaryFile("w+")
-        self.rig = _spawn(["-m", "hil.faults.kill", "--serve-rig", *self.common], "rig ready")
+        self.rig = _spawn(["-m", "hil.faults.kill", "--serve-rig", *self.common], RIG_READY)
         self.ctl: subprocess.Popen[str] | None = None
 
     def start_controller(self) -> None:
-        self.ctl = _spawn(["-m", "eha_ctrl.cli", "run", *self.daemon_args], "controller ready",
+        self.ctl = _spawn(["-m", "eha_ctrl.cli", "run", *self.daemon_args], DAEMON_READY,
                           self.errlog)
 
     def kill_controller(self) -> None:

@@ -9,6 +9,7 @@ In one process:
 
 Over a bus:
 
+* :mod:`hil.harness.processes` — the one launcher of the rig and daemon processes;
 * :mod:`hil.harness.rig_process` — ``python -m hil rig``: the simulated rig as a bus process;
 * :mod:`hil.harness.bus_runner` — the host side in lockstep: SYNC, requests, waiting for answers;
 * :mod:`hil.harness.bus_replay` — suite cases replayed over a bus against the rig and daemon

@@ -14,8 +14,6 @@ force times velocity).
 from __future__ import annotations
 
 import math
-import subprocess
-import sys
 from pathlib import Path
 from typing import Any
 
@@ -26,6 +24,7 @@ from eha_ctrl.errors import EhaError
 from firmware_model import slots as L
 from hil.harness.bus_runner import BusRunner, HostProfile
 from hil.harness.closed_loop import STATUS_NAMES, Result
+from hil.harness.processes import rig_and_daemon
 from hil.plant.params import RigParams, load_rig
 from recordings.drives import decode_frames
 from recordings.recorder import Recorder, read_log
@@ -42,21 +41,6 @@ def parse_bus(spec: str) -> tuple[str, str]:
     return iface, channel
 
 
-def spawn(args: list[str]) -> subprocess.Popen[str]:
-    """``python ARGS`` with this interpreter, its stdout a text pipe."""
-    return subprocess.Popen([sys.executable, *args], stdout=subprocess.PIPE, text=True)
-
-
-def await_ready(proc: subprocess.Popen[str], word: str, what: str) -> None:
-    """Wait for ``proc``'s first line; anything but ``word`` kills it and raises."""
-    assert proc.stdout is not None
-    line = proc.stdout.readline().strip()
-    if line != word:
-        proc.kill()
-        raise EhaError(f"{what}: expected {word!r} on start-up, but got {line!r} "
-                       f"(exit {proc.wait(timeout=30)})")
-
-
 def run_case_over_bus(case: Any, interface: str, channel: str, workdir: Path,
                       period: float = 1e-3) -> Result:
     """Run one case in lockstep over ``interface:channel``; the recording stays in workdir."""
@@ -68,15 +52,13 @@ def run_case_over_bus(case: Any, interface: str, channel: str, workdir: Path,
     tk = period * np.arange(n)
     prof = HostProfile(v=np.array([case.velocity(t) for t in tk]), x=np.full(n, math.nan),
                        force=np.array([case.force(t) for t in tk]))
-    rig = spawn(["-m", "hil", "rig", "--interface", interface, "--channel", channel,
-                  "--lockstep", "--x0", str(case.spec.x0), "--force0", str(case.force(0.0)),
-                  "--max-periods", str(n)])
-    ctl = spawn(["-m", "eha_ctrl.cli", "run", "--interface", interface, "--channel", channel,
-                  "--lockstep", "--max-steps", str(n)])
+    rig_args = ["-m", "hil", "rig", "--interface", interface, "--channel", channel,
+                "--lockstep", "--x0", str(case.spec.x0), "--force0", str(case.force(0.0)),
+                "--max-periods", str(n)]
+    ctl_args = ["-m", "eha_ctrl.cli", "run", "--interface", interface, "--channel", channel,
+                "--lockstep", "--max-steps", str(n)]
     rec_path = workdir / "recordings" / f"{case.name}.blf"
-    try:
-        await_ready(rig, "rig ready", "rig process")
-        await_ready(ctl, "controller ready", "controller daemon")
+    with rig_and_daemon(rig_args, ctl_args):
         bus: can.BusABC = open_bus(interface, channel, fd=True)
         rec = Recorder(rec_path)
         try:
@@ -84,14 +66,6 @@ def run_case_over_bus(case: Any, interface: str, channel: str, workdir: Path,
         finally:
             rec.stop()
             bus.shutdown()
-        for p, what in ((rig, "rig process"), (ctl, "controller daemon")):
-            rc = p.wait(timeout=120)
-            if rc != 0:
-                raise EhaError(f"{what} exited with status {rc}")
-    finally:
-        for p in (rig, ctl):
-            if p.poll() is None:
-                p.kill()
     return result_from_recording(rec_path, prof, period)
 
 

@@ -11,7 +11,6 @@ import can
 import numpy as np
 from tqdm import tqdm
 
-from eha_ctrl.errors import EhaError
 from firmware_model import slots as L
 from hil.harness.closed_loop import run
 from hil.suite.cases import Case, load_suite
@@ -108,9 +107,10 @@ def run_case_over_buses(case: Case, bus: str, workdir: Path, drives: Any,
     recording (every bus) stays in workdir."""
     from eha_ctrl.io.bus import open_bus
     from eha_ctrl.io.codec import Codec
-    from hil.harness.bus_replay import await_ready, parse_bus, result_from_recording, spawn
+    from hil.harness.bus_replay import parse_bus, result_from_recording
     from hil.harness.bus_runner import BusRunner
     from hil.harness.direct import daemon_toml
+    from hil.harness.processes import rig_and_daemon
     from recordings.recorder import Recorder
 
     iface, channel = parse_bus(bus)
@@ -132,13 +132,10 @@ def run_case_over_buses(case: Case, bus: str, workdir: Path, drives: Any,
     cfg = workdir / "daemon.toml"
     cfg.write_text(daemon_toml(settings))
     # the daemon first: its CiA 402 start-up waits for the drive's boot-up at power-on
-    ctl = spawn(["-m", "eha_ctrl.cli", "run", "--config", str(cfg), "--max-steps", str(n)])
-    rig = spawn(["-m", "hil", "rig", *rig_bus, "--lockstep", "--x0", str(case.spec.x0),
-                  "--force0", str(case.force(0.0)), "--max-periods", str(n),
-                  *drives.rig_args()])
-    try:
-        await_ready(rig, "rig ready", "rig process")
-        await_ready(ctl, "controller ready", "controller daemon")
+    ctl_args = ["-m", "eha_ctrl.cli", "run", "--config", str(cfg), "--max-steps", str(n)]
+    rig_args = ["-m", "hil", "rig", *rig_bus, "--lockstep", "--x0", str(case.spec.x0),
+                "--force0", str(case.force(0.0)), "--max-periods", str(n), *drives.rig_args()]
+    with rig_and_daemon(rig_args, ctl_args, daemon_first=True):
         hbus = open_bus(iface, channel, fd=True)
         dbus = open_bus(d_iface, d_channel, fd=True) if drive_bus else None
         vbus = open_bus(v_iface, v_channel, fd=True) if valve_bus else None
@@ -151,14 +148,6 @@ def run_case_over_buses(case: Case, bus: str, workdir: Path, drives: Any,
             for b in (hbus, dbus, vbus):
                 if b is not None:
                     b.shutdown()
-        for p, what in ((rig, "rig process"), (ctl, "controller daemon")):
-            rc = p.wait(timeout=120)
-            if rc != 0:
-                raise EhaError(f"{what} exited with status {rc}")
-    finally:
-        for p in (rig, ctl):
-            if p.poll() is None:
-                p.kill()
     return result_from_recording(rec_path, prof, period)
 
 
