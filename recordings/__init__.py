@@ -4,6 +4,12 @@ Every loader returns a :class:`Recording`; a file that cannot be read raises
 :class:`~eha_ctrl.errors.RecordingError` naming the file and the line (CSV), the
 field (MAT, MF4) or the frame (CAN log). Loaders never write anything.
 
+* :mod:`recordings.core` — the :class:`Recording`; :mod:`recordings.load` — by suffix;
+* :mod:`recordings.csvfile`, :mod:`recordings.matfile`, :mod:`recordings.mf4` — the formats;
+* :mod:`recordings.can` — CAN logs: the one reading and decode loop, any DBC's signals;
+* :mod:`recordings.drives` — a rig's CAN log as per-period channels (the drives' frames too);
+* :mod:`recordings.recorder` — crash-safe recording of a bus, and reading logs back.
+
 >>> import numpy as np
 >>> rec = Recording.from_arrays({"t": np.arange(3) * 1e-3, "x": np.zeros(3)},
 ...                             {"t": "s", "x": "m"}, source="<doc>")

@@ -16,7 +16,7 @@ current at 0x2010) and the example valve driver (``can_db/vendor/valve_j1939.tom
 from __future__ import annotations
 
 import os
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -26,6 +26,7 @@ import numpy as np
 from eha_ctrl.errors import ProtocolError, RecordingError
 from eha_ctrl.io.codec import Codec
 from recordings import Recording
+from recordings.can import Decoder, UndecodableFrame, decoded_frames, iter_log
 
 #: channel -> (DBC signal, unit)
 CHANNELS: dict[str, tuple[str, str]] = {
@@ -59,6 +60,8 @@ CHANNELS: dict[str, tuple[str, str]] = {
     "f_set": ("RigForce_Force", "N"),
 }
 ROW_MESSAGE = "SENS_Motion"
+#: the message name under which the decoder hands on a real-drive frame's channels
+DRIVE_NAME = "<drive>"
 #: the simulated inverter's manufacturer object of the DC link current [10 mA]
 SIM_DC_CURRENT_OBJECT = 0x2010
 
@@ -159,6 +162,27 @@ def shipped_drives() -> DriveChannels:
     return _SHIPPED[0]
 
 
+def _rig_decoder(codec: Codec, drives: DriveChannels) -> Decoder:
+    """Frames of the rig's DBC by their signal names, real-drive frames (as the message
+    name ``DRIVE_NAME``) by the DBC signal names of their channels."""
+    own = {(m.frame_id, m.is_extended_frame) for m in codec.db.messages}
+
+    def decode(msg: can.Message) -> tuple[str, Mapping[str, float]] | None:
+        if (msg.arbitration_id, msg.is_extended_id) not in own:
+            got = drives.decode(msg)
+            return None if got is None else (DRIVE_NAME, {CHANNELS[n][0]: x
+                                                          for n, x in got.items()})
+        try:
+            name, values = codec.decode(msg.arbitration_id, msg.data)
+        except ProtocolError as exc:
+            if "expected a message of the DBC" in str(exc):
+                return None  # a frame of another node on the same bus
+            raise UndecodableFrame(str(exc)) from None
+        return name, values
+
+    return decode
+
+
 def decode_frames(frames: Iterable[can.Message], codec: Codec | None = None,
                   source: str = "<frames>", drives: DriveChannels | None = None
                   ) -> dict[str, np.ndarray]:
@@ -166,29 +190,14 @@ def decode_frames(frames: Iterable[can.Message], codec: Codec | None = None,
     real-drive frames to decode (default: the shipped set-up, :func:`shipped_drives`)."""
     codec = codec if codec is not None else Codec()
     drives = drives if drives is not None else shipped_drives()
-    own = {(m.frame_id, m.is_extended_frame) for m in codec.db.messages}
     latest: dict[str, float] = {}
     rows: list[list[float]] = []
     times: list[float] = []
     names = list(CHANNELS)
     row_id = codec.message(ROW_MESSAGE).frame_id
-    for k, msg in enumerate(frames):
-        if msg.is_error_frame or msg.is_remote_frame:
-            continue
-        if (msg.arbitration_id, msg.is_extended_id) not in own:
-            got = drives.decode(msg)
-            if got is not None:
-                latest.update({CHANNELS[n][0]: x for n, x in got.items()})
-            continue
-        try:
-            _, values = codec.decode(msg.arbitration_id, msg.data)
-        except ProtocolError as exc:
-            if "expected a message of the DBC" in str(exc):
-                continue  # a frame of another node on the same bus
-            raise RecordingError(f"{source}: frame {k + 1} (ID 0x{msg.arbitration_id:03X}): "
-                                 f"{exc}") from None
+    for msg, name, values in decoded_frames(frames, _rig_decoder(codec, drives), source):
         latest.update({n: float(v) for n, v in values.items()})
-        if msg.arbitration_id == row_id:
+        if name != DRIVE_NAME and msg.arbitration_id == row_id:
             rows.append([latest.get(CHANNELS[n][0], np.nan) for n in names])
             times.append(float(msg.timestamp))
     if not rows:
@@ -201,10 +210,7 @@ def decode_frames(frames: Iterable[can.Message], codec: Codec | None = None,
 
 def load_can_recording(path: str | os.PathLike[str]) -> Recording:
     """A CAN log (.blf, .asc, .log, .mf4) as a :class:`recordings.Recording` of the rig."""
-    from recordings.recorder import read_log
-
-    frames = read_log(path)
-    ch = decode_frames(frames, source=str(path))
+    ch = decode_frames(iter_log(path), source=str(path))
     units = {n: u for n, (_, u) in CHANNELS.items()}
     units["t"] = "s"
     keep = {n: a for n, a in ch.items() if not np.isnan(a).all()}

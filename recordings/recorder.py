@@ -27,6 +27,7 @@ from typing import Any
 import can
 
 from eha_ctrl.errors import RecordingError
+from recordings.can import iter_log
 
 FORMATS = (".blf", ".asc", ".log", ".csv", ".mf4")
 
@@ -247,19 +248,4 @@ def read_log(path: str | os.PathLike[str]) -> list[can.Message]:
 
     A malformed file raises :class:`RecordingError` naming the file and the frame.
     """
-    p = Path(path)
-    out: list[can.Message] = []
-    try:
-        reader = can.LogReader(p)
-    except Exception as exc:  # the readers' header parsers raise struct.error, BLFParseError...
-        raise RecordingError(f"{p}: cannot open recording: {type(exc).__name__}: {exc}") from None
-    try:
-        for msg in reader:
-            out.append(msg)
-    except Exception as exc:  # python-can's readers raise a variety of parse errors
-        raise RecordingError(
-            f"{p}: malformed recording at frame {len(out) + 1}: {type(exc).__name__}: {exc}"
-        ) from None
-    finally:
-        reader.stop()
-    return out
+    return list(iter_log(path))
