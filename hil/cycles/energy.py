@@ -47,14 +47,17 @@ __all__ = [
     "BoundaryEnergy",
     "CycleEnergies",
     "LOSS_GROUPS",
+    "RIG_LOSS_GROUPS",
     "accumulator_flow_estimate",
     "boundary_energy",
     "cycle_energies",
     "dissipation_ratio",
     "eta1",
+    "eha_loss",
     "eha_stored_energy",
     "eta2",
     "loss_breakdown",
+    "rig_loss",
     "run_energies",
     "trace_energies",
     "quasi_stationary_efficiency",
@@ -238,6 +241,19 @@ LOSS_GROUPS: dict[str, tuple[str, ...]] = {
     "cylinder (friction, leakage, end stops)": ("cyl_friction", "cyl_leakage", "end_stop"),
     "rig (load-cylinder friction, servovalve)": ("rig_friction", "servovalve"),
 }
+#: the groups of LOSS_GROUPS outside the EHA: the load rig's, fed by its hydraulic supply
+RIG_LOSS_GROUPS = ("rig (load-cylinder friction, servovalve)",)
+
+
+def eha_loss(energies: Mapping[str, float]) -> float:
+    """The EHA's own losses [J]: every group of :data:`LOSS_GROUPS` but the load rig's."""
+    return float(sum(sum(energies[n] for n in names) for k, names in LOSS_GROUPS.items()
+                     if k not in RIG_LOSS_GROUPS))
+
+
+def rig_loss(energies: Mapping[str, float]) -> float:
+    """The load rig's losses [J] (:data:`RIG_LOSS_GROUPS`), outside the EHA."""
+    return float(sum(energies[n] for k in RIG_LOSS_GROUPS for n in LOSS_GROUPS[k]))
 
 
 @dataclass(frozen=True)
@@ -259,8 +275,8 @@ class LossBreakdown:
 
     @property
     def eha_loss(self) -> float:
-        """All groups except the rig [J]."""
-        return sum(v for k, v in self.groups.items() if not k.startswith("rig"))
+        """All groups except the rig's (:data:`RIG_LOSS_GROUPS`) [J]."""
+        return sum(v for k, v in self.groups.items() if k not in RIG_LOSS_GROUPS)
 
     @property
     def closure(self) -> float:
@@ -291,7 +307,7 @@ def loss_breakdown(energies: Mapping[str, float], *, stored_change: float,
     losses = sum(groups.values())
     through = sum(abs(v) for v in groups.values()) + abs(energies["electric"]) + abs(
         energies["supply"])
-    eha = sum(v for k, v in groups.items() if not k.startswith("rig"))
+    eha = sum(v for k, v in groups.items() if k not in RIG_LOSS_GROUPS)
     eha_res = (energies["electric"] + energies["load"] - energies["accumulator"] - eha
                - eha_stored_change)
     eha_through = abs(energies["electric"]) + abs(energies["load"]) + abs(
