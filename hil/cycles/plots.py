@@ -5,6 +5,8 @@
 * :func:`plot_efficiency_map` — Fig. 4.3: efficiency per quadrant over velocity and force,
   with isolines of cylinder power 0.5, 2 and 4 kW.
 * :func:`plot_losses` — loss breakdown per component as a bar chart.
+* :func:`plot_grid` — eta2 and DR over a velocity x force scaling grid (Table 4.2).
+* :func:`plot_energy_table` — eta1, eta2 and DR per cycle as bars (Table 4.1).
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ from matplotlib.tri import Triangulation  # noqa: E402
 from hil.plant import L  # noqa: E402
 from hil.plant.params import RigParams  # noqa: E402
 
-__all__ = ["plot_cycle", "plot_efficiency_map", "plot_losses"]
+__all__ = ["plot_cycle", "plot_efficiency_map", "plot_energy_table", "plot_grid", "plot_losses"]
 
 ISOLINES_W = (500.0, 2000.0, 4000.0)
 
@@ -151,5 +153,47 @@ def plot_losses(groups: Mapping[str, float], *, title: str) -> plt.Figure:
     ax.set_xlim(0, max(vals.max(), 1e-9) * 1.35)
     ax.grid(axis="x", alpha=0.3)
     ax.set_title(title)
+    fig.tight_layout()
+    return fig
+
+
+def plot_grid(cell: Mapping[tuple[float, float], Mapping[str, Any]], levels: Sequence[float], *,
+              title: str) -> plt.Figure:
+    """eta2 and DR as annotated heat maps over velocity scale (rows) x force scale (columns);
+    ``cell[(v, f)]`` holds ``eta2`` and ``dr`` of one grid cell."""
+    fig, ax = plt.subplots(1, 2, figsize=(11, 4.5))
+    for a, key, label in ((ax[0], "eta2", "eta2 [-]"), (ax[1], "dr", "DR [-]")):
+        z = np.array([[cell[(v, f)][key] for f in levels] for v in levels])
+        im = a.imshow(z, origin="lower", cmap="viridis" if key == "eta2" else "magma_r")
+        a.set_xticks(range(len(levels)), [f"{f:.0%}" for f in levels])
+        a.set_yticks(range(len(levels)), [f"{v:.0%}" for v in levels])
+        a.set_xlabel("force scale")
+        a.set_ylabel("velocity scale")
+        for i in range(len(levels)):
+            for j in range(len(levels)):
+                r_, g_, b_, _ = im.cmap(im.norm(z[i, j]))
+                ink = "k" if 0.299 * r_ + 0.587 * g_ + 0.114 * b_ > 0.5 else "w"
+                a.text(j, i, f"{z[i, j]:.2f}", ha="center", va="center", color=ink, fontsize=8)
+        fig.colorbar(im, ax=a, label=label)
+    fig.suptitle(title)
+    fig.tight_layout()
+    return fig
+
+
+def plot_energy_table(cols: Mapping[str, Mapping[str, float]], *, title: str) -> plt.Figure:
+    """eta1 and eta2 (left) and DR (right) per cycle; ``cols[name]`` holds ``eta1``,
+    ``eta2`` and ``dr``."""
+    fig, ax = plt.subplots(1, 2, figsize=(12, 4.5))
+    x = np.arange(len(cols))
+    for k, (key, label) in enumerate((("eta1", "eta1"), ("eta2", "eta2"))):
+        ax[0].bar(x + (k - 0.5) * 0.4, [c[key] for c in cols.values()], 0.4, label=label)
+    ax[0].set_ylabel("efficiency [-]")
+    ax[0].legend()
+    ax[1].bar(x, [c["dr"] for c in cols.values()], 0.6, color="C3")
+    ax[1].set_ylabel("dissipation ratio [-]")
+    for a in ax:
+        a.set_xticks(x, list(cols), rotation=40, ha="right", fontsize=8)
+        a.grid(axis="y", alpha=0.3)
+    fig.suptitle(title)
     fig.tight_layout()
     return fig
