@@ -11,6 +11,7 @@ and a feed-forward baseline for load cycles.
 
 from __future__ import annotations
 
+import inspect
 import math
 from dataclasses import dataclass
 
@@ -19,6 +20,7 @@ import numpy as np
 from firmware_model import slots as L
 from hil.plant import InitialConditions
 from hil.plant.params import RigParams
+from hil.plant.scenarios import reversal_profile
 
 __all__ = ["QUADRANTS", "REFERENCE_VALVING", "SteadyPoint", "Valving", "quadrant_of",
            "steady_point", "feedforward_commands"]
@@ -37,8 +39,12 @@ class Valving:
     ramp_time: float  # [s] pump speed ramp up and down
 
 
-REFERENCE_VALVING = Valving(open_current=1.25, peak_current=1.5, peak_time=0.06,
-                            settle_time=0.15, ramp_time=0.15)
+#: the load-holding valve currents and peak time of the plant's open-loop scenarios
+#: (:func:`hil.plant.scenarios.reversal_profile`), one source for both kinds of profile
+_SCENARIO_VALVES = {k: p.default for k, p in inspect.signature(reversal_profile).parameters.items()
+                    if k in ("open_current", "peak_current", "peak_time")}
+
+REFERENCE_VALVING = Valving(**_SCENARIO_VALVES, settle_time=0.15, ramp_time=0.15)
 
 
 def quadrant_of(v: float, force: float) -> str:
@@ -56,6 +62,18 @@ def _speed(rig: RigParams, quadrant: str, v: float, force: float) -> float:
     leak = pump.leakage * dp
     q = area * abs(v) + (leak if quadrant in ("Q1", "Q3") else -leak)
     return math.copysign(max(q, 0.0) / pump.displacement * 2.0 * math.pi, v)
+
+
+def _enabled_commands(rig: RigParams, n: int, force: float | np.ndarray) -> np.ndarray:
+    """(n, NC) commands: inverter enabled at its peak torque, both command streams valid,
+    the rig's force set-point ``force`` [N], valves closed and the pump at rest."""
+    cmds = np.zeros((n, L.NC))
+    cmds[:, L.C_ENABLE] = 1.0
+    cmds[:, L.C_TORQUE_LIMIT] = rig.inverter.peak_torque
+    cmds[:, L.C_VALID] = 1.0
+    cmds[:, L.C_VALID_VALVES] = 1.0
+    cmds[:, L.C_FORCE] = force
+    return cmds
 
 
 @dataclass(frozen=True)
@@ -103,12 +121,7 @@ def steady_point(rig: RigParams, quadrant: str, speed: float, force: float, *,
     t_end = t_stop + 0.3
     n = int(round(t_end / period))
     t = period * np.arange(n)
-    cmds = np.zeros((n, L.NC))
-    cmds[:, L.C_ENABLE] = 1.0
-    cmds[:, L.C_TORQUE_LIMIT] = rig.inverter.peak_torque
-    cmds[:, L.C_VALID] = 1.0
-    cmds[:, L.C_VALID_VALVES] = 1.0
-    cmds[:, L.C_FORCE] = f
+    cmds = _enabled_commands(rig, n, f)
     op = (t >= t_open) & (t < t_stop + 0.1)
     cmds[op, L.C_I_LHP] = valving.open_current
     cmds[op, L.C_I_LHR] = valving.open_current
@@ -138,12 +151,7 @@ def feedforward_commands(rig: RigParams, v: np.ndarray, force: np.ndarray, *,
     [m/s] the load-holding valves are closed and the pump stands still.
     """
     n = v.shape[0]
-    cmds = np.zeros((n, L.NC))
-    cmds[:, L.C_ENABLE] = 1.0
-    cmds[:, L.C_TORQUE_LIMIT] = rig.inverter.peak_torque
-    cmds[:, L.C_VALID] = 1.0
-    cmds[:, L.C_VALID_VALVES] = 1.0
-    cmds[:, L.C_FORCE] = force
+    cmds = _enabled_commands(rig, n, force)
     lo, hi = hysteresis
     pl = -force / rig.cylinder.area_piston
     q = "Q1"
