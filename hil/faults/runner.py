@@ -189,118 +189,152 @@ class CauseOracle:
         return vis or self.t_impl > sp.dp_open_time
 
 
-def run_scenario(sc: Scenario, *, params: ControllerParams | None = None,
-                 rig: RigParams | None = None, guard: GuardParams | None = None,
-                 seed: int = 0, controller: Controller | None = None) -> Trace:
-    """Run one scenario (see module doc); deterministic for a given seed.
+class _Run:
+    """One scenario's rig nodes, controller, host and trace, advanced one period at a time
+    in the order of the module docstring."""
 
-    ``controller``: the controller under test (default: ``Controller(params)``)."""
-    params = params if params is not None else load_params()
-    rig = rig if rig is not None else load_rig()
-    dt = params.period
-    codec = Codec()
-    f0 = sc.force_profile(0.0) if sc.force_profile else sc.force
-    plant = Plant(rig, period=dt, x0=sc.x0, force0=f0, p_acc0=sc.p_acc0, seed=seed)
-    y_lp0 = plant.y[[L.OIL_A, L.OIL_B, L.OIL_LP]].copy()
-    rig_out, ctrl_out, host_out = _Capture(), _Capture(), _Capture()
-    nodes = GuardedRigNodes(rig_out, sc.injections, guard, codec=codec, force0=f0)
-    io = GuardedBusIO(ctrl_out, codec, guard)  # type: ignore[arg-type]
-    host = _Host(codec, host_out)
-    ctl = controller if controller is not None else Controller(params)
-    state = ctl.initial_state()
-    oracle = CauseOracle(params)
-    req_id = codec.message("HOST_MotionReq").frame_id
-    n = int(round(sc.duration / dt))
-    tr = Trace(t=dt * np.arange(n), x=np.zeros(n), p_max=np.zeros(n), p_acc=np.zeros(n),
-               hold=np.zeros(n, bool), faults=np.zeros(n, np.int64),
-               safe_cmd=np.zeros(n, bool), motor_cmd=np.zeros(n), visible=np.zeros(n, bool),
-               inv_state=np.zeros(n), i_lh=np.zeros(n))
-    shadow = E2EReceiver(nodes.e2e)  # what the base receiver would have done
-    cmd_ids = {codec.message(m).frame_id for m in ("CTRL_InverterCmd", "CTRL_ValveCmd",
-                                                    "HOST_MotionReq")}
-    spoof_ids: set[int] = set()
+    def __init__(self, sc: Scenario, params: ControllerParams, rig: RigParams,
+                 guard: GuardParams | None, seed: int, controller: Controller | None) -> None:
+        self.sc = sc
+        self.dt = dt = params.period
+        self.codec = codec = Codec()
+        f0 = sc.force_profile(0.0) if sc.force_profile else sc.force
+        self.plant = Plant(rig, period=dt, x0=sc.x0, force0=f0, p_acc0=sc.p_acc0, seed=seed)
+        self.y_lp0 = self.plant.y[[L.OIL_A, L.OIL_B, L.OIL_LP]].copy()
+        self.ctrl_out, self.host_out = _Capture(), _Capture()
+        self.nodes = GuardedRigNodes(_Capture(), sc.injections, guard, codec=codec, force0=f0)
+        self.io = GuardedBusIO(self.ctrl_out, codec, guard)  # type: ignore[arg-type]
+        self.host = _Host(codec, self.host_out)
+        self.ctl = controller if controller is not None else Controller(params)
+        self.state = self.ctl.initial_state()
+        self.oracle = CauseOracle(params)
+        self.req_id = codec.message("HOST_MotionReq").frame_id
+        self.n = n = int(round(sc.duration / dt))
+        self.tr = Trace(t=dt * np.arange(n), x=np.zeros(n), p_max=np.zeros(n),
+                        p_acc=np.zeros(n), hold=np.zeros(n, bool), faults=np.zeros(n, np.int64),
+                        safe_cmd=np.zeros(n, bool), motor_cmd=np.zeros(n),
+                        visible=np.zeros(n, bool), inv_state=np.zeros(n), i_lh=np.zeros(n))
+        self.shadow = E2EReceiver(self.nodes.e2e)  # what the base receiver would have done
+        self.cmd_ids = {codec.message(m).frame_id for m in ("CTRL_InverterCmd", "CTRL_ValveCmd",
+                                                             "HOST_MotionReq")}
+        self.spoof_ids: set[int] = set()
+        self.t = 0.0
 
-    def to_rig(f: can.Message) -> None:
-        if f.arbitration_id in cmd_ids:
-            ok = shadow.accept(f.arbitration_id, f.data) == Verdict.OK
-            if ok and id(f) in spoof_ids:
-                tr.base_accepted += 1
-        nodes.on_frame(f)
+    def _count_spoof(self, f: can.Message) -> None:
+        ok = self.shadow.accept(f.arbitration_id, f.data) == Verdict.OK
+        if ok and id(f) in self.spoof_ids:
+            self.tr.base_accepted += 1
 
-    def to_ctrl(f: can.Message) -> None:
-        if f.arbitration_id == req_id:
-            ok = shadow.accept(f.arbitration_id, f.data) == Verdict.OK
-            if ok and id(f) in spoof_ids:
-                tr.base_accepted += 1
-        io.feed(f, t)
-    for k in range(n):
-        t = k * dt
-        nodes.t = t
+    def to_rig(self, f: can.Message) -> None:
+        if f.arbitration_id in self.cmd_ids:
+            self._count_spoof(f)
+        self.nodes.on_frame(f)
+
+    def to_ctrl(self, f: can.Message) -> None:
+        if f.arbitration_id == self.req_id:
+            self._count_spoof(f)
+        self.io.feed(f, self.t)
+
+    def _host_period(self, k: int) -> None:
+        """The host's request, force set-point and SYNC, delivered."""
+        sc, t, dt = self.sc, self.t, self.dt
         force = sc.force_profile(t) if sc.force_profile else sc.force
         v = sc.v_move if t >= sc.t_move else 0.0
         if t >= sc.reset_at and sc.v_after is not None:
             v = sc.v_after
         if abs(t - sc.refill_at) < 0.5 * dt:
-            plant.y[[L.OIL_A, L.OIL_B, L.OIL_LP]] = y_lp0
+            self.plant.y[[L.OIL_A, L.OIL_B, L.OIL_LP]] = self.y_lp0
         reset = sc.reset_at <= t < sc.reset_at + 0.05
-        host.send(MOTION_REQ, motion_request_signals(Request(v=v, reset=reset)))
-        host.send("HOST_RigForceReq", {"RigForce_Enable": 1, "RigForce_Force": force})
-        host.send("HOST_Sync", {"Sync_Counter": k})
-        for m in host_out.frames:
+        self.host.send(MOTION_REQ, motion_request_signals(Request(v=v, reset=reset)))
+        self.host.send("HOST_RigForceReq", {"RigForce_Enable": 1, "RigForce_Force": force})
+        self.host.send("HOST_Sync", {"Sync_Counter": k})
+        for m in self.host_out.frames:
             if sc.spoofer is not None:
                 sc.spoofer.observe(m, k)
-            if m.arbitration_id == req_id:
-                to_ctrl(m)
+            if m.arbitration_id == self.req_id:
+                self.to_ctrl(m)
             else:
-                to_rig(m)
-        host_out.frames.clear()
-        # the SYNC advanced the plant: drives apply last period's commands
-        cmd = nodes.command()
+                self.to_rig(m)
+        self.host_out.frames.clear()
+
+    def _rig_period(self, k: int) -> None:
+        """The SYNC advanced the plant: drives apply last period's commands; the rig's
+        frames and then the spoofer's go out; the true state is traced."""
+        tr, plant, sc, t = self.tr, self.plant, self.sc, self.t
+        cmd = self.nodes.command()
         tr.safe_cmd[k] = (cmd[L.C_I_LHP] == 0.0 and cmd[L.C_I_LHR] == 0.0
                           and cmd[L.C_DIFF_PIST] == 0.0 and cmd[L.C_DIFF_ROD] == 0.0)
         tr.motor_cmd[k] = cmd[L.C_SPEED]
         meas = plant.step(cmd)
-        for f in nodes.frames(meas, plant.time):
-            io.feed(f, t)
+        for f in self.nodes.frames(meas, plant.time):
+            self.io.feed(f, t)
         if sc.spoofer is not None:
             for f in sc.spoofer(k, t):
                 tr.spoofed.append(f)
-                spoof_ids.add(id(f))
-                to_ctrl(f)
-                if f.arbitration_id != req_id:
-                    to_rig(f)
+                self.spoof_ids.add(id(f))
+                self.to_ctrl(f)
+                if f.arbitration_id != self.req_id:
+                    self.to_rig(f)
         tr.x[k] = plant.y[L.X]
         tr.p_max[k] = max(plant.alg[L.A_P_PIST], plant.alg[L.A_P_ROD], plant.alg[L.A_P_A],
                           plant.alg[L.A_P_B])
         tr.p_acc[k] = plant.alg[L.A_P_LP]
         tr.inv_state[k] = meas[L.M_INV_STATE]
         tr.i_lh[k] = max(meas[L.M_I_LHP], meas[L.M_I_LHR])
+
+    def _controller_period(self, k: int) -> None:
+        """The controller reads what arrived and, unless killed, steps and sends."""
+        sc, t, tr, io = self.sc, self.t, self.tr, self.io
         killed = sc.kill is not None and sc.kill[0] <= t < sc.kill[1]
-        if sc.kill is not None and abs(t - sc.kill[1]) < 0.5 * dt:
-            state = ctl.initial_state()  # a restarted daemon
+        if sc.kill is not None and abs(t - sc.kill[1]) < 0.5 * self.dt:
+            self.state = self.ctl.initial_state()  # a restarted daemon
         io.end_period()
         s = io.sensors(t)
         vf = io.valves.feedback(t)
-        tr.visible[k] = oracle.step(s, vf.fault, float(nodes.cmd[L.C_I_LHP]),
-                                    float(nodes.cmd[L.C_I_LHR]), dt)
-        tr.visible[k] |= io.guard.tripped or nodes.guard.tripped
+        tr.visible[k] = self.oracle.step(s, vf.fault, float(self.nodes.cmd[L.C_I_LHP]),
+                                         float(self.nodes.cmd[L.C_I_LHR]), self.dt)
+        tr.visible[k] |= io.guard.tripped or self.nodes.guard.tripped
         if killed:
-            continue
-        state, c, status, ev = ctl.step(state, s, io.request(t))
+            return
+        self.state, c, status, ev = self.ctl.step(self.state, s, io.request(t))
         tr.events.extend(f"{e.t:.3f} {e.kind}: {e.detail}" for e in ev)
         tr.hold[k] = status.hold
         tr.faults[k] = status.faults
         io.send_command(c)
-        for f in ctrl_out.frames:
+        for f in self.ctrl_out.frames:
             if sc.spoofer is not None:
                 sc.spoofer.observe(f, k)
-            to_rig(f)
-        ctrl_out.frames.clear()
-    tr.drops_ctrl = dict(io.rx.drops)
-    tr.drops_rig = dict(nodes.drops)
-    tr.guard_ctrl = dict(io.guard.rejected)
-    tr.guard_rig = dict(nodes.guard.rejected)
-    tr.guard_log = io.guard.log + nodes.guard.log
-    tr.applied = nodes.applied + io.applied
-    tr.injected = dict(nodes.injected)
-    return tr
+            self.to_rig(f)
+        self.ctrl_out.frames.clear()
+
+    def period(self, k: int) -> None:
+        self.t = k * self.dt
+        self.nodes.t = self.t
+        self._host_period(k)
+        self._rig_period(k)
+        self._controller_period(k)
+
+    def trace(self) -> Trace:
+        """The trace, with the nodes' and guards' counters and logs."""
+        tr, io, nodes = self.tr, self.io, self.nodes
+        tr.drops_ctrl = dict(io.rx.drops)
+        tr.drops_rig = dict(nodes.drops)
+        tr.guard_ctrl = dict(io.guard.rejected)
+        tr.guard_rig = dict(nodes.guard.rejected)
+        tr.guard_log = io.guard.log + nodes.guard.log
+        tr.applied = nodes.applied + io.applied
+        tr.injected = dict(nodes.injected)
+        return tr
+
+
+def run_scenario(sc: Scenario, *, params: ControllerParams | None = None,
+                 rig: RigParams | None = None, guard: GuardParams | None = None,
+                 seed: int = 0, controller: Controller | None = None) -> Trace:
+    """Run one scenario (see module doc); deterministic for a given seed.
+
+    ``controller``: the controller under test (default: ``Controller(params)``)."""
+    run = _Run(sc, params if params is not None else load_params(),
+               rig if rig is not None else load_rig(), guard, seed, controller)
+    for k in range(run.n):
+        run.period(k)
+    return run.trace()
