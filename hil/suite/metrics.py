@@ -7,6 +7,7 @@ deviation is taken from the case's request. Pressures are the true absolute pres
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -41,18 +42,34 @@ def _f(x: float) -> float | None:
     return None if not math.isfinite(x) else round(float(x), 4)
 
 
-def evaluate(case: Case, res: Result) -> dict[str, Any]:
-    """Metrics and verdict of one run (a JSON-ready mapping)."""
-    tm = case.timing
-    t = res.t
+@dataclass(frozen=True)
+class _Windows:
+    """The time axis of one run and its evaluation windows (boolean masks)."""
+
+    t: np.ndarray  # [s]
+    dt: float  # [s]
+    transition: np.ndarray  # the case's window and the settling time after it
+    after: np.ndarray  # from the window's end to the end of the hold
+    late: np.ndarray  # from the window's end plus the settling time to the end of the hold
+
+
+def _windows(case: Case, res: Result) -> _Windows:
+    tm, t = case.timing, res.t
     dt = float(t[1] - t[0]) if len(t) > 1 else 1e-3
     t0, t1 = case.window
     he = case.hold_end
+    return _Windows(t, dt, (t >= t0) & (t <= t1 + tm.settle), (t >= t1) & (t <= he),
+                    (t >= t1 + tm.settle) & (t <= he))
+
+
+def _tracking(case: Case, res: Result, w: _Windows) -> dict[str, float]:
+    """Velocity deviation from the request: peak and rms in the transition, the largest
+    late one, the settling time [s] and the longest rest inside the transition [s]."""
+    tm, t, dt = case.timing, w.t, w.dt
+    t0, t1 = case.window
+    he = case.hold_end
     dev = res.v - res.v_case
-    win = (t >= t0) & (t <= t1 + tm.settle)
-    after = (t >= t1) & (t <= he)
-    late = (t >= t1 + tm.settle) & (t <= he)
-    complete = not res.error and len(t) > 0 and t[-1] >= case.duration - 2 * dt
+    win, after, late = w.transition, w.after, w.late
     peak = float(np.max(np.abs(dev[win]))) if win.any() else math.nan
     rms = float(np.sqrt(np.mean(dev[win] ** 2))) if win.any() else math.nan
     late_dev = float(np.max(np.abs(dev[late]))) if late.any() else math.nan
@@ -65,40 +82,74 @@ def evaluate(case: Case, res: Result) -> dict[str, Any]:
     else:
         last = t[idx[-1]]
         settling = math.inf if last >= he - dt else float(last - t1 + dt)
-    seq = sequence_of(res.status_of("live"))
-    exp = list(case.expected)
-    extra = max(0, len(seq) - len(exp))
     # rest: longest stay with |v| small inside the transition
     rest_s = _longest(np.abs(res.v[(t >= t0) & (t <= t1 + tm.settle)]) < tm.rest_speed, dt)
-    ports = np.minimum(res.alg[:, L.A_P_A], res.alg[:, L.A_P_B])
-    chambers = np.minimum(res.alg[:, L.A_P_PIST], res.alg[:, L.A_P_ROD])
-    p_all = res.alg[:, [L.A_P_PIST, L.A_P_ROD, L.A_P_A, L.A_P_B]]
-    hold_seen = bool(np.any(res.status_of("phase") == Phase.HOLD))
+    return {"peak": peak, "rms": rms, "late": late_dev, "settling": settling, "rest": rest_s}
+
+
+def _power_limit(res: Result, w: _Windows) -> tuple[bool, float, float]:
+    """(limited, late deviation from the limited request [m/s], shortfall [m/s]).
+
+    A request beyond the drive's 6 kW cannot be met (paper 002, Fig. 4.1): such a run is
+    judged against the velocity the controller limited it to, and the shortfall reported.
+    """
+    after, late = w.after, w.late
     v_cmd = res.status_of("v_req")
     limited = bool(np.any(np.abs(v_cmd[after]) < np.abs(res.v_case[after]) - 1e-3))
-    # A request beyond the drive's 6 kW cannot be met (paper 002, Fig. 4.1): such a run is
-    # judged against the velocity the controller limited it to, and the shortfall reported.
     dev_feasible = res.v - v_cmd
     late_feasible = (float(np.max(np.abs(dev_feasible[late]))) if late.any() else math.nan)
-    e = res.energy
+    shortfall = (float(np.max(np.abs(res.v_case[late]) - np.abs(v_cmd[late])))
+                 if limited and late.any() else 0.0)
+    return limited, late_feasible, shortfall
+
+
+def _energies(e: dict[str, float]) -> dict[str, float]:
+    """Boundary energies [J] (electric input, into the accumulator, load work on the rod)
+    and the sum of the loss slots."""
     loss = sum(e[n] for i, n in enumerate(L.POWER_NAMES) if i in L.LOSS_SLOTS)
+    return {
+        "energy_electric_J": round(e["electric"], 1),
+        "energy_accumulator_J": round(e["accumulator"], 1),
+        "energy_load_J": round(e["load"], 1),
+        "energy_loss_J": round(loss, 1),
+    }
+
+
+def _checks(case: Case, res: Result, w: _Windows, tr: dict[str, float], seq: list[str],
+            limited: bool, late_feasible: float) -> dict[str, bool]:
+    """The suite criteria, each True if met."""
+    tm, t = case.timing, w.t
+    complete = not res.error and len(t) > 0 and t[-1] >= case.duration - 2 * w.dt
+    ports = np.minimum(res.alg[:, L.A_P_A], res.alg[:, L.A_P_B])
+    late_dev = tr["late"]
     checks = {
         "completed": complete,
-        "sequence": seq == exp,
+        "sequence": seq == list(case.expected),
         "settled": (math.isfinite(late_dev) and late_dev < tm.tolerance) or (
             limited and math.isfinite(late_feasible) and late_feasible < tm.tolerance),
-        "rest_visible": (rest_s >= tm.rest_min) if case.spec.rest else True,
+        "rest_visible": (tr["rest"] >= tm.rest_min) if case.spec.rest else True,
         "inlet_pressure": float(ports.min()) >= tm.p_inlet_min if len(ports) else False,
-        "no_hold": not hold_seen,
+        "no_hold": not bool(np.any(res.status_of("phase") == Phase.HOLD)),
     }
     if case.spec.kind == "force_reversal" and 0.0 < case.spec.df <= tm.peak_limit_df:
-        checks["peak_deviation"] = peak <= tm.peak_limit
-    checks = {k: bool(v) for k, v in checks.items()}
+        checks["peak_deviation"] = tr["peak"] <= tm.peak_limit
+    return {k: bool(v) for k, v in checks.items()}
+
+
+def evaluate(case: Case, res: Result) -> dict[str, Any]:
+    """Metrics and verdict of one run (a JSON-ready mapping)."""
+    w = _windows(case, res)
+    tr = _tracking(case, res, w)
+    limited, late_feasible, shortfall = _power_limit(res, w)
+    seq = sequence_of(res.status_of("live"))
+    exp = list(case.expected)
+    checks = _checks(case, res, w, tr, seq, limited, late_feasible)
     reasons = [k for k, ok in checks.items() if not ok]
     if limited and not checks["settled"]:
         reasons.append("power_limited_request")
-    shortfall = (float(np.max(np.abs(res.v_case[late]) - np.abs(v_cmd[late])))
-                 if limited and late.any() else 0.0)
+    ports = np.minimum(res.alg[:, L.A_P_A], res.alg[:, L.A_P_B])
+    chambers = np.minimum(res.alg[:, L.A_P_PIST], res.alg[:, L.A_P_ROD])
+    p_all = res.alg[:, [L.A_P_PIST, L.A_P_ROD, L.A_P_A, L.A_P_B]]
     return {
         "case": case.name,
         "group": case.spec.group,
@@ -109,12 +160,12 @@ def evaluate(case: Case, res: Result) -> dict[str, Any]:
         "df_kN": round(case.spec.df / 1e3, 3),
         "expected_sequence": exp,
         "sequence": seq,
-        "extra_switches": extra,
-        "peak_velocity_deviation_mm_s": _f(peak * 1e3),
-        "rms_velocity_deviation_mm_s": _f(rms * 1e3),
-        "late_velocity_deviation_mm_s": _f(late_dev * 1e3),
-        "settling_time_s": _f(settling),
-        "rest_s": round(rest_s, 4),
+        "extra_switches": max(0, len(seq) - len(exp)),
+        "peak_velocity_deviation_mm_s": _f(tr["peak"] * 1e3),
+        "rms_velocity_deviation_mm_s": _f(tr["rms"] * 1e3),
+        "late_velocity_deviation_mm_s": _f(tr["late"] * 1e3),
+        "settling_time_s": _f(tr["settling"]),
+        "rest_s": round(tr["rest"], 4),
         "rest_expected": case.spec.rest,
         "min_abs_pressure_bar": _f(float(ports.min()) / 1e5) if len(ports) else None,
         "min_chamber_pressure_bar": _f(float(chambers.min()) / 1e5) if len(chambers) else None,
@@ -122,10 +173,7 @@ def evaluate(case: Case, res: Result) -> dict[str, Any]:
         "power_limited": limited,
         "power_shortfall_mm_s": _f(shortfall * 1e3),
         "late_deviation_from_limited_mm_s": _f(late_feasible * 1e3),
-        "energy_electric_J": round(e["electric"], 1),
-        "energy_accumulator_J": round(e["accumulator"], 1),
-        "energy_load_J": round(e["load"], 1),
-        "energy_loss_J": round(loss, 1),
+        **_energies(res.energy),
         "events": len(res.events),
         "error": res.error,
         "checks": checks,
