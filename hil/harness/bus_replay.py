@@ -109,6 +109,8 @@ def result_from_recording(path: Path, prof: HostProfile, period: float,
     q_acc = -(cyl.area_piston - cyl.area_annulus) * v  # differential flow into it
     p_acc = ch["p_acc"][:n] * q_acc
     energy = {name: 0.0 for name in L.POWER_NAMES}
+    for name in ("supply", "rig_friction", "servovalve"):  # the load rig's: not on the bus
+        energy[name] = math.nan
     energy["electric"] = float(np.sum(p_el) * period)
     energy["load"] = float(np.sum(p_load) * period)
     energy["accumulator"] = float(np.sum(p_acc) * period)

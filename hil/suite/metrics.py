@@ -2,6 +2,8 @@
 
 Velocity is the true rod velocity of the simulated rig [m/s] (reported in mm/s); the
 deviation is taken from the case's request. Pressures are the true absolute pressures.
+Energies are the EHA's at its boundaries and its own losses; the load rig's supply and
+losses are reported apart from them.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ import numpy as np
 
 from eha_ctrl.types import Phase
 from firmware_model import slots as L
+from hil.cycles.energy import eha_loss, rig_loss
 from hil.harness.closed_loop import Result
 from hil.suite.cases import Case
 
@@ -103,15 +106,20 @@ def _power_limit(res: Result, w: _Windows) -> tuple[bool, float, float]:
     return limited, late_feasible, shortfall
 
 
-def _energies(e: dict[str, float]) -> dict[str, float]:
-    """Boundary energies [J] (electric input, into the accumulator, load work on the rod)
-    and the sum of the loss slots."""
-    loss = sum(e[n] for i, n in enumerate(L.POWER_NAMES) if i in L.LOSS_SLOTS)
+def _energies(e: dict[str, float]) -> dict[str, float | None]:
+    """Boundary energies of the EHA [J] (electric input, into the accumulator, load work on
+    the rod), its own losses, and apart from them the load rig's: its supply's energy and
+    its losses (load-cylinder friction, servovalve); None where not measured (over a bus)."""
+    def measured(x: float) -> float | None:
+        return round(x, 1) if math.isfinite(x) else None
+
     return {
         "energy_electric_J": round(e["electric"], 1),
         "energy_accumulator_J": round(e["accumulator"], 1),
         "energy_load_J": round(e["load"], 1),
-        "energy_loss_J": round(loss, 1),
+        "energy_loss_J": round(eha_loss(e), 1),
+        "energy_rig_supply_J": measured(e["supply"]),
+        "energy_rig_loss_J": measured(rig_loss(e)),
     }
 
 

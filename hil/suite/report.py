@@ -44,8 +44,14 @@ COLUMNS = (
     ("late_velocity_deviation_mm_s", "dev after 0.3 s [mm/s]"),
     ("settling_time_s", "settling [s]"), ("rest_s", "rest [s]"),
     ("min_abs_pressure_bar", "min port p [bar]"), ("peak_pressure_bar", "peak p [bar]"),
-    ("energy_electric_J", "E_el [J]"), ("energy_loss_J", "E_loss [J]"), ("passed", "pass"),
+    ("energy_electric_J", "EHA E_el [J]"), ("energy_accumulator_J", "EHA E_acc [J]"),
+    ("energy_load_J", "EHA E_load [J]"), ("energy_loss_J", "EHA E_loss [J]"),
+    ("energy_rig_supply_J", "rig E_supply [J]"), ("passed", "pass"),
 )
+#: what the energy columns hold (below the pass counts)
+ENERGY_NOTE = ("Energies: the EHA's electric input, into its accumulator, the load's work on "
+               "its rod and its own losses (inverter and motor to cylinder); the load rig's "
+               "supply apart from them (not measured over a bus: -).")
 
 
 def markdown(metrics: list[dict[str, Any]], title: str) -> str:
@@ -62,6 +68,7 @@ def markdown(metrics: list[dict[str, Any]], title: str) -> str:
         late = max((m["late_velocity_deviation_mm_s"] or 0.0) for m in ms)
         lines.append(f"| {g} | {sum(m['passed'] for m in ms)}/{len(ms)} | {peak:.1f} | "
                      f"{late:.1f} |")
+    lines += ["", ENERGY_NOTE]
     fails = [m for m in metrics if not m["passed"]]
     if fails:
         lines += ["", "## Failing cases", ""]

@@ -9,6 +9,7 @@ from firmware_model import slots as L
 from hil.harness.closed_loop import STATUS_NAMES, Result
 from hil.suite.cases import load_suite
 from hil.suite.metrics import evaluate, sequence_of
+from hil.suite.report import COLUMNS, markdown
 
 
 def test_sequence_collapses_repeats_and_standstill() -> None:
@@ -61,3 +62,27 @@ def test_extra_switch_and_late_deviation_fail() -> None:
     assert not m["passed"]
     assert set(m["fail_reasons"]) >= {"sequence", "settled", "rest_visible"}
     assert m["late_velocity_deviation_mm_s"] == pytest.approx(10.0)
+
+
+def test_energies_keep_the_load_rig_apart_from_the_eha() -> None:
+    c = load_suite().case("vr_F-30kN_v+100")
+    res = _result(c, lambda t, vc: vc, lambda t: 1)
+    res.energy.update(electric=1000.0, pump_leakage=300.0, motor_loss=200.0,
+                      servovalve=17000.0, rig_friction=50.0, supply=17300.0)
+    m = evaluate(c, res)
+    assert m["energy_electric_J"] == 1000.0
+    assert m["energy_loss_J"] == 500.0  # the EHA's own: pump and inverter + motor
+    assert m["energy_rig_loss_J"] == 17050.0 and m["energy_rig_supply_J"] == 17300.0
+    # over a bus the rig's supply and losses are not measured
+    res.energy.update(supply=float("nan"), servovalve=float("nan"), rig_friction=float("nan"))
+    m = evaluate(c, res)
+    assert m["energy_rig_supply_J"] is None and m["energy_rig_loss_J"] is None
+    assert m["energy_loss_J"] == 500.0
+    row = markdown([m], "t").splitlines()[-1]
+    assert "| 500 | - |" in row  # EHA E_loss, then rig E_supply
+
+
+def test_report_energy_headings() -> None:
+    heads = dict(COLUMNS)
+    assert heads["energy_loss_J"] == "EHA E_loss [J]"
+    assert heads["energy_rig_supply_J"] == "rig E_supply [J]"
