@@ -13,6 +13,7 @@ from tqdm import tqdm
 
 from firmware_model import slots as L
 from hil.harness.closed_loop import run
+from hil.plant.params import load_rig
 from hil.suite.cases import Case, load_suite
 from hil.suite.metrics import evaluate
 
@@ -31,8 +32,9 @@ def summarise(case: Case, res: Any) -> tuple[dict[str, Any], dict[str, np.ndarra
     """(metrics, decimated plot traces) of one finished run (in-process or from a bus)."""
     met = evaluate(case, res)
     k = PLOT_DECIMATE
-    a_p = 3.117e-3
-    p_load = res.alg[:, L.A_P_PIST] - 2.099e-3 / a_p * res.alg[:, L.A_P_ROD]
+    cyl = load_rig().cylinder
+    a_p = cyl.area_piston
+    p_load = res.alg[:, L.A_P_PIST] - cyl.area_annulus / a_p * res.alg[:, L.A_P_ROD]
     trace = {
         "t": res.t[::k],
         "v": res.v[::k],
