@@ -36,6 +36,7 @@ import can
 
 from eha_ctrl.errors import EhaError
 from firmware_model.nodes import SYNC, RigNodes
+from hil.harness.processes import RIG_READY
 from hil.plant import InitialConditions, Plant
 from hil.plant.params import load_rig
 
@@ -218,7 +219,7 @@ def main(argv: list[str]) -> int:
 
     # restored on return: an in-process caller (a test, a forked worker) keeps its own
     old_handlers = {s: signal.signal(s, _stop) for s in (signal.SIGTERM, signal.SIGINT)}
-    print("rig ready", flush=True)
+    print(RIG_READY, flush=True)
     try:
         if args.lockstep:
             stats = proc.run_lockstep(max_periods=args.max_periods)
