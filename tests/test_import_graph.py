@@ -4,8 +4,9 @@ Every ``import`` and ``from ... import`` is an edge, at module level and inside 
 alike, and so is a module named by a string literal to ``importlib.import_module`` or to the
 command line's ``_delegate``. ``from pkg import name`` is an edge to ``pkg.name`` when that is
 a module of the project, else to ``pkg``; importing ``a.b.c`` also runs ``a.b``'s
-``__init__``, which is an edge too unless the importer lives in ``a.b`` itself. The graph is read from the source files (nothing is
-imported), so an import that only runs on some path counts too.
+``__init__``, which is an edge too unless the importer lives in ``a.b`` itself. The graph is
+read from the source files (nothing is imported), so an import that only runs on some path
+counts too.
 """
 
 from __future__ import annotations

@@ -155,7 +155,7 @@ def run_direct(profile: HostProfile, plant: Plant, step: StepFn,
         valves=drives.rig_valves)
     rig = RigProcess(rbus, plant, nodes)  # type: ignore[arg-type]
     cbus = DirectBus(hub, "ctrl")
-    io = (BusIO(cbus, codec) if drives.own
+    io = (BusIO(cbus, codec) if drives.own  # type: ignore[arg-type]
           else drives.daemon_io(cbus, period))
     loop = ControlLoop(io, step, period=period)
     host = Transmitter(DirectBus(hub, "host"), codec)
