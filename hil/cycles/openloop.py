@@ -1,7 +1,7 @@
 """Open-loop command profiles that sequence the valves per quadrant (no controller).
 
 In Q1/Q4 the rod-side differential valve is open and the pump delivers the piston flow,
-n = A_pist*v/D; in Q2/Q3 the piston-side one is open and n = A_ann*v/D (PHYSICS.md).
+n = A_pist*v/D; in Q2/Q3 the piston-side one is open and n = A_ann*v/D (docs/physics.md).
 Both load-holding valves are open while the rod moves. The laminar leakage of the pump at
 the expected pressure difference is added in pump mode (Q1, Q3) and taken off in motor mode
 (Q2, Q4), the way the controller corrects for volumetric efficiency. There is no position

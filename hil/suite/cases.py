@@ -222,7 +222,7 @@ DEFAULT_TIMING: dict[str, float] = dict(
     rest_min=0.05, rest_speed=0.003, p_inlet_min=1.2e5,
 )
 
-# reference actuator's friction and the arm's hysteresis band (PHYSICS.md); the piston
+# reference actuator's friction and the arm's hysteresis band (docs/physics.md); the piston
 # area is the reference rig's (hil/data/rig.toml)
 _COULOMB, _VISCOUS = 300.0, 2000.0
 _BAND_EXT, _BAND_RET = -8.0e5, 8.0e5  # middle of -10/-6 and +6/+10 bar

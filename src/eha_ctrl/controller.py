@@ -1,4 +1,4 @@
-"""The composed controller: one pure step of all blocks (CONTROL.md pipeline).
+"""The composed controller: one pure step of all blocks (docs/control.md).
 
 Order within a period: supervisor (freshness, limits, HOLD) -> outer position loop ->
 stroke-end and power limits of the request -> quadrant request (hysteresis) ->

@@ -3,7 +3,7 @@
 Direction comes from the velocity request with a dead band; inside the dead band the
 last direction is kept (a reversal passes through it) until the request has stayed
 there for ``standstill_time``, then the request is NONE. The mode within a direction
-comes from the hysteresis band on p_load = p_pist - alpha*p_rod (PHYSICS.md):
+comes from the hysteresis band on p_load = p_pist - alpha*p_rod (docs/physics.md):
 
 ========  =================  ==============================================
 from      to                 guard (first match wins)

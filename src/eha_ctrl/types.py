@@ -17,7 +17,7 @@ from typing import NamedTuple
 
 
 class Quadrant(IntEnum):
-    """Operating quadrant (PHYSICS.md); NONE = standstill, load held by closed LH valves."""
+    """Operating quadrant (docs/physics.md); NONE = standstill, load held by closed LH valves."""
 
     NONE = 0
     Q1 = 1  # extend, resistive, pump mode, piston side high

@@ -26,7 +26,7 @@ def test_reference_rig_loads_with_derived_areas() -> None:
     assert rig.cylinder.area_annulus == pytest.approx(2.099e-3, rel=1e-3)
     assert rig.cylinder.alpha == pytest.approx(0.673, rel=1e-3)
     dv = (rig.cylinder.area_piston - rig.cylinder.area_annulus) * rig.cylinder.stroke
-    assert dv == pytest.approx(0.356e-3, rel=1e-2)  # differential volume, PHYSICS.md
+    assert dv == pytest.approx(0.356e-3, rel=1e-2)  # differential volume, docs/physics.md
     assert dataclasses.is_dataclass(rig) and isinstance(rig, RigParams)
     with pytest.raises(dataclasses.FrozenInstanceError):
         rig.cylinder.bore = 0.1  # type: ignore[misc]
