@@ -22,6 +22,7 @@ from typing import Any
 
 import can
 
+from eha_ctrl.errors import DriveError
 from eha_ctrl.io.codec import Codec
 from eha_ctrl.io.tx import Transmitter
 from eha_ctrl.loop import BusIO, ControlLoop, StepFn
@@ -166,11 +167,8 @@ def run_direct(profile: HostProfile, plant: Plant, step: StepFn,
             b.start(0.0)
         hub.pump()
         for b in (io.inverter, io.valves):
-            err = getattr(b, "error", "")
-            if err or not getattr(b, "ready", True):
-                from eha_ctrl.drives import DriveError
-
-                raise DriveError(err or f"{type(b).__name__}: expected ready after the "
+            if b.error or not b.ready:
+                raise DriveError(b.error or f"{type(b).__name__}: expected ready after the "
                                  f"start-up, but got no answer")
     for k in range(len(profile)):
         hub.t = k * period
