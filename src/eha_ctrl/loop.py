@@ -239,12 +239,20 @@ class ControlLoop:
         self._sync_count = 0
         self._sync_seen = False
         self._pending: set[str] = set()
+        #: after each step (eha_ctrl.observe.LoopObserver): reads only, must not wait
+        self.observer: Callable[[int, float, Sensors, Request, Command, Status, int],
+                                None] | None = None
+        #: before each step, e.g. a pending parameter reload (eha_ctrl.reload)
+        self.between_steps: Callable[[], None] | None = None
 
     def _do_step(self, now: float, t_sim: float) -> None:
         t0 = time.perf_counter()
+        if self.between_steps is not None:
+            self.between_steps()
         self.io.rx.end_period()  # the source guard's period (nothing without a guard)
         sensors = self.io.sensors(now)
-        cmd, status = self.step(sensors, self.io.request(now), t_sim)
+        request = self.io.request(now)
+        cmd, status = self.step(sensors, request, t_sim)
         self.io.send_command(cmd, now)
         if self._keep and math.isfinite(sensors.age_pressure):
             # sensor frame received -> command frame sent [s]
@@ -252,6 +260,9 @@ class ControlLoop:
         if self.status_every_step or self.stats.steps % 10 == 0:
             self.io.send_status(status)
         self.last_status = status
+        if self.observer is not None:
+            self.observer(self.stats.steps, t_sim, sensors, request, cmd, status,
+                          self.stats.overruns)
         self.stats.steps += 1
         if self._keep:
             self.stats.step_time_s.append(time.perf_counter() - t0)
