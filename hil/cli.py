@@ -7,6 +7,7 @@
     python -m hil check PATH                              validate a rig parameter file
     python -m hil tune-leads [--switch q1_q2] [--json OUT]  sweep the Diff-swap speed leads
     python -m hil rig --interface socketcan --channel vcan0 [--lockstep]   the rig on a bus
+    python -m hil --version                               the project's version
 
 Bad input ends with one line on stderr naming what was wrong, exit status 2,
 and nothing written.
@@ -117,6 +118,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         for name, (_, doc) in COMMANDS.items():
             print(f"  {name:15s} {doc}")
         return 0 if args else 2
+    if args[0] == "--version":
+        from eha_ctrl.provenance import project_version
+
+        print(f"{PROG} (eha-ctrl) {project_version()}")
+        return 0
     name, rest = args[0], args[1:]
     if name not in COMMANDS:
         print(f"{PROG}: error: unknown command {name!r} (expected one of: "

@@ -4,6 +4,9 @@
     eha-ctrl run --config /etc/eha/daemon.toml
     eha-ctrl run --interface socketcan --channel vcan0 --lockstep
     eha-ctrl check --config daemon.toml [--params controller.toml]
+    eha-ctrl run --channel can0 --live [--live-port 8765] [--live-mcap run.mcap]   live view
+    eha-ctrl jog --channel vcan0 --velocity 0.05 --for 2       jog (eha_ctrl.jog)
+    eha-ctrl reload --pid N                                    re-read the parameter file
     eha-ctrl run --channel can0 --inverter cia402 --inverter-node-id 5 \
                  --valves mapped --valve-mapping valve_driver.toml      real drives
     eha-ctrl run --channel can0 --drive-channel can1 --inverter cia402 ...  drives on can1
@@ -15,6 +18,10 @@ failed step if a drive does not come up within ``startup_timeout``. ``drive_chan
 gives the drives a classic CAN bus of their own beside the machine bus (``channel``),
 ``valve_channel`` the valve driver one apart from the inverter's; the daemon reads them
 all in kernel order.
+
+``--live`` streams the loop's internal signals to Foxglove (docs/live.md; the extra
+``live``). SIGHUP re-reads the parameter file, taken only in HOLD or at rest
+(:mod:`eha_ctrl.reload`).
 
 SIGTERM and SIGINT take the actuator to HOLD, then the daemon exits with 0. Under
 systemd (``Type=notify``) it reports READY=1 once the bus is open and WATCHDOG=1
@@ -46,6 +53,7 @@ from eha_ctrl.drives import (
     valve_factory,
 )
 from eha_ctrl.drives.cia402_config import Cia402Config
+from eha_ctrl.daemon_tools import DaemonTools, add_live_arguments
 from eha_ctrl.errors import EhaError, ParamError
 from eha_ctrl.io.bus import open_buses
 from eha_ctrl.io.guard import GuardParams
@@ -53,6 +61,8 @@ from eha_ctrl.loop import BusIO, ControlLoop, StepFn
 from eha_ctrl.paramfile import load, load_toml, param, write_atomic
 from eha_ctrl.params import load_params
 from eha_ctrl.process import realtime_setup, sd_notify
+from eha_ctrl.stepper import ControllerStep
+from eha_ctrl.provenance import project_version
 from eha_ctrl.types import Command, Request, Sensors, Status
 
 log = logging.getLogger("eha_ctrl")
@@ -180,20 +190,9 @@ def _config(args: argparse.Namespace) -> DaemonConfig:
     return load(DaemonConfig, base, source=str(args.config or "<flags>"))
 
 
-def make_step(params_path: str = "") -> StepFn:
-    """The composed pure controller step, wrapped with its state for the loop."""
-    params = load_params(Path(params_path) if params_path else None)
-    ctrl = Controller(params)
-    state = ctrl.initial_state()
-
-    def step(sensors: Sensors, request: Request, t: float) -> tuple[Command, Status]:
-        nonlocal state
-        state, cmd, status, events = ctrl.step(state, sensors, request)
-        for e in events:
-            log.info("%s %s", e.kind, e.detail)
-        return cmd, status
-
-    return step
+def make_step(params_path: str = "") -> ControllerStep:
+    """The composed pure controller step, with its state, for the loop (a StepFn)."""
+    return ControllerStep(load_params(Path(params_path) if params_path else None))
 
 
 def cia402_config(cfg: DaemonConfig) -> Cia402Config:
@@ -229,6 +228,7 @@ def _run(args: argparse.Namespace) -> int:
     cfg = _config(args)
     _setup_logging(cfg.log_format)
     step = make_step(cfg.params)  # parameters validated before the bus is touched
+    tools = DaemonTools.from_args(args, step, cfg.params)  # --live checked here, too
     # the backends' modules imported and a bad mapping file found before the bus is touched
     ds = drive_settings(cfg)
     inverter_factory(cfg.inverter, ds)
@@ -274,10 +274,12 @@ def _run(args: argparse.Namespace) -> int:
     print("controller ready", flush=True)
     t0 = time.monotonic()
     try:
+        tools.attach(loop)
         stats = (loop.run_lockstep(max_steps=args.max_steps) if cfg.lockstep
                  else loop.run_realtime(duration=args.duration))
     finally:
         loop.hold()
+        tools.close()
         io.inverter.stop()
         io.valves.stop()
         sd_notify("STOPPING=1")
@@ -303,8 +305,30 @@ def _check(args: argparse.Namespace) -> int:
     return 0
 
 
+def _add_tool_parsers(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    """``jog`` (eha_ctrl.jog) and ``reload`` (SIGHUP to a running daemon)."""
+    from eha_ctrl.jog import add_parser
+
+    add_parser(sub)
+    p = sub.add_parser("reload", help="re-read the daemon's parameter file (SIGHUP)")
+    p.add_argument("--pid", type=int, required=True, help="the daemon's process ID")
+
+
+def _tool(args: argparse.Namespace) -> int:
+    if args.cmd == "jog":
+        from eha_ctrl.jog import jog_main
+
+        return jog_main(args)
+    from eha_ctrl.reload import send_reload
+
+    send_reload(args.pid)
+    print(f"reload requested of process {args.pid}; the daemon logs the outcome")
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="eha-ctrl", description="EHA controller daemon")
+    ap.add_argument("--version", action="version", version=f"eha-ctrl {project_version()}")
     sub = ap.add_subparsers(dest="cmd", required=True)
     for name in ("run", "check"):
         p = sub.add_parser(name)
@@ -326,8 +350,12 @@ def main(argv: Sequence[str] | None = None) -> int:
             p.add_argument("--duration", type=float, help="stop after this many seconds")
             p.add_argument("--max-steps", type=int, help="lockstep: stop after this many steps")
             p.add_argument("--stats", type=Path, help="write loop statistics (JSON) at exit")
+            add_live_arguments(p)
+    _add_tool_parsers(sub)
     args = ap.parse_args(None if argv is None else list(argv))
     try:
+        if args.cmd in ("jog", "reload"):
+            return _tool(args)
         return _run(args) if args.cmd == "run" else _check(args)
     except EhaError as exc:
         print(f"eha-ctrl: error: {exc}", file=sys.stderr)
