@@ -94,9 +94,12 @@ def main(argv: list[str] | None = None) -> int:
     results = run_cases(cases, workers=args.workers, path=str(SYNTHETIC), progress=False)
     wall = time.perf_counter() - t0
     if args.out is not None:
+        from hil.suite.cli import suite_provenance
         from hil.suite.report import write_report
 
-        write_report(args.out, results, title="Suite 'synthetic'")
+        cmd = ["python", "bench/suite.py", *(sys.argv[1:] if argv is None else argv)]
+        write_report(args.out, results, title="Suite 'synthetic'",
+                     provenance=suite_provenance(SYNTHETIC, cmd))
     out = summary([m for m, _ in results])
     out["workers"] = args.workers
     out["wall_s"] = round(wall, 1)

@@ -23,6 +23,7 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
+from typing import Any
 
 from eha_ctrl.errors import EhaError
 from hil.suite.cases import SYNTHETIC, load_suite
@@ -53,6 +54,17 @@ def _parser() -> argparse.ArgumentParser:
                    help="--valves mapped: the mapping (default: the shipped example)")
     p.add_argument("--no-progress", action="store_true")
     return p
+
+
+def suite_provenance(suite: Path, command: list[str]) -> dict[str, Any]:
+    """The suite run's provenance: the suite file, the reference rig and controller files
+    (the suite runs on them), the ``command`` line."""
+    from eha_ctrl.params import default_params_path
+    from eha_ctrl.provenance import provenance
+    from hil.plant.params import default_rig_path
+
+    return provenance({"suite": suite, "rig": default_rig_path(),
+                       "controller": default_params_path()}, command)
 
 
 def replay_main(argv: list[str] | None = None) -> int:
@@ -120,7 +132,10 @@ def replay_main(argv: list[str] | None = None) -> int:
     else:
         results = run_cases(cases, workers=args.workers, path=str(path),
                             progress=not args.no_progress)
-    report = write_report(args.out, results, title=f"Suite '{suite.name}'")
+    report = write_report(args.out, results, title=f"Suite '{suite.name}'",
+                          provenance=suite_provenance(path, [
+                              "python", "-m", "hil", "replay",
+                              *(sys.argv[1:] if argv is None else argv)]))
     n_pass = sum(m["passed"] for m, _ in results)
     print(f"{n_pass}/{len(results)} cases pass; report: {report}")
     return 0 if n_pass == len(results) else 1

@@ -1,6 +1,10 @@
 """Suite report: Markdown table, ``summary.json`` and plots per group (paper 002 Figs 4.1/4.2).
 
-Every file is written atomically (temporary file in the same directory, then rename).
+``summary.json`` stays a plain list of case records (scripts index it by case); where the
+results came from (version, command line, parameter files with their SHA-256) is written
+beside it as ``provenance.json`` and at the head of ``report.md``
+(:func:`eha_ctrl.provenance.provenance`). Every file is written atomically (temporary file
+in the same directory, then rename).
 """
 
 from __future__ import annotations
@@ -8,12 +12,14 @@ from __future__ import annotations
 import json
 import os
 import tempfile
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from eha_ctrl.paramfile import write_atomic
+from eha_ctrl.provenance import markdown as provenance_markdown
 
 
 def _save_fig(fig: Any, path: Path) -> None:
@@ -54,13 +60,15 @@ ENERGY_NOTE = ("Energies: the EHA's electric input, into its accumulator, the lo
                "supply apart from them (not measured over a bus: -).")
 
 
-def markdown(metrics: list[dict[str, Any]], title: str) -> str:
-    """The report text: pass counts per group, then one table row per case."""
+def markdown(metrics: list[dict[str, Any]], title: str,
+             provenance: Mapping[str, Any] | None = None) -> str:
+    """The report text: provenance (if given), pass counts per group, one row per case."""
     groups: dict[str, list[dict[str, Any]]] = {}
     for m in metrics:
         groups.setdefault(m["group"], []).append(m)
     n_pass = sum(m["passed"] for m in metrics)
-    lines = [f"# {title}", "", f"{n_pass} of {len(metrics)} cases pass.", "",
+    head = [provenance_markdown(provenance)] if provenance is not None else []
+    lines = [f"# {title}", "", *head, f"{n_pass} of {len(metrics)} cases pass.", "",
              "| group | pass | worst peak dev [mm/s] | worst dev after 0.3 s [mm/s] |",
              "|---|---|---|---|"]
     for g, ms in groups.items():
@@ -126,8 +134,13 @@ def plot_group(name: str, items: list[tuple[dict[str, Any], dict[str, np.ndarray
 
 
 def write_report(out: Path, results: list[tuple[dict[str, Any], dict[str, np.ndarray]]],
-                 title: str = "Synthetic suite") -> Path:
-    """Write report.md, summary.json and one PNG per group into ``out``; return report.md."""
+                 title: str = "Synthetic suite",
+                 provenance: Mapping[str, Any] | None = None) -> Path:
+    """Write report.md, summary.json and one PNG per group into ``out``; return report.md.
+
+    ``provenance``: the run's provenance block, written to ``provenance.json`` and the
+    report's head.
+    """
     out.mkdir(parents=True, exist_ok=True)
     metrics = [m for m, _ in results]
     groups: dict[str, list[tuple[dict[str, Any], dict[str, np.ndarray]]]] = {}
@@ -136,5 +149,7 @@ def write_report(out: Path, results: list[tuple[dict[str, Any], dict[str, np.nda
     for g, items in groups.items():
         plot_group(g, items, out / f"{g}.png")
     write_atomic(out / "summary.json", json.dumps(metrics, indent=1) + "\n")
-    write_atomic(out / "report.md", markdown(metrics, title))
+    if provenance is not None:
+        write_atomic(out / "provenance.json", json.dumps(provenance, indent=1) + "\n")
+    write_atomic(out / "report.md", markdown(metrics, title, provenance))
     return out / "report.md"

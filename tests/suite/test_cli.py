@@ -2,9 +2,14 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
 from pathlib import Path
 
+from eha_ctrl.params import default_params_path
+from eha_ctrl.provenance import project_version
+from hil.plant.params import default_rig_path
+from hil.suite.cases import SYNTHETIC
 from hil.suite.cli import replay_main
 
 
@@ -30,6 +35,15 @@ def test_replay_writes_report_summary_and_plots(tmp_path: Path) -> None:
                     "peak_velocity_deviation_mm_s", "settling_time_s", "min_abs_pressure_bar"):
             assert key in m
     assert rc == (0 if all(m["passed"] for m in summary) else 1)
-    assert (out / "report.md").read_text().startswith("# Suite 'synthetic'")
+    report = (out / "report.md").read_text()
+    assert report.startswith("# Suite 'synthetic'")
+    prov = json.loads((out / "provenance.json").read_text())
+    files = prov["parameter_files"]
+    assert set(files) == {"suite", "rig", "controller"}
+    for name, path in (("suite", SYNTHETIC), ("rig", default_rig_path()),
+                       ("controller", default_params_path())):
+        assert files[name]["sha256"] == hashlib.sha256(path.read_bytes()).hexdigest()
+        assert files[name]["sha256"][:16] in report
+    assert prov["version"] == project_version() and "vr_F0kN_v+1" in prov["command"]
     assert (out / "vr_v+100.png").stat().st_size > 1000
     assert not list(out.glob("*.tmp*"))
