@@ -13,7 +13,7 @@ import tomllib
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import NoReturn
+from typing import Any, NoReturn
 
 from diagnosis import emps
 from diagnosis.model import Model
@@ -51,11 +51,13 @@ class ModelKind:
     """A kind of model ``--model`` can name: its loader and the table that marks its files.
 
     ``load(path, drives)`` builds the model (``path=None``: the shipped nominal one);
-    ``file_table`` is the TOML table a model file of this kind has (e.g. ``axis``).
+    ``file_table`` is the TOML table a model file of this kind has (e.g. ``axis``);
+    ``nominal_file`` the shipped nominal model's file (recorded in the provenance).
     """
 
     load: Callable[[Path | None, str], Model]
     file_table: str
+    nominal_file: Path | None = None
 
 
 def _load_emps(path: Path | None, drives: str) -> Model:
@@ -64,7 +66,8 @@ def _load_emps(path: Path | None, drives: str) -> Model:
 
 #: The model kinds this package ships. Packages with models of their own (the simulated rig
 #: in ``hil.rigmodel``) pass a larger table to :func:`diagnose_main`.
-BUILTIN_MODELS: dict[str, ModelKind] = {"emps": ModelKind(_load_emps, "axis")}
+BUILTIN_MODELS: dict[str, ModelKind] = {"emps": ModelKind(_load_emps, "axis",
+                                                           emps.NOMINAL_TOML)}
 
 
 def resolve_model(spec: str, drives: str = "measured",
@@ -89,6 +92,21 @@ def resolve_model(spec: str, drives: str = "measured",
                  f"but got the tables {sorted(data)}")
 
 
+def _provenance(args: argparse.Namespace, argv: list[str],
+                models: Mapping[str, ModelKind] | None) -> dict[str, Any]:
+    """The diagnosis's provenance: the recording and the model file (the nominal one's for
+    a named model), the command line."""
+    from eha_ctrl.provenance import provenance
+
+    kinds = BUILTIN_MODELS if models is None else models
+    kind = kinds.get(args.model)
+    model_file = Path(args.model) if kind is None else kind.nominal_file
+    files = {"recording": Path(args.recording)}
+    if model_file is not None:
+        files["model"] = model_file
+    return provenance(files, ["python", "-m", "hil", "diagnose", *argv])
+
+
 def diagnose_main(argv: list[str], models: Mapping[str, ModelKind] | None = None) -> int:
     """Run the diagnosis command; return the exit status.
 
@@ -109,10 +127,11 @@ def diagnose_main(argv: list[str], models: Mapping[str, ModelKind] | None = None
     except EhaError as exc:
         print(f"diagnose: error: {exc}", file=sys.stderr)
         return 2
+    prov = _provenance(args, argv, models)
     if args.report:
-        write_report(d, args.report)
+        write_report(d, args.report, provenance=prov)
     if args.json:
-        write_json(d, args.json)
+        write_json(d, args.json, provenance=prov)
     s = summary(d)
     found = ", ".join(e["id"] for e in s["effects"]) or "nothing missing"
     errs = "; ".join(f"{c} {s['fit']['before'][c]:.3g} % -> {s['fit']['after'][c]:.3g} %"

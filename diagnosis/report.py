@@ -10,6 +10,7 @@ import json
 import os
 import shutil
 import tempfile
+from collections.abc import Mapping
 from dataclasses import asdict
 from pathlib import Path
 from typing import Any
@@ -23,6 +24,7 @@ import numpy as np  # noqa: E402
 from diagnosis.diagnosis import Diagnosis, Located  # noqa: E402
 from diagnosis.selection import MIN_BIC_DROP, MIN_GAIN_PCT, TIE_BAND_PCT  # noqa: E402
 from eha_ctrl.paramfile import write_atomic  # noqa: E402
+from eha_ctrl.provenance import markdown as provenance_markdown  # noqa: E402
 
 PLOTS = ("residuals_before.png", "overlay.png", "regimes.png")
 
@@ -185,15 +187,24 @@ def markdown(d: Diagnosis, s: dict[str, Any]) -> str:
     return "\n".join(out)
 
 
-def write_report(d: Diagnosis, directory: str | os.PathLike[str]) -> Path:
-    """Write report.md, summary.json, model.toml and the plots into ``directory``."""
+def write_report(d: Diagnosis, directory: str | os.PathLike[str],
+                 provenance: Mapping[str, Any] | None = None) -> Path:
+    """Write report.md, summary.json, model.toml and the plots into ``directory``;
+    ``provenance`` (:func:`eha_ctrl.provenance.provenance`) goes into summary.json's
+    ``provenance`` key and the report's head."""
     target = Path(directory)
     target.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", dir=target.parent))
     try:
         s = summary(d)
+        if provenance is not None:
+            s["provenance"] = dict(provenance)
         (tmp / "summary.json").write_text(json.dumps(s, indent=1) + "\n")
-        (tmp / "report.md").write_text(markdown(d, s))
+        md = markdown(d, s)
+        if provenance is not None:
+            title, _, rest = md.partition("\n\n")
+            md = f"{title}\n\n{provenance_markdown(provenance)}\n{rest}"
+        (tmp / "report.md").write_text(md)
         (tmp / "model.toml").write_text(d.updated.to_toml())
         _plot_residuals(d, tmp / PLOTS[0])
         _plot_overlay(d, tmp / PLOTS[1])
@@ -210,6 +221,10 @@ def write_report(d: Diagnosis, directory: str | os.PathLike[str]) -> Path:
     return target
 
 
-def write_json(d: Diagnosis, path: str | os.PathLike[str]) -> None:
-    """Write the summary as JSON, atomically."""
-    write_atomic(path, json.dumps(summary(d), indent=1) + "\n")
+def write_json(d: Diagnosis, path: str | os.PathLike[str],
+               provenance: Mapping[str, Any] | None = None) -> None:
+    """Write the summary as JSON, atomically, with ``provenance`` under its own key."""
+    s = summary(d)
+    if provenance is not None:
+        s["provenance"] = dict(provenance)
+    write_atomic(path, json.dumps(s, indent=1) + "\n")

@@ -11,6 +11,7 @@ from pathlib import Path
 from diagnosis.cli import BUILTIN_MODELS, ModelKind
 from diagnosis.cli import diagnose_main as _diagnose_main
 from diagnosis.model import Model
+from hil.plant.params import default_rig_path
 from hil.rigmodel.model import load_rig_model
 
 
@@ -19,7 +20,8 @@ def _load_rig(path: Path | None, drives: str) -> Model:
 
 
 #: The model kinds ``python -m hil diagnose --model`` knows.
-MODELS: dict[str, ModelKind] = {**BUILTIN_MODELS, "rig": ModelKind(_load_rig, "cylinder")}
+MODELS: dict[str, ModelKind] = {**BUILTIN_MODELS, "rig": ModelKind(_load_rig, "cylinder",
+                                                                 default_rig_path())}
 
 
 def diagnose_main(argv: list[str]) -> int:

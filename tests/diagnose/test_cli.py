@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
 from pathlib import Path
 
 import pytest
 
+from diagnosis import emps
 from diagnosis.cli import diagnose_main
 from diagnosis.synth import MoveProfile, synthesise
+from eha_ctrl.provenance import project_version
 from hil.rigmodel.cli import diagnose_main as hil_diagnose_main
 from recordings.csvfile import to_csv_text
 
@@ -43,10 +46,24 @@ def test_json_and_report(csv_recording: Path, tmp_path: Path) -> None:
                  "residuals_before.png", "regimes.png"):
         assert (rep / name).stat().st_size > 0
     assert "[effects.coulomb_friction]" in (rep / "model.toml").read_text()
+    prov = s["provenance"]
+    assert prov["parameter_files"]["recording"]["sha256"] == _sha256(csv_recording)
+    assert prov["parameter_files"]["model"]["sha256"] == _sha256(emps.NOMINAL_TOML)
+    assert prov["version"] == project_version() and "--json" in prov["command"]
+    assert json.loads((rep / "summary.json").read_text())["provenance"] == prov
+    assert "sha256" in (rep / "report.md").read_text()
     # the updated model file is loadable and, run again, names nothing
     rc = diagnose_main([str(csv_recording), "--model", str(rep / "model.toml"),
                         "--json", str(out), "--workers", "1"])
-    assert rc == 0 and json.loads(out.read_text())["effects"] == []
+    s = json.loads(out.read_text())
+    assert rc == 0 and s["effects"] == []
+    model = s["provenance"]["parameter_files"]["model"]
+    assert model == {"path": str((rep / "model.toml").resolve()),
+                     "sha256": _sha256(rep / "model.toml")}
+
+
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
 @pytest.mark.parametrize(
