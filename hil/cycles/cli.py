@@ -30,6 +30,7 @@ from hil.cycles.cli_common import (
     parallel_options,
     resolve_cycle,
     rig_params,
+    run_provenance,
     write_outputs,
 )
 from hil.cycles.cli_tables import energy_table, energy_table_main, grid_main
@@ -83,7 +84,8 @@ def _cycle(argv: list[str]) -> int:
           "## Energies (accumulator flow: simulated / estimated (A_pist-A_ann)*v)\n\n"
           + energy_table({"true flow": m.energies.as_dict(),
                           "estimated flow": m.energies_estimate.as_dict()}))
-    write_outputs(args.out, "cycle", md, data, fig)
+    write_outputs(args.out, "cycle", md, data, fig,
+                  run_provenance("python -m hil cycle", argv, args))
     print(f"{sc.name}: RMSE {m.rmse_mm:.2f} mm, ITAE {m.itae:.3f}, delay {m.delay_ms:.0f} ms, "
           f"eta2 {m.energies.as_dict()['eta2']:.1%}, DR {m.energies.as_dict()['dr']:.2f}; "
           f"wrote {args.out}/")
@@ -154,7 +156,8 @@ def _losses(argv: list[str]) -> int:
             "closure": lb.closure, "eha_loss_J": lb.eha_loss,
             "eha_residual_J": lb.eha_residual, "eha_closure": lb.eha_closure}
     fig = plot_losses(eha, title=f"EHA losses: {name}")
-    write_outputs(args.out, "losses", md, data, fig)
+    write_outputs(args.out, "losses", md, data, fig,
+                  run_provenance("python -m hil losses", argv, args))
     print(f"losses of {name}: EHA {lb.eha_loss / 1e3:.2f} kJ, EHA balance closes to "
           f"{100 * lb.eha_closure:.2f} %; wrote {args.out}/")
     return 0
@@ -220,7 +223,8 @@ def _effmap(argv: list[str]) -> int:
     data = {"driver": args.driver, "eff_peak_pct": {q: finite(p) for q, p in peak.items()},
             "points": [{k: (finite(v) if isinstance(v, float) else v) for k, v in r.items()}
                        for r in res]}
-    write_outputs(args.out, "efficiency_map", md, data, fig)
+    write_outputs(args.out, "efficiency_map", md, data, fig,
+                  run_provenance("python -m hil efficiency-map", argv, args))
     print("peak efficiency " + ", ".join(f"{q} {p:.1f} %" for q, p in peak.items())
           + f"; wrote {args.out}/")
     return 0

@@ -67,11 +67,34 @@ def rig_params(path: Path | None) -> Any:
     return load_rig(path)
 
 
-def write_outputs(out: Path, stem: str, md: str, data: dict[str, Any], fig: Any) -> None:
-    """``out/STEM.png``, ``.md`` and ``.json`` (``data`` made JSON-safe by :func:`plain`)."""
+def run_provenance(prog: str, argv: Sequence[str], args: argparse.Namespace) -> dict[str, Any]:
+    """The provenance of a cycle command's outputs: the rig file (``--rig`` or the reference
+    rig), the controller file (the reference set), a ``--cycle`` CSV, the command line."""
+    from eha_ctrl.params import default_params_path
+    from eha_ctrl.provenance import provenance
+    from hil.plant.params import default_rig_path
+
+    files: dict[str, Path] = {"rig": args.rig if args.rig is not None else default_rig_path(),
+                              "controller": default_params_path()}
+    cycle = getattr(args, "cycle", None)
+    if cycle is not None and Path(cycle).is_file():
+        files["cycle"] = Path(cycle)
+    return provenance(files, [*prog.split(), *argv])
+
+
+def write_outputs(out: Path, stem: str, md: str, data: dict[str, Any], fig: Any,
+                  provenance: dict[str, Any] | None = None) -> None:
+    """``out/STEM.png``, ``.md`` and ``.json`` (``data`` made JSON-safe by :func:`plain`);
+    ``provenance`` (:func:`run_provenance`) goes into the JSON's ``provenance`` key and
+    below the Markdown's title."""
     from eha_ctrl.paramfile import write_atomic
+    from eha_ctrl.provenance import markdown
     from hil.plant.plots import save_figure
 
+    if provenance is not None:
+        data = {**data, "provenance": provenance}
+        title, _, rest = md.partition("\n\n")
+        md = f"{title}\n\n{markdown(provenance)}\n{rest}"
     out.mkdir(parents=True, exist_ok=True)
     save_figure(fig, out / f"{stem}.png")
     write_atomic(out / f"{stem}.md", md)

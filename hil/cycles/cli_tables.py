@@ -23,6 +23,7 @@ from hil.cycles.cli_common import (
     parallel_options,
     resolve_cycle,
     rig_params,
+    run_provenance,
     sweep_all,
     write_outputs,
 )
@@ -103,7 +104,8 @@ def _grid(argv: list[str]) -> int:
     data = {"cycle": sc.name, "mode": args.mode, "levels": list(levels),
             "cells": [{k: v for k, v in r.items() if k != "energies_J"} | {
                 "energies_J": r["energies_J"]} for r in res]}
-    write_outputs(args.out, "grid", md, data, fig)
+    write_outputs(args.out, "grid", md, data, fig,
+                  run_provenance("python -m hil grid", argv, args))
     print(f"grid of {len(res)} runs of {sc.name}; wrote {args.out}/")
     return 0
 
@@ -161,7 +163,8 @@ def _table(argv: list[str]) -> int:
               f"{r['load_scale']:.2f}/{r['velocity_scale']:.2f}/{r['time_scale']:.2f}"
               for r in res) + " |\n")
     fig = plot_energy_table(cols, title=f"Scaled 18 t cycles on the rig ({args.mode} loop)")
-    write_outputs(args.out, "energy_table", md, {"mode": args.mode, "cycles": res}, fig)
+    write_outputs(args.out, "energy_table", md, {"mode": args.mode, "cycles": res}, fig,
+                  run_provenance("python -m hil energy-table", argv, args))
     print(f"{len(res)} cycles; wrote {args.out}/")
     return 0
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
 import math
 from pathlib import Path
@@ -16,7 +17,7 @@ from hil.cycles.effmap import REFERENCE_MAP, map_cases, peak_efficiency, run_poi
 from hil.cycles.metrics import delay_ms, itae, rmse_mm
 from hil.cycles.runner import closed_loop_available, evaluate, run_cycle
 from hil.cycles.scaling import REFERENCE_SCALING, ScaledCycle, to_rig
-from hil.plant.params import load_rig
+from hil.plant.params import default_rig_path, load_rig
 
 RIG = load_rig()
 
@@ -133,3 +134,6 @@ def test_cli_writes_png_markdown_json(tmp_path: Path) -> None:
     data = json.loads((out / "losses.json").read_text())
     assert data["eha_closure"] <= 0.01 and data["closure"] <= 0.01
     assert sorted(p.name for p in out.iterdir()) == ["losses.json", "losses.md", "losses.png"]
+    rig = data["provenance"]["parameter_files"]["rig"]
+    assert rig["sha256"] == hashlib.sha256(default_rig_path().read_bytes()).hexdigest()
+    assert rig["sha256"][:16] in (out / "losses.md").read_text()
