@@ -26,6 +26,7 @@ from eha_ctrl.errors import DriveError
 from eha_ctrl.io.codec import Codec
 from eha_ctrl.io.tx import Transmitter
 from eha_ctrl.loop import BusIO, ControlLoop, StepFn
+from eha_ctrl.observe import LoopObserver
 from hil.harness.bus_runner import HostProfile, answer_frames, period_frames
 from hil.harness.rig_process import RigProcess, make_nodes
 from hil.plant import Plant
@@ -141,11 +142,13 @@ class _Hub:
 
 
 def run_direct(profile: HostProfile, plant: Plant, step: StepFn,
-               period: float = 1e-3, *, drives: DriveSetup | None = None) -> list[can.Message]:
+               period: float = 1e-3, *, drives: DriveSetup | None = None,
+               observer: LoopObserver | None = None) -> list[can.Message]:
     """Run ``profile`` in lockstep with direct calls; returns every frame in bus order.
 
     ``drives``: the drive protocols (default: the own protocol); their start-up runs first
-    and its frames are part of the result.
+    and its frames are part of the result. ``observer``: the loop's observer after each
+    step (the live view, :mod:`eha_ctrl.observe`).
     """
     codec = Codec()
     hub = _Hub()
@@ -159,6 +162,7 @@ def run_direct(profile: HostProfile, plant: Plant, step: StepFn,
     io = (BusIO(cbus, codec) if drives.own  # type: ignore[arg-type]
           else drives.daemon_io(cbus, period))
     loop = ControlLoop(io, step, period=period)
+    loop.observer = observer
     host = Transmitter(DirectBus(hub, "host"), codec)
     hub.handlers = {"rig": rig.on_message, "ctrl": loop.on_message_lockstep,
                     "host": lambda m: None}

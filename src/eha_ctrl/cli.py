@@ -42,7 +42,7 @@ from pathlib import Path
 
 import can
 
-from eha_ctrl.controller import Controller
+from eha_ctrl.daemon_tools import DaemonTools, add_live_arguments
 from eha_ctrl.drives import (
     INVERTERS,
     VALVES,
@@ -53,17 +53,14 @@ from eha_ctrl.drives import (
     valve_factory,
 )
 from eha_ctrl.drives.cia402_config import Cia402Config
-from eha_ctrl.daemon_tools import DaemonTools, add_live_arguments
 from eha_ctrl.errors import EhaError, ParamError
 from eha_ctrl.io.bus import open_buses
 from eha_ctrl.io.guard import GuardParams
-from eha_ctrl.loop import BusIO, ControlLoop, StepFn
+from eha_ctrl.loop import BusIO, ControlLoop
 from eha_ctrl.paramfile import load, load_toml, param, write_atomic
 from eha_ctrl.params import load_params
 from eha_ctrl.process import realtime_setup, sd_notify
 from eha_ctrl.stepper import ControllerStep
-from eha_ctrl.provenance import project_version
-from eha_ctrl.types import Command, Request, Sensors, Status
 
 log = logging.getLogger("eha_ctrl")
 
@@ -305,7 +302,7 @@ def _check(args: argparse.Namespace) -> int:
     return 0
 
 
-def _add_tool_parsers(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+def _add_tool_parsers(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg,unused-ignore]
     """``jog`` (eha_ctrl.jog) and ``reload`` (SIGHUP to a running daemon)."""
     from eha_ctrl.jog import add_parser
 
@@ -328,7 +325,6 @@ def _tool(args: argparse.Namespace) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="eha-ctrl", description="EHA controller daemon")
-    ap.add_argument("--version", action="version", version=f"eha-ctrl {project_version()}")
     sub = ap.add_subparsers(dest="cmd", required=True)
     for name in ("run", "check"):
         p = sub.add_parser(name)

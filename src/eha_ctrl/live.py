@@ -15,17 +15,27 @@ from __future__ import annotations
 
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 from types import ModuleType
 from typing import Any
 
 from eha_ctrl.errors import EhaError
-from eha_ctrl.observe import LiveQueue, json_schema, sample_of
+from eha_ctrl.observe import LiveQueue, Observation, json_schema, sample_of
 
-__all__ = ["DEFAULT_PORT", "TOPIC", "LiveStream", "require_foxglove"]
+__all__ = ["DEFAULT_PORT", "TOPIC", "LiveStream", "SampleFn", "controller_sample",
+           "require_foxglove"]
 
 TOPIC = "/eha/ctrl"
 DEFAULT_PORT = 8765
+
+#: (queued item, drops so far) -> (time [s], JSON sample)
+SampleFn = Callable[[Any, int], tuple[float, dict[str, Any]]]
+
+
+def controller_sample(obs: Observation, drops: int) -> tuple[float, dict[str, Any]]:
+    """The controller's sample of one observation (:func:`eha_ctrl.observe.sample_of`)."""
+    return obs.t, sample_of(obs, drops)
 
 
 def require_foxglove() -> ModuleType:
@@ -43,10 +53,14 @@ class LiveStream:
 
     def __init__(self, queue: LiveQueue, *, port: int | None = DEFAULT_PORT,
                  host: str = "127.0.0.1", mcap: str | Path | None = None,
-                 name: str = "eha-ctrl", epoch_ns: int | None = None) -> None:
+                 name: str = "eha-ctrl", epoch_ns: int | None = None, topic: str = TOPIC,
+                 schema: dict[str, Any] | None = None,
+                 sample: SampleFn = controller_sample) -> None:
         """``port``: the WebSocket server's TCP port (0: any free one, None: no server);
         ``mcap``: write the stream to this file as well (replaced if it exists);
-        ``epoch_ns``: the log time [ns] of loop time 0 (default: now)."""
+        ``epoch_ns``: the log time [ns] of loop time 0 (default: now); ``topic``,
+        ``schema`` (JSON schema) and ``sample`` (item -> sample): the channel and what it
+        carries, by default the controller's (:mod:`eha_ctrl.observe`)."""
         if port is None and mcap is None:
             raise EhaError("live view: expected a server port or an MCAP file, but got "
                            "neither")
@@ -57,16 +71,20 @@ class LiveStream:
         self.name = name
         self.epoch_ns = time.time_ns() if epoch_ns is None else epoch_ns
         self.sent = 0
+        self.topic = topic
+        self.schema = schema if schema is not None else json_schema()
+        self.sample = sample
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._server: Any = None
         self._writer: Any = None
         self._channel: Any = None
+        self._context: Any = None
 
     def start(self) -> LiveStream:
         """Open the sinks and start the consumer thread."""
         fg = require_foxglove()
-        ctx = fg.Context()
+        ctx = self._context = fg.Context()  # kept: its channels close with it
         if self.mcap_path is not None:
             self._writer = fg.open_mcap(str(self.mcap_path), allow_overwrite=True,
                                         context=ctx)
@@ -79,19 +97,20 @@ class LiveStream:
                 raise EhaError(f"--live-port: expected a free TCP port on {self.host}, but "
                                f"got {self.port} ({exc})") from None
             self.port = int(self._server.port)
-        self._channel = fg.Channel(TOPIC, schema=json_schema(), context=ctx)
+        self._channel = fg.Channel(self.topic, schema=self.schema, context=ctx)
         self._thread = threading.Thread(target=self._run, name="eha-live", daemon=True)
         self._thread.start()
         return self
 
     def _run(self) -> None:
         while True:
-            obs = self.queue.get(timeout=0.05)
-            if obs is None:
+            item = self.queue.get(timeout=0.05)
+            if item is None:
                 if self._stop.is_set():
                     return
                 continue
-            self.publish(sample_of(obs, self.queue.drops), obs.t)
+            t, sample = self.sample(item, self.queue.drops)
+            self.publish(sample, t)
 
     def publish(self, sample: dict[str, Any], t: float) -> None:
         """Log one sample at loop time ``t`` [s]."""
@@ -116,6 +135,7 @@ class LiveStream:
         if self._server is not None:
             self._server.stop()
             self._server = None
+        self._context = None
 
     @property
     def url(self) -> str:

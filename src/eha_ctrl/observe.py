@@ -156,7 +156,7 @@ def sample_of(obs: Observation, drops: int = 0) -> dict[str, float | int | str |
     v = status.v_req
     p_acc = s.p_acc if math.isfinite(s.p_acc) else 0.0
     dp = s.p_a - s.p_b
-    return {
+    out: dict[str, float | int | str | None] = {
         "step": obs.step, "t": obs.t,
         "quadrant": int(status.live), "quadrant_requested": int(status.requested),
         "phase": int(status.phase), "phase_name": Phase(status.phase).name,
@@ -182,6 +182,10 @@ def sample_of(obs: Observation, drops: int = 0) -> dict[str, float | int | str |
         "age_request": _finite(r.age),
         "overruns": obs.overruns, "live_drops": drops,
     }
+    for k, val in out.items():  # JSON has no NaN or infinity: null
+        if isinstance(val, float) and not math.isfinite(val):
+            out[k] = None
+    return out
 
 
 def json_schema() -> dict[str, Any]:
