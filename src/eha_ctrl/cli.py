@@ -60,6 +60,7 @@ from eha_ctrl.loop import BusIO, ControlLoop
 from eha_ctrl.paramfile import load, load_toml, param, write_atomic
 from eha_ctrl.params import load_params
 from eha_ctrl.process import realtime_setup, sd_notify
+from eha_ctrl.provenance import project_version
 from eha_ctrl.stepper import ControllerStep
 
 log = logging.getLogger("eha_ctrl")
@@ -325,6 +326,7 @@ def _tool(args: argparse.Namespace) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="eha-ctrl", description="EHA controller daemon")
+    ap.add_argument("--version", action="version", version=f"eha-ctrl {project_version()}")
     sub = ap.add_subparsers(dest="cmd", required=True)
     for name in ("run", "check"):
         p = sub.add_parser(name)
