@@ -6,7 +6,9 @@ absent) and its outputs into command and status frames. :class:`ControlLoop`
 schedules the step:
 
 - real time: against absolute deadlines (``due += period``), counting overruns
-  instead of drifting;
+  instead of drifting; with ``period_sync`` the loop is the period's clock: it sends
+  ``HOST_Sync`` at each tick and steps once the period's inputs are in, at the latest at
+  a deadline inside the period (:mod:`eha_ctrl.period_sync`);
 - lockstep: one step per ``HOST_Sync``, once the period's sensor and drive
   frames have arrived (deterministic over any bus).
 
@@ -45,6 +47,7 @@ from eha_ctrl.io.codec import Codec
 from eha_ctrl.io.guard import GuardParams, RequestGuard
 from eha_ctrl.io.rx import Receiver
 from eha_ctrl.io.tx import Transmitter
+from eha_ctrl.period_sync import SyncStats, run_period_sync
 from eha_ctrl.speed_sync import LIMIT_POWER, LIMIT_SPEED
 from eha_ctrl.types import HOLD_TORQUE_LIMIT, Command, Fault, Request, Sensors, Status
 
@@ -173,6 +176,13 @@ class BusIO:
             age=age,
         )
 
+    def send_sync(self, count: int, now: float) -> None:
+        """The period's SYNC: ``HOST_Sync`` with the period count on the machine bus, then
+        the backends' own start of the period (e.g. the CANopen SYNC on a drive bus)."""
+        self.tx.send("HOST_Sync", {"Sync_Counter": count % 2**32})
+        self.inverter.period_start(now)
+        self.valves.period_start(now)
+
     def send_command(self, cmd: Command, now: float = 0.0) -> None:
         self.inverter.send(cmd, now)
         self.valves.send(cmd, now)
@@ -205,12 +215,16 @@ class LoopStats:
     max_lateness_s: float = 0.0
     step_time_s: list[float] = field(default_factory=list)
     reaction_s: list[float] = field(default_factory=list)
+    #: with ``period_sync``: steps on the complete set and at the deadline
+    inputs: SyncStats | None = None
 
     def summary(self) -> dict[str, float]:
         """Counts and percentiles [us] for logs and benchmarks."""
         out: dict[str, float] = {"steps": self.steps, "overruns": self.overruns,
                                  "overrun_rate_pct": 100.0 * self.overruns / max(1, self.steps),
                                  "max_lateness_us": 1e6 * self.max_lateness_s}
+        if self.inputs is not None:
+            out.update(self.inputs.summary())
         for name, data in (("step", self.step_time_s), ("reaction", self.reaction_s)):
             if data:
                 a = 1e6 * np.asarray(data)
@@ -225,8 +239,11 @@ class ControlLoop:
     def __init__(self, io: BusIO, step: StepFn, *, period: float = 1e-3,
                  clock: Callable[[], float] = time.monotonic,
                  watchdog: Callable[[], None] | None = None,
-                 keep_step_times: bool = False) -> None:
+                 keep_step_times: bool = False, period_sync: float | None = None) -> None:
+        """``period_sync``: real time with the loop as the period's clock, stepping at the
+        latest at this fraction of the period after its SYNC (None: on the clock tick)."""
         self.io = io
+        self.period_sync = period_sync
         self.step = step
         self.period = period
         self.clock = clock
@@ -270,6 +287,11 @@ class ControlLoop:
             self.watchdog()
 
     def run_realtime(self, duration: float | None = None) -> LoopStats:
+        """Real time until stopped or ``duration`` [s]: on the clock tick, or with
+        ``period_sync`` on the period's inputs after the loop's SYNC."""
+        if self.period_sync is not None:
+            run_period_sync(self, INPUT_FRAMES, self.period_sync, duration)
+            return self.stats
         t0 = self.clock()
         due = t0 + self.period
         while not self.stop_event.is_set():

@@ -128,6 +128,11 @@ class DriveBackend(ABC, Generic[FB]):
         """Begin the start-up sequence (NMT, configuration); none by default."""
         return None
 
+    def period_start(self, now: float) -> None:
+        """The loop's SYNC of a period has gone out (real time with the loop as the
+        period's clock); nothing by default."""
+        return None
+
     def stop(self) -> None:
         """Shut the drive down (disable, leave OPERATIONAL); nothing by default."""
         return None

@@ -22,7 +22,9 @@ The backend speaks CANopen (CiA 301 + CiA 402) to a drive at ``node_id``:
 SYNC: the drive's synchronous RPDO acts and its TPDOs are sampled on the CANopen SYNC at
 ``sync_cob_id`` (default 0x080). In lockstep the host's ``HOST_Sync`` (ID 0x080) *is* that
 SYNC, so drive, sensors and plant share one trigger; in real time the backend produces
-the SYNC itself (``sync_producer``), right after the RPDO of each period (DLC 0).
+the SYNC itself (``sync_producer``), right after the RPDO of each period (DLC 0), or,
+with the loop as the period's clock (:mod:`eha_ctrl.period_sync`), at the period's start
+(:meth:`Cia402Inverter.period_start`).
 
 SDO transfers are expedited only (all configured objects are <= 4 bytes). canopen's
 ``SdoClient`` waits for the response in the calling thread; the control loop reads the
@@ -327,8 +329,19 @@ class Cia402Inverter(DriveBackend[DriveFeedback]):
         return DriveFeedback(speed=self._speed, torque=self._torque, state=state,
                              age=now - self._t_tpdo)
 
+    def period_start(self, now: float) -> None:
+        """The loop's SYNC went out: from now on the SYNC is produced at the start of the
+        period (DLC 0, on a drive bus of its own; on the machine bus ``HOST_Sync`` is it),
+        no longer after the RPDO."""
+        self._sync_at_start = True
+        if self.cfg.sync_producer and self.io.drive_bus is not getattr(self.io, "bus", None):
+            self._send(self.cfg.sync_cob_id, b"")
+
+    _sync_at_start = False
+
     def send(self, cmd: Command, now: float) -> None:
-        """The period's RPDO (controlword, target velocity, max torque), then SYNC if producing."""
+        """The period's RPDO (controlword, target velocity, max torque), then SYNC if producing
+        (and the loop does not produce it at the period's start)."""
         now = self._now  # the loop passes no time in lockstep; the last receive time is it
         if not self.ready:
             return
@@ -344,7 +357,7 @@ class Cia402Inverter(DriveBackend[DriveFeedback]):
         tq = max(0, min(65535, tq))
         self._send(self.ids["RPDO1"], struct.pack("<HiH", self._cw, vel, tq))
         self.counts["rpdo"] += 1
-        if c.sync_producer:
+        if c.sync_producer and not self._sync_at_start:
             self._send(c.sync_cob_id, b"")
 
     def stop(self) -> None:

@@ -1,0 +1,100 @@
+"""Real time with the daemon as the period's clock: SYNC, the period's inputs, step.
+
+At every tick (``due += period``) the loop sends ``HOST_Sync`` (ID 0x080, the CANopen
+SYNC ID) with the period count; the sensor nodes and drives sample on it and send their
+frames. The loop steps as soon as the period's set is in (every stream of
+:data:`eha_ctrl.loop.INPUT_FRAMES` received after this SYNC), at the latest at the input
+deadline ``due + deadline * period``. A stream still missing then keeps its last
+frame's receive time, so it enters the step with its true age and the supervisor's
+freshness rules decide (stale within its limit: HOLD); nothing is filled in.
+
+Frames that arrive between the step and the next tick (a late set) are stored as they
+come and count for their age only; the next period's set begins with the next SYNC.
+An overrun is a period whose commands went out after the next tick was due.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # the loop imports this module; no cycle at run time
+    from eha_ctrl.loop import ControlLoop
+
+#: input deadline [-, fraction of the period after the tick] by default
+DEFAULT_DEADLINE = 0.6
+
+
+@dataclass
+class SyncStats:
+    """What the inputs did: steps on the complete set, steps at the deadline, which
+    streams were missing then (counts per logical input)."""
+
+    complete: int = 0
+    at_deadline: int = 0
+    missing: Counter[str] = field(default_factory=Counter)
+
+    def summary(self) -> dict[str, float]:
+        """Counts, the share of deadline steps [%] and ``missing_NAME`` counts."""
+        n = max(1, self.complete + self.at_deadline)
+        return {"steps_on_complete_set": self.complete, "steps_at_deadline": self.at_deadline,
+                "deadline_step_rate_pct": 100.0 * self.at_deadline / n,
+                **{f"missing_{k}": v for k, v in sorted(self.missing.items())}}
+
+
+def check_deadline(deadline: float) -> float:
+    """``deadline`` [-] as a fraction of the period, 0 < deadline < 1."""
+    if not 0.0 < deadline < 1.0:
+        raise ValueError(f"input deadline [-, fraction of the period]: expected "
+                         f"0 < value < 1, but got {deadline!r}")
+    return deadline
+
+
+def wait_until(loop: ControlLoop, end: float, pending: set[str] | None = None) -> float:
+    """Read and feed frames until ``end`` [s, loop clock] or, with ``pending``, until every
+    named input has arrived (names are removed as they come); returns the clock then."""
+    io = loop.io
+    now = loop.clock()
+    while now < end and not (pending is not None and not pending):
+        msg = io.reader.recv(timeout=end - now)
+        now = loop.clock()
+        if msg is None:
+            continue
+        name = io.feed(msg, now)
+        if pending is not None and name is not None:
+            pending.discard(name)
+    return now
+
+
+def run_period_sync(loop: ControlLoop, frames: Sequence[str],
+                    deadline: float = DEFAULT_DEADLINE, duration: float | None = None) -> None:
+    """The loop of the module doc until ``loop.stop_event`` or ``duration`` [s]; ``frames``:
+    the logical inputs of one period (:data:`eha_ctrl.loop.INPUT_FRAMES`)."""
+    check_deadline(deadline)
+    period = loop.period
+    stats = loop.stats
+    inputs = stats.inputs = stats.inputs or SyncStats()
+    t0 = loop.clock()
+    due = t0 + period
+    k = 0
+    while not loop.stop_event.is_set():
+        now = wait_until(loop, due)  # frames of a late set are stored as they come
+        stats.max_lateness_s = max(stats.max_lateness_s, now - due)
+        k += 1
+        loop.io.send_sync(k, now)
+        pending = set(frames)
+        now = wait_until(loop, due + deadline * period, pending)
+        if pending:
+            inputs.at_deadline += 1
+            inputs.missing.update(pending)
+        else:
+            inputs.complete += 1
+        loop._do_step(now, due - t0)
+        if loop.clock() > due + period:
+            stats.overruns += 1
+            loop.io.overruns = stats.overruns
+        due += period
+        if duration is not None and due - t0 > duration:
+            break

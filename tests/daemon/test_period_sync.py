@@ -1,0 +1,176 @@
+"""Real time with the loop as the period's clock (eha_ctrl.period_sync), on a scripted bus.
+
+The bus and the clock are stand-ins: the clock advances only when the loop waits, so the
+tests check the behaviour (when the loop steps, with which ages) and never the wall clock.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+import can
+import numpy as np
+import pytest
+
+from eha_ctrl.io.codec import Codec
+from eha_ctrl.loop import INPUT_FRAMES, BusIO, ControlLoop
+from eha_ctrl.params import load_params
+from eha_ctrl.period_sync import check_deadline
+from eha_ctrl.stepper import ControllerStep
+from eha_ctrl.types import Command, Fault, Request, Sensors, Status
+from firmware_model import slots as L
+from firmware_model.nodes import RigNodes
+
+PERIOD = 1e-3
+CODEC = Codec()
+SYNC_ID = CODEC.message("HOST_Sync").frame_id
+
+
+class Clock:
+    """A monotonic clock [s] that moves only when the scripted bus waits."""
+
+    def __init__(self) -> None:
+        self.t = 100.0
+
+    def __call__(self) -> float:
+        return self.t
+
+
+class ScriptedBus:
+    """Frames due at given times; ``respond(msg, t)`` schedules answers to sent frames."""
+
+    def __init__(self, clock: Clock) -> None:
+        self.clock = clock
+        self.due: list[tuple[float, can.Message]] = []
+        self.sent: list[tuple[float, can.Message]] = []
+        self.respond: Callable[[can.Message, float], None] | None = None
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        self.sent.append((self.clock.t, msg))
+        if self.respond is not None:
+            self.respond(msg, self.clock.t)
+
+    def recv(self, timeout: float | None = None) -> can.Message | None:
+        end = self.clock.t + (timeout or 0.0)
+        self.due.sort(key=lambda x: x[0])
+        if self.due and self.due[0][0] <= end:
+            t, msg = self.due.pop(0)
+            self.clock.t = max(self.clock.t, t)
+            return msg
+        self.clock.t = end
+        return None
+
+
+def _meas() -> np.ndarray:
+    m = np.zeros(L.NM)
+    m[[L.M_P_PIST, L.M_P_ROD, L.M_P_A, L.M_P_B, L.M_P_ACC]] = (30e5, 20e5, 30e5, 6e5, 6e5)
+    m[L.M_X] = 0.1
+    m[L.M_INV_STATE] = 1.0
+    return m
+
+
+class Sensors_:
+    """Answers each HOST_Sync with the rig nodes' four frames, ``delay(k, name)`` [s] after it
+    (None: that frame of period k is not sent)."""
+
+    def __init__(self, bus: ScriptedBus, delay: Callable[[int, str], float | None]) -> None:
+        self.bus = bus
+        self.delay = delay
+        self.nodes = RigNodes(None, rig_state_every=10**9)
+        self.k = 0
+        bus.respond = self
+
+    def __call__(self, msg: can.Message, t: float) -> None:
+        if msg.arbitration_id != SYNC_ID:
+            return
+        self.k += 1
+        for f in self.nodes.frames(_meas(), 0.0):
+            d = self.delay(self.k, CODEC.message(f.arbitration_id).name)
+            if d is not None:
+                self.bus.due.append((t + d, f))
+
+
+def _loop(delay: Callable[[int, str], float | None]) -> tuple[ControlLoop, ScriptedBus,
+                                                               list[tuple[float, Sensors,
+                                                                          Status]]]:
+    clock = Clock()
+    bus = ScriptedBus(clock)
+    Sensors_(bus, delay)
+    io = BusIO(bus, CODEC)  # type: ignore[arg-type]
+    ctrl = ControllerStep(load_params())
+    seen: list[tuple[float, Sensors, Status]] = []
+
+    def step(s: Sensors, r: Request, t: float) -> tuple[Command, Status]:
+        cmd, status = ctrl(s, r, t)
+        seen.append((clock(), s, status))
+        return cmd, status
+
+    loop = ControlLoop(io, step, period=PERIOD, clock=clock, period_sync=0.6)
+    return loop, bus, seen
+
+
+def _names(bus: ScriptedBus) -> list[str]:
+    return [CODEC.message(m.arbitration_id).name for _, m in bus.sent]
+
+
+def test_steps_as_soon_as_the_set_is_complete() -> None:
+    gaps = {"INV_Status": 50e-6, "VALVE_Status": 80e-6, "SENS_Pressures": 110e-6,
+            "SENS_Motion": 140e-6}
+    loop, bus, seen = _loop(lambda k, name: gaps[name])
+    loop.run_realtime(duration=20 * PERIOD)
+    syncs = [t for t, m in bus.sent if m.arbitration_id == SYNC_ID]
+    assert len(syncs) == len(seen) >= 19
+    for t_sync, (t_step, s, _) in zip(syncs, seen, strict=False):
+        assert t_step == pytest.approx(t_sync + 140e-6, abs=1e-9)  # at the set's last frame
+        assert s.age_pressure == pytest.approx(30e-6, abs=1e-9)  # pressures came 30 µs before
+        assert s.age_drive == pytest.approx(90e-6, abs=1e-9)
+    # the period: SYNC, then the commands right after the step
+    names = _names(bus)
+    first = names.index("HOST_Sync")
+    assert names[first:first + 3] == ["HOST_Sync", "CTRL_InverterCmd", "CTRL_ValveCmd"]
+    summary = loop.stats.summary()
+    assert summary["steps_at_deadline"] == 0 and summary["overruns"] == 0
+    assert [m.data for _, m in bus.sent if m.arbitration_id == SYNC_ID][:2] == [
+        bytearray((1).to_bytes(4, "little")), bytearray((2).to_bytes(4, "little"))]
+
+
+def test_a_late_stream_steps_at_the_deadline_with_its_true_age() -> None:
+    # from period 5 on the pressures come after the deadline (0.8 of the period)
+    def delay(k: int, name: str) -> float | None:
+        return 0.8 * PERIOD if (name == "SENS_Pressures" and k >= 5) else 100e-6
+
+    loop, bus, seen = _loop(delay)
+    loop.run_realtime(duration=12 * PERIOD)
+    syncs = [t for t, m in bus.sent if m.arbitration_id == SYNC_ID]
+    t_step, s, _ = seen[6]  # period 7: the last pressures came at 0.8 of period 6
+    assert t_step == pytest.approx(syncs[6] + 0.6 * PERIOD, abs=1e-9)
+    assert s.age_pressure == pytest.approx(0.8 * PERIOD, abs=1e-9)
+    assert math.isfinite(s.p_pist)  # 0.8 ms old: fresh for the supervisor, used
+    assert not seen[6][2].faults & Fault.STALE_PRESSURE
+    assert loop.stats.inputs is not None
+    assert loop.stats.inputs.missing["SENS_Pressures"] == len(seen) - 4
+
+
+def test_a_missing_stream_is_stale_and_holds() -> None:
+    # the pressure node goes silent after period 3
+    loop, bus, seen = _loop(lambda k, name: None if (name == "SENS_Pressures" and k > 3)
+                            else 100e-6)
+    loop.run_realtime(duration=12 * PERIOD)
+    ages = [s.age_pressure for _, s, _ in seen]
+    t_last = seen[2][0] - seen[2][1].age_pressure  # the last pressure frame's receive time
+    for t_step, s, _ in seen[3:]:
+        assert s.age_pressure == pytest.approx(t_step - t_last, abs=1e-9)  # true age, growing
+    assert ages[-1] > load_params().supervisor.age_pressure
+    status = seen[-1][2]
+    assert status.hold and status.faults & Fault.STALE_PRESSURE
+    assert loop.stats.inputs is not None and loop.stats.inputs.at_deadline == len(seen) - 3
+
+
+def test_the_deadline_is_inside_the_period() -> None:
+    with pytest.raises(ValueError, match="expected 0 < value < 1, but got 1.2"):
+        check_deadline(1.2)
+
+
+def test_every_input_frame_is_in_the_set() -> None:
+    assert set(INPUT_FRAMES) == {"SENS_Pressures", "SENS_Motion", "INV_Status", "VALVE_Status"}
