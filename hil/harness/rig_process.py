@@ -6,7 +6,11 @@ Two clocks:
   with the commands received since the previous SYNC, then the rig publishes the
   period's status and sensor frames. Deterministic, as fast as the bus allows.
 - **real time**: the plant advances every ``period`` seconds against an absolute
-  deadline (``due += period``); overruns are counted, not absorbed by drifting.
+  deadline (``due += period``); overruns are counted, not absorbed by drifting. The
+  sensor nodes and drives answer SYNC like real ones: on every ``HOST_Sync`` of the
+  controller they sample the plant's latest measurement and send the period's frames
+  (one sensor set per SYNC). Without a SYNC for :data:`SYNC_FALLBACK` periods (a
+  controller that steps on its own clock, or none) they send after every plant period.
 
 Run it with ``python -m hil rig --interface socketcan --channel vcan0 [--lockstep]``.
 
@@ -24,6 +28,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import math
 import signal
 import sys
 import threading
@@ -43,9 +48,14 @@ from hil.plant.params import load_rig
 log = logging.getLogger("hil.rig")
 
 
+#: real time: periods without a SYNC after which the nodes send after every plant period
+SYNC_FALLBACK = 3
+
+
 @dataclass
 class RigStats:
     periods: int = 0
+    syncs: int = 0  #: real time: sensor sets sent on a SYNC
     overruns: int = 0
     max_lateness_s: float = 0.0
     drops: dict[str, int] = field(default_factory=dict)
@@ -74,14 +84,37 @@ class RigProcess:
         self.nodes = nodes if nodes is not None else RigNodes(bus, force0=plant.initial.force0)
         self.stats = RigStats()
         self.stop_event = threading.Event()
+        self._meas: Any = None  # real time: the plant's latest measurement
+        self._t_sync = -math.inf  # real time: when the last SYNC came [s, monotonic]
 
-    def _step_and_publish(self) -> None:
-        meas = self.plant.step(self.nodes.command())
+    def _publish(self, meas: Any) -> None:
+        """The nodes' frames of one period from the measurement ``meas``, each on its bus."""
         for frame in self.nodes.frames(meas, self.plant.time):
             dev = self.nodes.device_of(frame)
             (self.bus if dev is None else self.valve_bus if dev == "VALVE"
              else self.drive_bus).send(frame)
+
+    def _step_and_publish(self) -> None:
+        self._publish(self.plant.step(self.nodes.command()))
         self.stats.periods += 1
+
+    def on_message_realtime(self, msg: can.Message, now: float) -> bool:
+        """Real-time handler of one frame (``now`` [s, monotonic]); True if it was a SYNC
+        and the nodes sent the period's frames, sampled from the latest plant period."""
+        if self.nodes.on_frame(msg) != SYNC or self._meas is None:
+            return False
+        self._t_sync = now
+        self._publish(self._meas)
+        self.stats.syncs += 1
+        return True
+
+    def _step_realtime(self, now: float) -> None:
+        """One plant period at ``now`` [s, monotonic]; its frames go out only when no SYNC
+        has come lately."""
+        self._meas = self.plant.step(self.nodes.command())
+        self.stats.periods += 1
+        if now - self._t_sync > SYNC_FALLBACK * self.plant.period:
+            self._publish(self._meas)
 
     def on_message(self, msg: can.Message) -> bool:
         """Lockstep handler of one frame; True if it was a SYNC and the plant advanced."""
@@ -121,17 +154,17 @@ class RigProcess:
             now = time.monotonic()
             while now < due:
                 msg = self.reader.recv(timeout=due - now)
-                if msg is not None:
-                    self.nodes.on_frame(msg)
                 now = time.monotonic()
+                if msg is not None:
+                    self.on_message_realtime(msg, now)
             # late or not: take every frame already waiting before the step
             while (msg := self.reader.recv(timeout=0.0)) is not None:
-                self.nodes.on_frame(msg)
+                self.on_message_realtime(msg, time.monotonic())
             late = now - due
             if late > period:
                 self.stats.overruns += 1
             self.stats.max_lateness_s = max(self.stats.max_lateness_s, late)
-            self._step_and_publish()
+            self._step_realtime(now)
             due += period
             if duration is not None and due - t0 > duration:
                 break
