@@ -82,6 +82,12 @@ class DaemonConfig:
                                "can2 ('' = with the inverter)", default="")
     period: float = param("s", 1e-4, 0.1, doc="control period", default=1e-3)
     lockstep: bool = param("-", doc="step on SYNC frames instead of the clock", default=False)
+    period_sync: bool = param("-", doc="real time: send HOST_Sync (the CANopen SYNC) at every "
+                              "tick and step once the period's sensor and drive frames are in "
+                              "(eha_ctrl.period_sync); false: step on the clock tick",
+                              default=True)
+    input_deadline: float = param("-", 0.05, 0.95, doc="period_sync: step at the latest at "
+                                  "this fraction of the period after the SYNC", default=0.6)
     source_guard: bool = param("-", doc="use the host's request only if it was the period's "
                                "single valid frame; a second sender trips HOLD "
                                "(eha_ctrl.io.guard)", default=False)
@@ -250,7 +256,8 @@ def _run(args: argparse.Namespace) -> int:
         sd_notify("WATCHDOG=1")
 
     loop = ControlLoop(io, step, period=cfg.period, watchdog=_watchdog,
-                       keep_step_times=args.stats is not None)
+                       keep_step_times=args.stats is not None,
+                       period_sync=cfg.input_deadline if cfg.period_sync else None)
 
     def _stop(signum: int, frame: object) -> None:
         log.info("signal %d: going to HOLD and stopping", signum)
