@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from eha_ctrl.controller import Controller
+from eha_ctrl.observe import Observation, Sink
 from eha_ctrl.paramfile import replace
 from eha_ctrl.params import ControllerParams, load_params
 from eha_ctrl.types import Event, Request, Sensors
@@ -112,8 +113,13 @@ def run(
     seed: int = 0,
     x_profile: Profile | None = None,
     reset_at: float = math.inf,
+    sink: Sink | None = None,
 ) -> Result:
-    """Run the closed loop for ``duration`` [s] under the case's request and force profiles."""
+    """Run the closed loop for ``duration`` [s] under the case's request and force profiles.
+
+    ``sink``: every period's :class:`eha_ctrl.observe.Observation` goes to ``sink.put``
+    (the live view); it only reads.
+    """
     ctl = Controller(params)
     dt = ctl.params.period
     plant = Plant(rig, period=dt, x0=x0, force0=f_profile(0.0), p_acc0=p_acc0, seed=seed)
@@ -137,7 +143,10 @@ def run(
         tk = k * dt
         vr = v_profile(tk)
         xr = x_profile(tk) if x_profile is not None else math.nan
-        st, c, stat, ev = ctl.step(st, sensors_of(m), Request(vr, xr, tk >= reset_at))
+        sens, req = sensors_of(m), Request(vr, xr, tk >= reset_at)
+        st, c, stat, ev = ctl.step(st, sens, req)
+        if sink is not None:
+            sink.put(Observation(k, tk, st, sens, req, c, stat, 0, ctl.params))
         if ev:
             events.extend(ev)
         cmd[L.C_SPEED] = c.speed

@@ -5,6 +5,7 @@
     replay --suite synthetic --bus socketcan:vcan0 --drive-bus socketcan:vcan1 \
            [--valve-bus socketcan:vcan2] --inverter cia402 --valves mapped --out DIR
     replay --suite synthetic --bus direct [--inverter cia402 --valves mapped] --out DIR
+    replay --suite synthetic --cases q1_q2 --out DIR --live [--live-port 8765] [--live-mcap F]
 
 With ``--bus INTERFACE:CHANNEL`` every case runs in lockstep over that bus, the rig
 and the controller daemon as separate processes; the recordings (BLF) stay in
@@ -14,8 +15,10 @@ simulated CiA 402 inverter at node 5, the valve driver of ``--valve-mapping``, d
 the shipped example), on the drive bus ``--drive-bus`` if given (``--valve-bus``: the
 valve driver on a bus of its own). ``--bus direct`` runs
 the same lockstep with direct calls in this process and decodes its frames like a
-recording: the result any bus gives in lockstep. Exit status: 0 all cases pass, 1 some
-fail, 2 usage error.
+recording: the result any bus gives in lockstep. ``--live`` streams the in-process
+controller of the case being run to Foxglove (in-process or ``--bus direct``, one case
+after the other; :mod:`hil.suite.live`, docs/live.md). Exit status: 0 all cases pass, 1
+some fail, 2 usage error.
 """
 
 from __future__ import annotations
@@ -53,6 +56,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--valve-mapping", default="", metavar="TOML",
                    help="--valves mapped: the mapping (default: the shipped example)")
     p.add_argument("--no-progress", action="store_true")
+    from eha_ctrl.daemon_tools import add_live_arguments
+
+    add_live_arguments(p)
     return p
 
 
@@ -118,7 +124,15 @@ def replay_main(argv: list[str] | None = None) -> int:
     if not cases:
         print(f"replay: expected cases matching {args.cases!r}, but got none", file=sys.stderr)
         return 2
-    if args.bus is not None:
+    if args.live:
+        from hil.suite.live import run_cases_live
+
+        try:
+            results = run_cases_live(cases, args, drives)
+        except EhaError as exc:
+            print(f"replay: {exc}", file=sys.stderr)
+            return 2
+    elif args.bus is not None:
         from hil.suite.runner import run_cases_over_bus
 
         try:

@@ -22,9 +22,10 @@ PLOT_DECIMATE = 4  # keep every 4th period for the plots
 DIRECT = "direct"
 
 
-def run_case(case: Case) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
-    """(metrics, decimated traces for the plots) of one case."""
-    res = run(case.velocity, case.force, case.duration, x0=case.spec.x0)
+def run_case(case: Case, sink: Any = None) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+    """(metrics, decimated traces for the plots) of one case; ``sink``: the live view's
+    (:func:`hil.harness.closed_loop.run`)."""
+    res = run(case.velocity, case.force, case.duration, x0=case.spec.x0, sink=sink)
     return summarise(case, res)
 
 
@@ -78,18 +79,22 @@ def host_profile(case: Case, period: float = 1e-3) -> Any:
 
 
 def run_case_direct(case: Case, workdir: Path, drives: Any = None,
-                    period: float = 1e-3) -> Any:
+                    period: float = 1e-3, sink: Any = None) -> Any:
     """``case`` in lockstep with direct calls (:func:`hil.harness.direct.run_direct`), its frames
     written as a recording and decoded like one from a bus: the result any bus run in
-    lockstep gives (the frames are the same)."""
+    lockstep gives (the frames are the same). ``sink``: the live view's (every step's
+    observation)."""
     from eha_ctrl.cli import make_step
+    from eha_ctrl.observe import StepObserver
     from hil.harness.bus_replay import result_from_recording
     from hil.harness.direct import run_direct
     from hil.plant import Plant
 
     prof = host_profile(case, period)
-    frames = run_direct(prof, Plant(x0=case.spec.x0, force0=case.force(0.0)), make_step(),
-                        period, drives=drives)
+    step = make_step()
+    frames = run_direct(prof, Plant(x0=case.spec.x0, force0=case.force(0.0)), step,
+                        period, drives=drives,
+                        observer=None if sink is None else StepObserver(sink, step))
     path = workdir / "recordings" / f"{case.name}.blf"
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(".blf.tmp")

@@ -19,7 +19,7 @@ from __future__ import annotations
 import math
 import queue
 from collections.abc import Callable
-from typing import Any, NamedTuple
+from typing import Any, NamedTuple, Protocol
 
 from eha_ctrl.boundaries import p_bound_acc, p_bound_fric, p_bound_motor, speed_max_power
 from eha_ctrl.controller import ControllerState
@@ -28,8 +28,8 @@ from eha_ctrl.speed_sync import LIMIT_POWER, LIMIT_SPEED
 from eha_ctrl.stepper import ControllerStep
 from eha_ctrl.types import Command, Phase, Request, Sensors, Status
 
-__all__ = ["SIGNALS", "LiveQueue", "LoopObserver", "Observation", "StepObserver", "json_schema",
-           "sample_of"]
+__all__ = ["SIGNALS", "LiveQueue", "LoopObserver", "Observation", "Sink", "StepObserver",
+           "json_schema", "sample_of"]
 
 BAR = 1e5  # [Pa]
 
@@ -129,11 +129,17 @@ class LiveQueue:
         return self._q.qsize()
 
 
+class Sink(Protocol):
+    """Where observations go: :class:`LiveQueue` or anything with its ``put``."""
+
+    def put(self, item: Any) -> bool: ...
+
+
 class StepObserver:
     """The loop's hook (:data:`LoopObserver`) for a :class:`ControllerStep`: each step's
     observation, with the controller state and parameters after it, into ``sink``."""
 
-    def __init__(self, sink: LiveQueue, step: ControllerStep) -> None:
+    def __init__(self, sink: Sink, step: ControllerStep) -> None:
         self.sink = sink
         self.step = step
 
