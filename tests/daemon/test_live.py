@@ -142,3 +142,40 @@ def test_nothing_else_imports_foxglove() -> None:
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                        timeout=120)
     assert p.stdout.strip() == "False", p.stderr
+
+
+def test_in_process_run_identical_with_a_sink() -> None:
+    from hil.harness.closed_loop import run as closed_loop
+
+    def go(sink: Any) -> Any:
+        return closed_loop(lambda t: 0.05 if t > 0.02 else 0.0, lambda t: -10e3, 0.2,
+                           x0=0.1, sink=sink)
+
+    q = LiveQueue(maxsize=20)
+    a, b = go(None), go(q)
+    assert np.array_equal(a.cmd, b.cmd) and np.array_equal(a.status, b.status)
+    assert q.puts == 20 and q.drops == 180
+
+
+def test_replay_live_streams_the_case(tmp_path: Path) -> None:
+    pytest.importorskip("foxglove")
+    from mcap.reader import make_reader
+
+    from hil.suite.live import CaseOffset
+
+    q = LiveQueue(maxsize=10)
+    off = CaseOffset(q)
+    frames, step = run(lambda step: StepObserver(off, step))
+    off.next_case()
+    assert (off.step0, off.t0) == (N, pytest.approx(N * 1e-3 + 1e-3))
+    from hil.suite.cli import replay_main
+
+    mcap = tmp_path / "replay.mcap"
+    rc = replay_main(["--suite", "synthetic", "--cases", "vr_F-45kN_v+50", "--out",
+                      str(tmp_path / "out"), "--live", "--live-port", "0", "--live-mcap",
+                      str(mcap), "--no-progress"])
+    assert rc == 0
+    with open(mcap, "rb") as f:
+        samples = [json.loads(m.data) for _, _, m in make_reader(f).iter_messages()]
+    assert [s["step"] for s in samples] == list(range(3100))  # 3.1 s at 1 kHz, none dropped
+    assert 1 in {s["quadrant"] for s in samples}  # extending against the load: Q1
