@@ -94,7 +94,8 @@ class BusIO:
         host's request (:mod:`eha_ctrl.io.guard`); the loop closes its period before every
         step, a tripped guard makes the request absent (HOLD). ``bus_echoes``: the bus hands
         this node its own frames back (python-can ``udp_multicast``; SocketCAN does not), so
-        the guard must not take them for another sender's.
+        the guard must not take them for another sender's; without a guard they are dropped
+        by ID before any decoding (counted as ``own_echo``).
 
         ``drive_bus``: a bus of their own for the drive backends' frames (the inverter
         sends on ``self.drive_bus``, the valve driver on ``self.valve_bus``; both are
@@ -115,6 +116,10 @@ class BusIO:
         self.tx = Transmitter(bus, self.codec, self.rx.e2e.e2e)
         if guard is not None and bus_echoes:
             self.tx.on_sent = guard.note_sent
+        #: IDs of the frames this node sends, dropped on receipt (echoes without a guard)
+        self.echo_ids: set[int] = set()
+        if guard is None and bus_echoes:
+            self.echo_ids = {m.frame_id for m in self.codec.db.messages if "CTRL" in m.senders}
         self.overruns = 0
         self.inverter: DriveBackend[DriveFeedback] = (inverter or OwnInverter)(self)
         self.valves: DriveBackend[ValveFeedback] = (valves or OwnValves)(self)
@@ -126,6 +131,9 @@ class BusIO:
     def feed(self, msg: can.Message, now: float) -> str | None:
         """Hand a frame to the backends, then to the receive path; the logical input it
         completes ("drive" for a backend frame that completes none), or None."""
+        if msg.arbitration_id in self.echo_ids and not msg.is_extended_id:
+            self.rx.drops["own_echo"] += 1
+            return None
         for backend in (self.inverter, self.valves):
             got = backend.feed(msg, now)
             if got:
@@ -179,7 +187,9 @@ class BusIO:
     def send_sync(self, count: int, now: float) -> None:
         """The period's SYNC: ``HOST_Sync`` with the period count on the machine bus, then
         the backends' own start of the period (e.g. the CANopen SYNC on a drive bus)."""
-        self.tx.send("HOST_Sync", {"Sync_Counter": count % 2**32})
+        frame = self.tx.send("HOST_Sync", {"Sync_Counter": count % 2**32})
+        if self.echo_ids:
+            self.echo_ids.add(frame.arbitration_id)  # this node is the SYNC producer now
         self.inverter.period_start(now)
         self.valves.period_start(now)
 
