@@ -216,6 +216,8 @@ def main(argv: list[str]) -> int:
     ap.add_argument("--x0", type=float, default=0.05, help="initial rod position [m]")
     ap.add_argument("--force0", type=float, default=0.0, help="initial rig force [N]")
     ap.add_argument("--stats", type=Path, help="write the run statistics (JSON) here at exit")
+    ap.add_argument("--priority", type=int, default=50,
+                    help="real time: SCHED_FIFO priority when permitted (0: none)")
     ap.add_argument("--inverter", default="own", help="inverter protocol: own or cia402")
     ap.add_argument("--inverter-node-id", type=int, default=5, help="CiA 402 node ID")
     ap.add_argument("--valves", default="own",
@@ -252,6 +254,10 @@ def main(argv: list[str]) -> int:
 
     # restored on return: an in-process caller (a test, a forked worker) keeps its own
     old_handlers = {s: signal.signal(s, _stop) for s in (signal.SIGTERM, signal.SIGINT)}
+    if not args.lockstep and args.priority > 0:
+        from eha_ctrl.process import realtime_setup
+
+        realtime_setup(None, args.priority)  # a log line names what was not granted
     print(RIG_READY, flush=True)
     try:
         if args.lockstep:
