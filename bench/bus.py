@@ -18,7 +18,11 @@
   in a private network namespace, this process as the host sending motion requests.
   ``loop`` in the JSON holds the daemon's own figures: ``reaction_latency_p50/p99_us``
   (freshest pressure frame received -> command frames sent, measured in the daemon),
-  ``overrun_rate_pct`` of the 1 kHz loop and the step time.
+  ``overrun_rate_pct`` of the 1 kHz loop, the step time, how many periods stepped at the
+  input deadline (a stream missing) and the 1-min load average before and after the run
+  (``load_avg_1min``; the percentiles depend on it). The daemon is the period's clock
+  (``period_sync``, it sends the SYNC the rig's nodes answer); ``--loop-tick`` runs it
+  on its clock tick instead (``period_sync = false``), for comparison.
 
 * with ``--recording FILE``: the measured load of every bus in a recording (e.g. a
   ``replay --bus socketcan:vcan0 --drive-bus socketcan:vcan1 --valve-bus
@@ -187,21 +191,28 @@ def udp_latency(n: int) -> dict[str, float] | str:
     return json.loads(res.stdout.strip().splitlines()[-1])
 
 
-def loop_inner(seconds: float) -> dict[str, object]:
-    """In the private namespace: rig + daemon in real time on udp_multicast, we are the host."""
+def loop_inner(seconds: float, tick: bool = False) -> dict[str, object]:
+    """In the private namespace: rig + daemon in real time on udp_multicast, we are the host
+    (``tick``: the daemon steps on its clock tick, not on the period's inputs)."""
     import math
     import tempfile
 
     from can.interfaces.udp_multicast import UdpMulticastBus
 
     group = UdpMulticastBus.DEFAULT_GROUP_IPv4
-    stats = os.path.join(tempfile.mkdtemp(), "loop.json")
+    tmp = tempfile.mkdtemp()
+    stats = os.path.join(tmp, "loop.json")
     common = ["--interface", "udp_multicast", "--channel", group]
+    config = []
+    if tick:
+        with open(os.path.join(tmp, "daemon.toml"), "w") as fh:
+            fh.write("period_sync = false\n")
+        config = ["--config", fh.name]
     rig = subprocess.Popen([sys.executable, "-m", "hil", "rig", *common, "--x0", "0.15",
                             "--duration", str(seconds + 3.0)], stdout=subprocess.PIPE, text=True)
     assert rig.stdout is not None
     rig.stdout.readline()
-    ctl = subprocess.Popen([sys.executable, "-m", "eha_ctrl.cli", "run", *common,
+    ctl = subprocess.Popen([sys.executable, "-m", "eha_ctrl.cli", "run", *common, *config,
                             "--duration", str(seconds), "--stats", stats],
                            stdout=subprocess.PIPE, text=True)
     assert ctl.stdout is not None
@@ -295,6 +306,8 @@ def main() -> int:
     ap.add_argument("--loop", type=float, default=0.0,
                     help="also run daemon + rig in real time for this many seconds (netns)")
     ap.add_argument("--loop-inner", type=float, help=argparse.SUPPRESS)
+    ap.add_argument("--loop-tick", action="store_true",
+                    help="--loop: the daemon steps on its clock tick (period_sync = false)")
     ap.add_argument("--recording", help="measure the load per bus of this recording instead")
     ap.add_argument("--drive-bitrate", type=float, default=1e6,
                     help="--recording: the drive bus's (classic) bit rate [bit/s]")
@@ -307,7 +320,7 @@ def main() -> int:
         print(json.dumps(rl))
         return 0
     if args.loop_inner:
-        print(json.dumps(loop_inner(args.loop_inner)))
+        print(json.dumps(loop_inner(args.loop_inner, args.loop_tick)))
         return 0
     if args.udp_responder:
         react: list[float] = []
@@ -367,9 +380,12 @@ def main() -> int:
         if os.geteuid() != 0 or shutil.which("unshare") is None:
             result["loop"] = "skipped: needs root and unshare for a private network namespace"
         else:
-            cmd = f"{NETNS_SETUP} && exec {sys.executable} {__file__} --loop-inner {args.loop}"
+            cmd = (f"{NETNS_SETUP} && exec {sys.executable} {__file__} --loop-inner {args.loop}"
+                   + (" --loop-tick" if args.loop_tick else ""))
+            load_before = os.getloadavg()[0]
             res = subprocess.run(["unshare", "-n", "sh", "-c", cmd], capture_output=True,
                                  text=True, timeout=600)
+            load_after = os.getloadavg()[0]
             if res.returncode != 0:
                 result["loop"] = f"failed: {res.stderr.strip()[-400:]}"
             else:
@@ -384,11 +400,20 @@ def main() -> int:
                     "step_p99_us": round(lp.get("step_p99_us", float("nan")), 1),
                     "steps": lp["steps"],
                     "drops": lp.get("drops", {}),
+                    "clock": "clock tick" if args.loop_tick else
+                             "period_sync: the daemon's SYNC, step on the period's inputs",
+                    "steps_at_deadline": lp.get("steps_at_deadline"),
+                    "deadline_step_rate_pct": round(lp.get("deadline_step_rate_pct", 0.0), 3),
+                    "missing_at_deadline": {k[8:]: v for k, v in lp.items()
+                                            if k.startswith("missing_")},
+                    "load_avg_1min": {"before": round(load_before, 2),
+                                      "after": round(load_after, 2)},
                 }
                 print(f"real loop over udp_multicast: reaction p50 "
                       f"{loop['reaction_latency_p50_us']} µs p99 "
                       f"{loop['reaction_latency_p99_us']} µs; overruns "
-                      f"{loop['overrun_rate_pct']} %")
+                      f"{loop['overrun_rate_pct']} %; load average (1 min) "
+                      f"{load_before:.2f} -> {load_after:.2f}")
                 result["loop"] = loop
                 result["reaction_latency_p50_us"] = loop["reaction_latency_p50_us"]
                 result["reaction_latency_p99_us"] = loop["reaction_latency_p99_us"]
