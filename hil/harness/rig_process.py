@@ -12,7 +12,8 @@ Two clocks:
   (one sensor set per SYNC). Without a SYNC for :data:`SYNC_FALLBACK` periods (a
   controller that steps on its own clock, or none) they send after every plant period.
 
-Run it with ``python -m hil rig --interface socketcan --channel vcan0 [--lockstep]``.
+Run it with ``python -m hil rig --interface socketcan --channel vcan0 [--lockstep]``
+(``--live``: the rig's true signals to Foxglove, :mod:`hil.harness.rig_live`).
 
 With a drive bus (``--drive-channel vcan1``) the swapped devices (a CiA 402 inverter, a
 mapped valve driver) talk on that bus and the sensors and the rig node on the first one
@@ -42,6 +43,7 @@ import can
 from eha_ctrl.errors import EhaError
 from firmware_model.nodes import SYNC, RigNodes
 from hil.harness.processes import RIG_READY
+from hil.harness.rig_live import RigLive, add_rig_live_arguments
 from hil.plant import InitialConditions, Plant
 from hil.plant.params import load_rig
 
@@ -84,6 +86,9 @@ class RigProcess:
         self.nodes = nodes if nodes is not None else RigNodes(bus, force0=plant.initial.force0)
         self.stats = RigStats()
         self.stop_event = threading.Event()
+        #: after each period: (period, time [s], state, algebraic values, command), e.g. the
+        #: live view (hil.harness.rig_live); reads only
+        self.observer: Any = None
         self._meas: Any = None  # real time: the plant's latest measurement
         self._t_sync = -math.inf  # real time: when the last SYNC came [s, monotonic]
 
@@ -94,8 +99,16 @@ class RigProcess:
             (self.bus if dev is None else self.valve_bus if dev == "VALVE"
              else self.drive_bus).send(frame)
 
+    def _plant_step(self) -> Any:
+        """Advance the plant one period on the nodes' command; the measurements."""
+        cmd = self.nodes.command()
+        meas = self.plant.step(cmd)
+        if self.observer is not None:
+            self.observer(self.stats.periods, self.plant.time, self.plant.y, self.plant.alg, cmd)
+        return meas
+
     def _step_and_publish(self) -> None:
-        self._publish(self.plant.step(self.nodes.command()))
+        self._publish(self._plant_step())
         self.stats.periods += 1
 
     def on_message_realtime(self, msg: can.Message, now: float) -> bool:
@@ -111,7 +124,7 @@ class RigProcess:
     def _step_realtime(self, now: float) -> None:
         """One plant period at ``now`` [s, monotonic]; its frames go out only when no SYNC
         has come lately."""
-        self._meas = self.plant.step(self.nodes.command())
+        self._meas = self._plant_step()
         self.stats.periods += 1
         if now - self._t_sync > SYNC_FALLBACK * self.plant.period:
             self._publish(self._meas)
@@ -216,6 +229,7 @@ def main(argv: list[str]) -> int:
     ap.add_argument("--x0", type=float, default=0.05, help="initial rod position [m]")
     ap.add_argument("--force0", type=float, default=0.0, help="initial rig force [N]")
     ap.add_argument("--stats", type=Path, help="write the run statistics (JSON) here at exit")
+    add_rig_live_arguments(ap)
     ap.add_argument("--priority", type=int, default=50,
                     help="real time: SCHED_FIFO priority when permitted (0: none)")
     ap.add_argument("--inverter", default="own", help="inverter protocol: own or cia402")
@@ -225,6 +239,7 @@ def main(argv: list[str]) -> int:
     args = ap.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(message)s",
                         stream=sys.stderr)
+    live = RigLive.from_args(args)  # --live without foxglove-sdk fails here
     rig = load_rig(args.rig)
     plant = Plant(rig, initial=InitialConditions(x0=args.x0, force0=args.force0))
     Plant(rig, initial=plant.initial).step(RigNodes(None).command())  # load compiled code now
@@ -248,6 +263,9 @@ def main(argv: list[str]) -> int:
             b.shutdown()
         raise
     proc = RigProcess(bus, plant, nodes, drive_bus=dbus, valve_bus=vbus)
+    if live is not None:
+        live.start()
+        proc.observer = live
 
     def _stop(signum: int, frame: object) -> None:
         proc.stop_event.set()
@@ -267,6 +285,8 @@ def main(argv: list[str]) -> int:
     except EhaError:
         raise
     finally:
+        if live is not None:
+            live.stop()
         for b in (bus, *extra):
             b.shutdown()
         for sig, h in old_handlers.items():

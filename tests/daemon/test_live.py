@@ -179,3 +179,34 @@ def test_replay_live_streams_the_case(tmp_path: Path) -> None:
         samples = [json.loads(m.data) for _, _, m in make_reader(f).iter_messages()]
     assert [s["step"] for s in samples] == list(range(3100))  # 3.1 s at 1 kHz, none dropped
     assert 1 in {s["quadrant"] for s in samples}  # extending against the load: Q1
+
+
+def test_rig_live_streams_the_true_signals(tmp_path: Path) -> None:
+    pytest.importorskip("foxglove")
+    from mcap.reader import make_reader
+
+    from eha_ctrl.io.tx import Transmitter
+    from hil.harness.direct import DirectBus, _Hub
+    from hil.harness.rig_live import TOPIC, RigLive
+    from hil.harness.rig_process import RigProcess
+
+    hub = _Hub()
+    rig = RigProcess(DirectBus(hub, "rig"), Plant(x0=0.1, force0=-20e3))
+    host = Transmitter(DirectBus(hub, "host"))
+    hub.handlers = {"rig": rig.on_message, "host": lambda m: None}
+    live = RigLive(port=None, mcap=tmp_path / "rig.mcap")
+    live.start()
+    rig.observer = live
+    try:
+        for k in range(50):
+            host.send("HOST_RigForceReq", {"RigForce_Enable": 1, "RigForce_Force": -20e3})
+            host.send("HOST_Sync", {"Sync_Counter": k})
+            hub.pump()
+    finally:
+        live.stop()
+    with open(tmp_path / "rig.mcap", "rb") as f:
+        msgs = [(ch.topic, json.loads(m.data)) for _, ch, m in make_reader(f).iter_messages()]
+    assert [s["period"] for _, s in msgs] == list(range(50))
+    assert {t for t, _ in msgs} == {TOPIC}
+    assert msgs[-1][1]["x"] == pytest.approx(rig.plant.y[0])
+    assert msgs[-1][1]["cmd_force"] == pytest.approx(-20e3)
