@@ -315,6 +315,9 @@ def _add_tool_parsers(sub: argparse._SubParsersAction) -> None:  # type: ignore[
     from eha_ctrl.jog import add_parser
 
     add_parser(sub)
+    from eha_ctrl.fmu_cli import add_parser as add_fmu_parser
+
+    add_fmu_parser(sub)
     p = sub.add_parser("reload", help="re-read the daemon's parameter file (SIGHUP)")
     p.add_argument("--pid", type=int, required=True, help="the daemon's process ID")
 
@@ -359,6 +362,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     _add_tool_parsers(sub)
     args = ap.parse_args(None if argv is None else list(argv))
     try:
+        if args.cmd == "fmu":
+            from eha_ctrl.fmu_cli import fmu_main
+
+            return fmu_main(args)
         if args.cmd in ("jog", "reload"):
             return _tool(args)
         return _run(args) if args.cmd == "run" else _check(args)
