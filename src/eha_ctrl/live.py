@@ -137,6 +137,10 @@ class LiveStream:
             self._server = None
         self._context = None
 
+    def has_sinks(self) -> bool:
+        """Whether anything takes the stream now (an MCAP file, a subscribed client)."""
+        return self._channel is not None and bool(self._channel.has_sinks())
+
     @property
     def url(self) -> str:
         """The WebSocket address to open in Foxglove ('' without a server)."""

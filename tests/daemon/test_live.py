@@ -210,3 +210,32 @@ def test_rig_live_streams_the_true_signals(tmp_path: Path) -> None:
     assert {t for t, _ in msgs} == {TOPIC}
     assert msgs[-1][1]["x"] == pytest.approx(rig.plant.y[0])
     assert msgs[-1][1]["cmd_force"] == pytest.approx(-20e3)
+
+
+def test_websocket_client_receives_the_stream() -> None:
+    pytest.importorskip("foxglove")
+    import threading
+    import time
+
+    from ws_client import WsClient
+
+    from eha_ctrl.live import TOPIC, LiveStream
+
+    q = LiveQueue(maxsize=N)
+    stream = LiveStream(q, port=0, epoch_ns=0).start()
+    got: list[dict[str, Any]] = []
+    try:
+        client = WsClient("127.0.0.1", int(stream.port or 0))
+        client.subscribe(TOPIC)
+        until = time.monotonic() + 30.0  # the subscription is taken asynchronously
+        while not stream.has_sinks() and time.monotonic() < until:
+            time.sleep(0.01)
+        reader = threading.Thread(target=lambda: got.extend(client.message()[1]
+                                                            for _ in range(N)))
+        reader.start()
+        frames, _ = run(lambda step: StepObserver(q, step))
+        reader.join(timeout=60)
+        client.close()
+    finally:
+        stream.stop()
+    _compare(got, _status_frames(frames))
