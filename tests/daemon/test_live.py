@@ -225,7 +225,8 @@ def test_websocket_client_receives_the_stream() -> None:
     stream = LiveStream(q, port=0, epoch_ns=0).start()
     got: list[dict[str, Any]] = []
     try:
-        client = WsClient("127.0.0.1", int(stream.port or 0))
+        # a generous socket timeout: the run may first compile the plant
+        client = WsClient("127.0.0.1", int(stream.port or 0), timeout=300.0)
         client.subscribe(TOPIC)
         until = time.monotonic() + 30.0  # the subscription is taken asynchronously
         while not stream.has_sinks() and time.monotonic() < until:
@@ -234,7 +235,7 @@ def test_websocket_client_receives_the_stream() -> None:
                                                             for _ in range(N)))
         reader.start()
         frames, _ = run(lambda step: StepObserver(q, step))
-        reader.join(timeout=60)
+        reader.join(timeout=300)
         client.close()
     finally:
         stream.stop()
