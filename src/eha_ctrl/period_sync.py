@@ -15,13 +15,15 @@ An overrun is a period whose commands went out after the next tick was due.
 
 from __future__ import annotations
 
+import threading
 from collections import Counter
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import Protocol
 
-if TYPE_CHECKING:  # the loop imports this module; no cycle at run time
-    from eha_ctrl.loop import ControlLoop
+import can
+
+from eha_ctrl.drives.base import FrameSource
 
 #: input deadline [-, fraction of the period after the tick] by default
 DEFAULT_DEADLINE = 0.6
@@ -44,6 +46,42 @@ class SyncStats:
                 **{f"missing_{k}": v for k, v in sorted(self.missing.items())}}
 
 
+class _IO(Protocol):
+    """What the loop here uses of :class:`eha_ctrl.loop.BusIO`."""
+
+    reader: FrameSource
+    overruns: int
+
+    def feed(self, msg: can.Message, now: float) -> str | None: ...
+
+    def send_sync(self, count: int, now: float) -> None: ...
+
+
+class _Stats(Protocol):
+    """What the loop here uses of :class:`eha_ctrl.loop.LoopStats`."""
+
+    overruns: int
+    max_lateness_s: float
+    inputs: SyncStats | None
+
+
+class SyncLoop(Protocol):
+    """What the loop here uses of :class:`eha_ctrl.loop.ControlLoop` (which imports this
+    module)."""
+
+    @property
+    def io(self) -> _IO: ...
+
+    period: float
+    clock: Callable[[], float]
+    stop_event: threading.Event
+
+    @property
+    def stats(self) -> _Stats: ...
+
+    def _do_step(self, now: float, t_sim: float) -> None: ...
+
+
 def check_deadline(deadline: float) -> float:
     """``deadline`` [-] as a fraction of the period, 0 < deadline < 1."""
     if not 0.0 < deadline < 1.0:
@@ -52,7 +90,7 @@ def check_deadline(deadline: float) -> float:
     return deadline
 
 
-def wait_until(loop: ControlLoop, end: float, pending: set[str] | None = None) -> float:
+def wait_until(loop: SyncLoop, end: float, pending: set[str] | None = None) -> float:
     """Read and feed frames until ``end`` [s, loop clock] or, with ``pending``, until every
     named input has arrived (names are removed as they come); returns the clock then."""
     io = loop.io
@@ -68,7 +106,7 @@ def wait_until(loop: ControlLoop, end: float, pending: set[str] | None = None) -
     return now
 
 
-def run_period_sync(loop: ControlLoop, frames: Sequence[str],
+def run_period_sync(loop: SyncLoop, frames: Sequence[str],
                     deadline: float = DEFAULT_DEADLINE, duration: float | None = None) -> None:
     """The loop of the module doc until ``loop.stop_event`` or ``duration`` [s]; ``frames``:
     the logical inputs of one period (:data:`eha_ctrl.loop.INPUT_FRAMES`)."""
