@@ -174,3 +174,22 @@ def test_the_deadline_is_inside_the_period() -> None:
 
 def test_every_input_frame_is_in_the_set() -> None:
     assert set(INPUT_FRAMES) == {"SENS_Pressures", "SENS_Motion", "INV_Status", "VALVE_Status"}
+
+
+@pytest.mark.parametrize("own_bus", [True, False])
+def test_cia402_sync_at_the_period_start(own_bus: bool) -> None:
+    """A CiA 402 drive on a bus of its own gets the DLC-0 SYNC at the period's start; on the
+    machine bus HOST_Sync is its SYNC (no second one); the backend then stops producing
+    the SYNC after its RPDO."""
+    pytest.importorskip("canopen")
+    from eha_ctrl.drives.cia402 import cia402_factory
+
+    clock = Clock()
+    machine = ScriptedBus(clock)
+    drive = ScriptedBus(clock) if own_bus else machine
+    io = BusIO(machine, CODEC, drive_bus=drive if own_bus else None,  # type: ignore[arg-type]
+               inverter=cia402_factory(node_id=5, sync_producer=True))
+    io.send_sync(1, clock())
+    syncs = [m for _, m in drive.sent if m.arbitration_id == SYNC_ID]
+    assert [len(m.data) for m in syncs] == ([0] if own_bus else [4])
+    assert io.inverter._sync_at_start  # type: ignore[attr-defined]
