@@ -17,9 +17,12 @@ import numpy as np
 from eha_ctrl.errors import ParamError, SimulationError
 from eha_ctrl.types import HOLD_TORQUE_LIMIT
 from firmware_model import slots as L
-from hil.plant.core import NAUX_ALL, advance, run_profile, stored_energy
+from hil.plant.devices import NAUX_ALL
+from hil.plant.integrator import NWORK
 from hil.plant.pack import MODE_DRIVES, MODE_REPLAY, MODE_RIG, pack
 from hil.plant.params import RigParams, load_rig
+from hil.plant.period import advance, run_profile
+from hil.plant.state import pressures, stored_energy
 
 __all__ = ["Command", "InitialConditions", "Plant", "Trace", "L"]
 
@@ -207,7 +210,7 @@ class Plant:
         self.rng = np.array([(seed * 0x9E3779B97F4A7C15 + 1) % 2**64], dtype=np.uint64)
         self.meas = np.zeros(L.NM)
         self.alg = np.zeros(L.NALG)
-        self._work = np.zeros((2 * L.NY + 3, L.NY))
+        self._work = np.zeros((NWORK, L.NY))
         self.time = 0.0
         self.energy0 = float(stored_energy(self.y, self.params))
 
@@ -253,8 +256,6 @@ class Plant:
     # ------------------------------------------------------------------ inspection
     def pressure(self, name: str) -> float:
         """True absolute pressure [Pa] of p_pist, p_rod, p_A, p_B, p_acc, p_L1, p_L2."""
-        from hil.plant.core import pressures
-
         out = np.zeros(L.NALG)
         pressures(self.y, self.params, out)
         idx = {"p_pist": L.A_P_PIST, "p_rod": L.A_P_ROD, "p_A": L.A_P_A, "p_B": L.A_P_B,

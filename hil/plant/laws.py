@@ -3,7 +3,7 @@
 Each law is a small pure function of pressures, openings or velocities. They
 are the place to change physics: a friction variant, a leakage law, an
 equation of state with entrained air. The right-hand side in
-:mod:`hil.plant.core` only composes them.
+:mod:`hil.plant.rhs` only composes them.
 
 All laws are smooth (or at least continuous) so that the implicit integrator's
 Newton iteration converges: the square-root orifice law is regularised near
@@ -116,6 +116,16 @@ def friction_force(
     coulomb = 0.5 * (fc_pos + fc_neg) * sg + 0.5 * (fc_pos - fc_neg) * sg * sg
     stribeck = fs * math.exp(-(v / vs) * (v / vs)) * sg
     return coulomb + stribeck + fv * v
+
+
+@njit(cache=True, inline="always")
+def motor_loss(torque: float, speed: float, k_copper: float, k_speed: float, idle: float) -> float:
+    """Motor and inverter loss [W] while enabled: copper k*T^2 + k*|w| + a constant idle loss.
+
+    ``torque`` [N*m], ``speed`` [rad/s], ``k_copper`` [W/(N*m)^2], ``k_speed`` [W*s/rad],
+    ``idle`` [W].
+    """
+    return k_copper * torque * torque + k_speed * abs(speed) + idle
 
 
 @njit(cache=True)

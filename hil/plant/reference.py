@@ -16,9 +16,13 @@ from scipy.integrate import solve_ivp
 from eha_ctrl.errors import SimulationError
 from firmware_model import slots as L
 from hil.plant import InitialConditions, initial_state
-from hil.plant.core import D_FSET, D_WREF, ND, NU, _jacobian, begin_period, devices, pressures, rhs
+from hil.plant.devices import D_FSET, D_WREF, ND, begin_period, devices
+from hil.plant.inputs import NU
+from hil.plant.integrator import jacobian
 from hil.plant.pack import K_NSLOT, SCALE0, pack
 from hil.plant.params import RigParams
+from hil.plant.rhs import rhs
+from hil.plant.state import pressures
 
 
 def reference_run(
@@ -58,7 +62,7 @@ def reference_run(
         return out
 
     def jacf(t: float, z: np.ndarray) -> np.ndarray:
-        _jacobian(np.ascontiguousarray(z), t / hs, ub, p, jac)
+        jacobian(np.ascontiguousarray(z), t / hs, ub, p, jac)
         return jac.copy()
 
     for k in range(n):

@@ -12,9 +12,9 @@ from hypothesis import strategies as st
 from eha_ctrl.errors import ParamError
 from eha_ctrl.paramfile import replace
 from hil.plant import Command, InitialConditions, L, Plant
-from hil.plant.core import stored_energy
 from hil.plant.params import load_rig
 from hil.plant.scenarios import bench_profile
+from hil.plant.state import stored_energy
 
 RIG = load_rig()
 
