@@ -84,7 +84,7 @@ def initial_state(rig: RigParams, ic: InitialConditions) -> tuple[np.ndarray, np
         raise ParamError(
             f"initial x0 [m]: expected 0 <= value <= {c.stroke}, but got {ic.x0}"
         )
-    p0 = acc.precharge * rig.oil.temperature / acc.precharge_temperature
+    p0 = rig.gas_precharge
     if not p0 <= ic.p_acc0 <= acc.max_pressure:
         raise ParamError(
             f"initial p_acc0 [Pa]: expected {p0:.0f} <= value <= {acc.max_pressure}, "

@@ -144,20 +144,13 @@ MODE_RIG = 0.0
 MODE_REPLAY = 1.0
 MODE_DRIVES = 2.0
 
+RPM = 2.0 * math.pi / 60.0  # [rad/s] per rpm
 
-def pack(rig: RigParams, mode: float = MODE_RIG) -> np.ndarray:
-    """The flat parameter array for the compiled core (SI units).
 
-    ``mode``: MODE_RIG simulates drives and the load rig; MODE_REPLAY takes the
-    motor speed, valve currents and load-cell force as prescribed inputs; MODE_DRIVES
-    simulates the drives from their commands and takes the load-cell force as input.
-    """
-    c, fr, pu, inv = rig.cylinder, rig.friction, rig.pump, rig.inverter
-    lh, dv, cv, pcv = rig.lh_valve, rig.diff_valve, rig.check_valve, rig.pump_check_valve
-    acc, oil, r, s = rig.accumulator, rig.oil, rig.rig, rig.sensors
-    p0 = acc.precharge * oil.temperature / acc.precharge_temperature
-    rpm = 2.0 * math.pi / 60.0
-    values = {
+def _cylinder(rig: RigParams) -> dict[str, float]:
+    """The EHA cylinder and its seal friction."""
+    c, fr = rig.cylinder, rig.friction
+    return {
         "AP": c.area_piston,
         "AA": c.area_annulus,
         "STROKE": c.stroke,
@@ -166,12 +159,22 @@ def pack(rig: RigParams, mode: float = MODE_RIG) -> np.ndarray:
         "CYL_LEAK": c.leakage,
         "KSTOP": c.stop_stiffness,
         "CSTOP": c.stop_damping,
+        "F0": c.force_offset,
+        "HC1": c.hose_c1,
+        "HC2": c.hose_c2,
         "FCP": fr.coulomb_pos,
         "FCN": fr.coulomb_neg,
         "FS": fr.stribeck,
         "VS": fr.stribeck_velocity,
         "FV": fr.viscous,
         "VEPS": fr.smoothing_velocity,
+    }
+
+
+def _drive(rig: RigParams) -> dict[str, float]:
+    """The pump (displacement per radian) and the inverter with its motor."""
+    pu, inv = rig.pump, rig.inverter
+    return {
         "DISP": pu.displacement / (2.0 * math.pi),
         "PLI": pu.leakage,
         "PLE": pu.leakage_external,
@@ -185,12 +188,20 @@ def pack(rig: RigParams, mode: float = MODE_RIG) -> np.ndarray:
         "TTAU": inv.torque_time_constant,
         "TPEAK": inv.peak_torque,
         "PMAX": inv.power_limit,
-        "WMAX": min(inv.max_speed, pu.max_speed) * rpm,
+        "WMAX": min(inv.max_speed, pu.max_speed) * RPM,
         "LCU": inv.loss_copper,
         "LW": inv.loss_speed,
         "LIDLE": inv.loss_idle,
         "UDC": inv.dc_voltage,
         "TIMEOUT": inv.command_timeout,
+        "WLAG": inv.speed_lag,
+    }
+
+
+def _valves(rig: RigParams) -> dict[str, float]:
+    """Load-holding, differential, check and pump-inlet check valves, relief valves."""
+    lh, dv, cv, pcv = rig.lh_valve, rig.diff_valve, rig.check_valve, rig.pump_check_valve
+    return {
         "KLH": lh.k_flow,
         "ICR": lh.current_crack,
         "IFULL": lh.current_full,
@@ -198,6 +209,7 @@ def pack(rig: RigParams, mode: float = MODE_RIG) -> np.ndarray:
         "TLH": lh.time_constant,
         "TCOIL": lh.coil_time_constant,
         "LHLEAK": lh.leakage,
+        "VDEAD": lh.dead_time,
         "KD": dv.k_flow,
         "TSW": dv.switch_time,
         "DLEAK": dv.leakage,
@@ -209,8 +221,15 @@ def pack(rig: RigParams, mode: float = MODE_RIG) -> np.ndarray:
         "PCVFULL": pcv.full_open_dp,
         "RVSET": rig.relief.setting,
         "RVG": rig.relief.gradient,
+    }
+
+
+def _oil(rig: RigParams) -> dict[str, float]:
+    """The oil and the accumulator (precharge at the oil temperature)."""
+    acc, oil = rig.accumulator, rig.oil
+    return {
         "VGAS": acc.gas_volume,
-        "P0": p0,
+        "P0": rig.gas_precharge,
         "NGAS": acc.polytropic,
         "VLINE": acc.line_volume,
         "B": oil.bulk_modulus,
@@ -220,6 +239,13 @@ def pack(rig: RigParams, mode: float = MODE_RIG) -> np.ndarray:
         "PVAP": oil.vapour_pressure,
         "PCAV": oil.cavitation_pressure,
         "DPLAM": oil.laminar_dp,
+    }
+
+
+def _load_rig(rig: RigParams) -> dict[str, float]:
+    """The HiL load rig: crossbeam, load cylinders, servovalve, force controller."""
+    r = rig.rig
+    return {
         "MRIG": r.moving_mass,
         "ALP": r.area_piston,
         "ALA": r.area_annulus,
@@ -238,6 +264,14 @@ def pack(rig: RigParams, mode: float = MODE_RIG) -> np.ndarray:
         "FKD": r.fc_kd,
         "FTAU": r.fc_derivative_tau,
         "FFF": r.fc_feedforward,
+        "COMP": r.compliance,
+    }
+
+
+def _sensors(rig: RigParams) -> dict[str, float]:
+    """Ranges, noise and resolutions of the sensor nodes and the drives' feedback."""
+    s = rig.sensors
+    return {
         "SPR": s.pressure_range,
         "SPN": s.pressure_noise,
         "SPQ": s.pressure_resolution,
@@ -247,40 +281,57 @@ def pack(rig: RigParams, mode: float = MODE_RIG) -> np.ndarray:
         "SFR": s.force_range,
         "SFN": s.force_noise,
         "SFQ": s.force_resolution,
-        "SWQ": s.speed_resolution * rpm,
+        "SWQ": s.speed_resolution * RPM,
         "STQ": s.torque_resolution,
-        "NSUB": float(rig.solver.substeps),
-        "NSLOT": float(rig.solver.device_slots),
-        "NTOL": rig.solver.newton_tol,
-        "NMAX": float(rig.solver.newton_max_iter),
-        "MODE": float(mode),
-        "JREUSE": rig.solver.jacobian_reuse,
-        "F0": c.force_offset,
-        "HC1": c.hose_c1,
-        "HC2": c.hose_c2,
-        "VDEAD": lh.dead_time,
-        "WLAG": inv.speed_lag,
-        "COMP": r.compliance,
     }
-    missing = set(_NAMES) - set(values)
-    if missing:  # pragma: no cover - a programming error
-        raise RuntimeError(f"pack: no value for {sorted(missing)}")
-    arr = np.zeros(NP)
-    for name, v in values.items():
-        arr[IDX[name]] = v
-    # Newton scales: 10 Pa of pressure in each volume, 10 nm, 0.1 um/s, 1e-4 rad/s
-    b = oil.bulk_modulus
-    sc = arr[SCALE0:]
+
+
+def _solver(rig: RigParams, mode: float) -> dict[str, float]:
+    """Substeps, device slots, Newton settings and the plant's mode."""
+    so = rig.solver
+    return {
+        "NSUB": float(so.substeps),
+        "NSLOT": float(so.device_slots),
+        "NTOL": so.newton_tol,
+        "NMAX": float(so.newton_max_iter),
+        "MODE": float(mode),
+        "JREUSE": so.jacobian_reuse,
+    }
+
+
+def _newton_scales(rig: RigParams, sc: np.ndarray) -> None:
+    """Newton scales of the implicit states into ``sc``: 10 Pa of pressure in each volume,
+    10 nm, 0.1 um/s, 1e-4 rad/s; the servovalve spool 1e-7 and 1e-4 /s."""
+    c, pu, acc, r = rig.cylinder, rig.pump, rig.accumulator, rig.rig
+    b = rig.oil.bulk_modulus
     sc[L.X] = 1e-8
     sc[L.V] = 1e-7
     sc[L.OIL_PIST] = c.dead_volume * 10.0 / b
     sc[L.OIL_ROD] = c.dead_volume * 10.0 / b
     sc[L.OIL_A] = pu.port_volume * 10.0 / b
     sc[L.OIL_B] = pu.port_volume * 10.0 / b
-    sc[L.OIL_LP] = acc.gas_volume * 10.0 / (acc.polytropic * p0)
+    sc[L.OIL_LP] = acc.gas_volume * 10.0 / (acc.polytropic * rig.gas_precharge)
     sc[L.OMEGA] = 1e-4
     sc[L.OIL_L1] = r.load_dead_volume * 10.0 / b
     sc[L.OIL_L2] = r.load_dead_volume * 10.0 / b
     sc[L.XSV] = 1e-7
     sc[L.VSV] = 1e-4
+
+
+def pack(rig: RigParams, mode: float = MODE_RIG) -> np.ndarray:
+    """The flat parameter array for the compiled core (SI units).
+
+    ``mode``: MODE_RIG simulates drives and the load rig; MODE_REPLAY takes the
+    motor speed, valve currents and load-cell force as prescribed inputs; MODE_DRIVES
+    simulates the drives from their commands and takes the load-cell force as input.
+    """
+    values = {**_cylinder(rig), **_drive(rig), **_valves(rig), **_oil(rig), **_load_rig(rig),
+              **_sensors(rig), **_solver(rig, mode)}
+    missing = set(_NAMES) - set(values)
+    if missing:  # pragma: no cover - a programming error
+        raise RuntimeError(f"pack: no value for {sorted(missing)}")
+    arr = np.zeros(NP)
+    for name, v in values.items():
+        arr[IDX[name]] = v
+    _newton_scales(rig, arr[SCALE0:])
     return arr

@@ -18,6 +18,12 @@ from eha_ctrl.errors import ParamError
 from eha_ctrl.paramfile import load_toml, param
 
 
+def orifice_k(rated_flow: float, rated_dp: float) -> float:
+    """Turbulent orifice coefficient k = Q/sqrt(dp) [m^3/(s*sqrt(Pa))] of a valve passing
+    ``rated_flow`` [m^3/s] at ``rated_dp`` [Pa], fully open."""
+    return rated_flow / math.sqrt(rated_dp)
+
+
 @dataclass(frozen=True)
 class Cylinder:
     bore: float = param("m", 0.005, 0.5, doc="piston diameter")
@@ -113,7 +119,7 @@ class LoadHoldingValve:
 
     @property
     def k_flow(self) -> float:
-        return self.rated_flow / math.sqrt(self.rated_dp)
+        return orifice_k(self.rated_flow, self.rated_dp)
 
     def validate(self) -> None:
         if not self.current_crack < self.current_full <= self.current_max:
@@ -133,7 +139,7 @@ class DiffValve:
 
     @property
     def k_flow(self) -> float:
-        return self.rated_flow / math.sqrt(self.rated_dp)
+        return orifice_k(self.rated_flow, self.rated_dp)
 
 
 @dataclass(frozen=True)
@@ -145,7 +151,7 @@ class CheckValve:
 
     @property
     def k_flow(self) -> float:
-        return self.rated_flow / math.sqrt(self.rated_dp)
+        return orifice_k(self.rated_flow, self.rated_dp)
 
 
 @dataclass(frozen=True)
@@ -221,7 +227,7 @@ class Rig:
 
     @property
     def sv_k(self) -> float:
-        return self.sv_rated_flow / math.sqrt(self.sv_rated_dp / 2.0)
+        return orifice_k(self.sv_rated_flow, self.sv_rated_dp / 2.0)
 
 
 @dataclass(frozen=True)
@@ -270,6 +276,12 @@ class RigParams:
     rig: Rig
     sensors: Sensors
     solver: Solver
+
+    @property
+    def gas_precharge(self) -> float:
+        """Accumulator precharge [Pa abs] at the oil temperature (the gas warmed isochorically)."""
+        acc = self.accumulator
+        return acc.precharge * self.oil.temperature / acc.precharge_temperature
 
 
 def default_rig_path() -> Path:
