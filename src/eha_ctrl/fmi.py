@@ -39,6 +39,7 @@ from pythonfmu import (
     Integer,
     Real,
 )
+from pythonfmu.enums import Fmi2Status
 from pythonfmu.variables import ScalarVariable
 
 from eha_ctrl.errors import EhaError
@@ -204,12 +205,13 @@ class PeriodSlave(Fmi2Slave):
 
     # ------------------------------------------------------------------ stepping
     def periods(self, step_size: float) -> int:
-        """Whole periods in a communication step (:func:`periods_in`; FmuError if not)."""
+        """Whole periods in a communication step (:func:`periods_in`); 0 after logging
+        the error if it is not (the step then returns False: fmi2Error)."""
         try:
             return periods_in(step_size, self.period)
         except FmuError as exc:
-            self.log(f"{self.instance_name}: {exc}")
-            raise
+            self.log(f"{self.instance_name}: {exc}", status=Fmi2Status.error)
+            return 0
 
     def to_xml(self, model_options: dict[str, str] | None = None) -> Element:
         """The model description with the units' definitions and the period as the
@@ -253,7 +255,9 @@ def build_fmu(slave: type[Fmi2Slave], out: Path, files: Mapping[str, Path]) -> P
             carried.append(dst)
         out.parent.mkdir(parents=True, exist_ok=True)
         try:
-            built = FmuBuilder.build_FMU(script, dest=out, project_files=carried)
+            # pythonfmu 0.7 finds the slave class only in the first instance of a process
+            built = FmuBuilder.build_FMU(script, dest=out, project_files=carried,
+                                         canBeInstantiatedOnlyOncePerProcess=True)
         finally:  # the builder puts the script's folder on the path for its import
             while tmp in sys.path:
                 sys.path.remove(tmp)

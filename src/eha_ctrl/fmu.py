@@ -154,6 +154,8 @@ class EhaController(PeriodSlave):
     def do_step(self, current_time: float, step_size: float) -> bool:
         """Run the whole periods of ``step_size`` [s] on the inputs held."""
         n = self.periods(step_size)
+        if n == 0:
+            return False
         sens, req = self.sensors(), self.request()
         st, ctl = self.state, self.ctl
         cmd, status = Command(), Status()
