@@ -47,7 +47,7 @@ class DaemonTools:
                  live_queue: int = 4096) -> None:
         """``params_path``: the parameter file a reload reads ('' = the shipped one)."""
         self.step = step
-        self.reloader = ParamReloader(step, params_path or None)
+        self.reloader = ParamReloader(step, params_path or None, background=True)
         self.queue: LiveQueue | None = None
         self.stream: Any = None
         self._old_hup: Any = None

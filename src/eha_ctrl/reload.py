@@ -5,9 +5,10 @@ actuator is in HOLD or at rest (synchroniser idle, no motion request, motor at
 standstill); during motion it is refused with the reason. The control period cannot
 change while the loop runs. :class:`ParamReloader` is the loop's hook
 (:attr:`eha_ctrl.loop.ControlLoop.between_steps`): the signal handler only marks a reload
-as pending (:meth:`ParamReloader.request`); before the next step the file is read again,
-checked and, if accepted, in force from that step on. A bad file is rejected with its
-error (key, unit, bound) and the running parameters stay.
+as pending (:meth:`ParamReloader.request`); the file is read again and validated (in the
+daemon in a thread of its own, off the loop's time), and before the next step after that
+the check decides; if accepted, the new set is in force from that step on. A bad file is
+rejected with its error (key, unit, bound) and the running parameters stay.
 
 >>> from eha_ctrl.params import load_params
 >>> from eha_ctrl.paramfile import replace
@@ -26,6 +27,7 @@ import logging
 import math
 import os
 import signal
+import threading
 from typing import Any, NamedTuple
 
 from eha_ctrl.errors import EhaError, ParamError
@@ -109,29 +111,59 @@ def motion_state(step: ControllerStep) -> MotionState:
 class ParamReloader:
     """The loop's reload hook for ``step``, reading ``path`` (None: the shipped file)."""
 
-    def __init__(self, step: ControllerStep, path: str | os.PathLike[str] | None) -> None:
+    def __init__(self, step: ControllerStep, path: str | os.PathLike[str] | None, *,
+                 background: bool = False) -> None:
+        """``background``: read and validate the file in a thread of its own, so the loop
+        only decides and swaps the parameter set (the daemon); else all before a step."""
         self.step = step
         self.path = path
+        self.background = background
         self.pending = False
         self.last: ReloadDecision | None = None  # the last decision (None: file rejected)
+        self.thread: threading.Thread | None = None
+        self._loaded: ControllerParams | ParamError | None = None
 
     def request(self, signum: int = 0, frame: object = None) -> None:
         """Mark a reload pending (safe in a signal handler: sets a flag only)."""
         self.pending = True
 
     def __call__(self) -> None:
-        """Before a step: carry out a pending reload."""
-        if self.pending:
+        """Before a step: carry out a pending reload (in the background: start reading the
+        file, and apply it at the first step after it was read)."""
+        if not self.background:
+            if self.pending:
+                self.pending = False
+                self.reload()
+            return
+        if self.thread is not None and not self.thread.is_alive():
+            self.thread = None
+            loaded, self._loaded = self._loaded, None
+            if loaded is not None:
+                self.apply(loaded)
+        if self.pending and self.thread is None:
             self.pending = False
-            self.reload()
+            self.thread = threading.Thread(target=self._load, name="eha-reload", daemon=True)
+            self.thread.start()
+
+    def _load(self) -> None:
+        try:
+            self._loaded = load_params(self.path)
+        except ParamError as exc:
+            self._loaded = exc
 
     def reload(self) -> ReloadDecision | None:
         """Read, check and apply the file now; None if the file was rejected."""
-        where = self.path if self.path is not None else "the shipped parameters"
         try:
             new = load_params(self.path)
         except ParamError as exc:
-            log.error("parameter reload rejected, the running parameters stay: %s", exc)
+            return self.apply(exc)
+        return self.apply(new)
+
+    def apply(self, new: ControllerParams | ParamError) -> ReloadDecision | None:
+        """Check and apply a loaded set (or log the error of a file that did not load)."""
+        where = self.path if self.path is not None else "the shipped parameters"
+        if isinstance(new, ParamError):
+            log.error("parameter reload rejected, the running parameters stay: %s", new)
             self.last = None
             return None
         d = reload_decision(motion_state(self.step), self.step.params, new)

@@ -125,8 +125,11 @@ def test_sighup_marks_a_reload_and_reload_command(tmp_path: Path) -> None:
         assert loop.between_steps is tools.reloader and loop.observer is None
         assert main(["reload", "--pid", str(os.getpid())]) == 0  # SIGHUP to ourselves
         assert tools.reloader.pending
-        loop.between_steps()
-        assert not tools.reloader.pending and tools.reloader.last is not None
+        loop.between_steps()  # the file is read in a thread of its own
+        assert not tools.reloader.pending and tools.reloader.thread is not None
+        tools.reloader.thread.join()
+        loop.between_steps()  # and applied before the next step
+        assert tools.reloader.thread is None and tools.reloader.last is not None
         assert tools.reloader.last.reason == "no parameter changed"
     finally:
         tools.close()
@@ -138,3 +141,43 @@ def test_reload_command_errors(capsys: pytest.CaptureFixture[str]) -> None:
 
     assert main(["reload", "--pid", "0"]) == 2
     assert "expected a process ID > 0, but got 0" in capsys.readouterr().err
+
+
+def test_background_reload_of_a_bad_file(tmp_path: Path,
+                                         caplog: pytest.LogCaptureFixture) -> None:
+    path = _file(tmp_path, "[quadrant]\nfilter_time = 'slow'\n")
+    step = ControllerStep(OLD)
+    rl = ParamReloader(step, path, background=True)
+    rl.request()
+    with caplog.at_level(logging.INFO, logger="eha_ctrl"):
+        rl()
+        assert rl.thread is not None
+        rl.thread.join()
+        rl()
+    assert rl.thread is None and rl.last is None and step.params == OLD
+    assert "reload rejected, the running parameters stay" in caplog.text
+
+
+def test_daemon_reloads_on_sighup(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    import threading
+
+    from eha_ctrl.cli import main
+
+    path = _file(tmp_path, dumps(OLD))
+
+    def change_and_signal() -> None:
+        path.write_text(dumps(replace(OLD, {"position.kp": 9.0})))
+        os.kill(os.getpid(), signal.SIGHUP)
+
+    # no inputs on the bus: the daemon holds, so the reload is taken
+    timer = threading.Timer(0.5, change_and_signal)
+    timer.start()
+    try:
+        rc = main(["run", "--interface", "virtual", "--channel", f"reload-{os.getpid()}",
+                   "--duration", "3", "--params", str(path)])
+    finally:
+        timer.join()
+    err = capsys.readouterr().err
+    assert rc == 0
+    assert "parameter position.kp [1/s]: 8.0 -> 9.0" in err
+    assert "accepted (in HOLD): 1 changed" in err
