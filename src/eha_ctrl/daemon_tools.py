@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import logging
 import signal
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -26,6 +27,10 @@ from eha_ctrl.stepper import ControllerStep
 __all__ = ["DaemonTools", "add_live_arguments"]
 
 log = logging.getLogger("eha_ctrl")
+
+#: the interpreter's thread switch interval with the live view [s]: the consumer thread
+#: gives the loop the interpreter back within this (Python's default is 5 ms)
+LIVE_SWITCH_INTERVAL = 1e-4
 
 
 def add_live_arguments(p: argparse.ArgumentParser) -> None:
@@ -51,6 +56,7 @@ class DaemonTools:
         self.queue: LiveQueue | None = None
         self.stream: Any = None
         self._old_hup: Any = None
+        self._old_switch: float | None = None
         if live:
             from eha_ctrl.live import LiveStream, require_foxglove
 
@@ -79,6 +85,8 @@ class DaemonTools:
         except ValueError:  # not the main thread (an in-process caller): no signal
             self._old_hup = None
         if self.queue is not None:
+            self._old_switch = sys.getswitchinterval()
+            sys.setswitchinterval(min(self._old_switch, LIVE_SWITCH_INTERVAL))
             self.stream.start()
             loop.observer = StepObserver(self.queue, self.step)
             where = self.stream.url or "-"
@@ -91,6 +99,9 @@ class DaemonTools:
             self.stream.stop()
             log.info("live view: %d samples sent, %d dropped", self.stream.sent,
                      self.queue.drops)
+        if self._old_switch is not None:
+            sys.setswitchinterval(self._old_switch)
+            self._old_switch = None
         if self._old_hup is not None:
             signal.signal(signal.SIGHUP, self._old_hup)
             self._old_hup = None
