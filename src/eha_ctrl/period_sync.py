@@ -4,13 +4,16 @@ At every tick (``due += period``) the loop sends ``HOST_Sync`` (ID 0x080, the CA
 SYNC ID) with the period count; the sensor nodes and drives sample on it and send their
 frames. The loop steps as soon as the period's set is in (every stream of
 :data:`eha_ctrl.loop.INPUT_FRAMES` received after this SYNC), at the latest at the input
-deadline ``due + deadline * period``. A stream still missing then keeps its last
-frame's receive time, so it enters the step with its true age and the supervisor's
-freshness rules decide (stale within its limit: HOLD); nothing is filled in.
+deadline ``deadline * period`` after the SYNC (a late SYNC's: at the period's end). A
+stream still missing then keeps its last frame's receive time, so it enters the step with
+its true age and the supervisor's freshness rules decide (older than its limit: absent,
+HOLD); nothing is filled in.
 
 Frames that arrive between the step and the next tick (a late set) are stored as they
 come and count for their age only; the next period's set begins with the next SYNC.
-An overrun is a period whose commands went out after the next tick was due.
+An overrun is a period whose commands went out after the next tick was due; a loop held
+up for whole periods skips their ticks (each counted as an overrun) and goes on at the
+next one on the same grid, instead of catching up with a burst of SYNCs and steps.
 """
 
 from __future__ import annotations
@@ -27,6 +30,8 @@ from eha_ctrl.drives.base import FrameSource
 
 #: input deadline [-, fraction of the period after the tick] by default
 DEFAULT_DEADLINE = 0.6
+#: frames read past a deadline when they are already waiting
+MAX_LATE_FRAMES = 256
 
 
 @dataclass
@@ -92,17 +97,28 @@ def check_deadline(deadline: float) -> float:
 
 def wait_until(loop: SyncLoop, end: float, pending: set[str] | None = None) -> float:
     """Read and feed frames until ``end`` [s, loop clock] or, with ``pending``, until every
-    named input has arrived (names are removed as they come); returns the clock then."""
+    named input has arrived (names are removed as they come); returns the clock then.
+
+    Frames already waiting are read even when ``end`` has passed (at most
+    :data:`MAX_LATE_FRAMES`, so a babbling node cannot hold the step back).
+    """
     io = loop.io
     now = loop.clock()
-    while now < end and not (pending is not None and not pending):
-        msg = io.reader.recv(timeout=end - now)
+    late = 0
+    while pending is None or pending:
+        msg = io.reader.recv(timeout=max(0.0, end - now))
         now = loop.clock()
         if msg is None:
+            if now >= end:
+                break
             continue
         name = io.feed(msg, now)
         if pending is not None and name is not None:
             pending.discard(name)
+        if now >= end:
+            late += 1
+            if late >= MAX_LATE_FRAMES:
+                break
     return now
 
 
@@ -120,10 +136,15 @@ def run_period_sync(loop: SyncLoop, frames: Sequence[str],
     while not loop.stop_event.is_set():
         now = wait_until(loop, due)  # frames of a late set are stored as they come
         stats.max_lateness_s = max(stats.max_lateness_s, now - due)
+        if now - due > period:  # whole periods missed: skip their ticks, no burst of SYNCs
+            missed = int((now - due) / period)
+            due += missed * period
+            stats.overruns += missed
         k += 1
         loop.io.send_sync(k, now)
         pending = set(frames)
-        now = wait_until(loop, due + deadline * period, pending)
+        # the deadline after the SYNC, but a late SYNC's never past the period's end
+        now = wait_until(loop, min(now + deadline * period, due + period), pending)
         if pending:
             inputs.at_deadline += 1
             inputs.missing.update(pending)

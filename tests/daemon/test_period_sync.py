@@ -193,3 +193,23 @@ def test_cia402_sync_at_the_period_start(own_bus: bool) -> None:
     syncs = [m for _, m in drive.sent if m.arbitration_id == SYNC_ID]
     assert [len(m.data) for m in syncs] == ([0] if own_bus else [4])
     assert io.inverter._sync_at_start  # type: ignore[attr-defined]
+
+
+def test_a_held_up_loop_skips_the_missed_ticks() -> None:
+    loop, bus, seen = _loop(lambda k, name: 100e-6)
+    step = loop.step
+    clock = loop.clock
+
+    def slow(s: Sensors, r: Request, t: float) -> tuple[Command, Status]:
+        if len(seen) == 5:
+            clock.t += 3.5 * PERIOD  # type: ignore[attr-defined]  # held up once
+        return step(s, r, t)
+
+    loop.step = slow
+    loop.run_realtime(duration=20 * PERIOD)
+    syncs = [t for t, m in bus.sent if m.arbitration_id == SYNC_ID]
+    gaps = np.diff(syncs) / PERIOD
+    # held up 3.6 periods after SYNC 6: two ticks skipped, the third 0.6 late, then on time
+    assert np.allclose(gaps, [1.0] * 5 + [3.6, 0.4] + [1.0] * (len(gaps) - 7))
+    assert loop.stats.overruns == 3  # the held-up period and the two ticks skipped
+    assert max(s.age_pressure for _, s, _ in seen) < 0.2 * PERIOD  # every step on its set
