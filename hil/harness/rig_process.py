@@ -8,8 +8,9 @@ Two clocks:
 - **real time**: the plant advances every ``period`` seconds against an absolute
   deadline (``due += period``); overruns are counted, not absorbed by drifting. The
   sensor nodes and drives answer SYNC like real ones: on every ``HOST_Sync`` of the
-  controller they sample the plant's latest measurement and send the period's frames
-  (one sensor set per SYNC). Without a SYNC for :data:`SYNC_FALLBACK` periods (a
+  controller they send one sensor set, sampled from the plant's latest period (encoded
+  when that period ends, so the SYNC only sends it; with a second plant period before
+  the SYNC, the first one's). Without a SYNC for :data:`SYNC_FALLBACK` periods (a
   controller that steps on its own clock, or none) they send after every plant period.
 
 Run it with ``python -m hil rig --interface socketcan --channel vcan0 [--lockstep]``
@@ -90,11 +91,16 @@ class RigProcess:
         #: live view (hil.harness.rig_live); reads only
         self.observer: Any = None
         self._meas: Any = None  # real time: the plant's latest measurement
+        #: real time: the set built from a plant period, not sent yet (sent on the next SYNC)
+        self._held: list[can.Message] | None = None
         self._t_sync = -math.inf  # real time: when the last SYNC came [s, monotonic]
 
     def _publish(self, meas: Any) -> None:
         """The nodes' frames of one period from the measurement ``meas``, each on its bus."""
-        for frame in self.nodes.frames(meas, self.plant.time):
+        self._send(self.nodes.frames(meas, self.plant.time))
+
+    def _send(self, frames: list[can.Message]) -> None:
+        for frame in frames:
             dev = self.nodes.device_of(frame)
             (self.bus if dev is None else self.valve_bus if dev == "VALVE"
              else self.drive_bus).send(frame)
@@ -113,21 +119,30 @@ class RigProcess:
 
     def on_message_realtime(self, msg: can.Message, now: float) -> bool:
         """Real-time handler of one frame (``now`` [s, monotonic]); True if it was a SYNC
-        and the nodes sent the period's frames, sampled from the latest plant period."""
+        and the nodes sent the period's frames, sampled from the latest plant period.
+
+        The set is encoded when its plant period ends (:meth:`_step_realtime`), so a SYNC
+        only sends it; without a plant period since the last SYNC it is built now.
+        """
         if self.nodes.on_frame(msg) != SYNC or self._meas is None:
             return False
         self._t_sync = now
-        self._publish(self._meas)
+        held, self._held = self._held, None
+        self._send(held if held is not None else self.nodes.frames(self._meas, self.plant.time))
         self.stats.syncs += 1
         return True
 
     def _step_realtime(self, now: float) -> None:
-        """One plant period at ``now`` [s, monotonic]; its frames go out only when no SYNC
+        """One plant period at ``now`` [s, monotonic]: its frames are built if the last set
+        went out (one set per SYNC, every alive counter +1) and sent at once when no SYNC
         has come lately."""
         self._meas = self._plant_step()
         self.stats.periods += 1
+        if self._held is None:
+            self._held = self.nodes.frames(self._meas, self.plant.time)
         if now - self._t_sync > SYNC_FALLBACK * self.plant.period:
-            self._publish(self._meas)
+            held, self._held = self._held, None
+            self._send(held)
 
     def on_message(self, msg: can.Message) -> bool:
         """Lockstep handler of one frame; True if it was a SYNC and the plant advanced."""
