@@ -238,16 +238,30 @@ def _differs(a: Any, b: Any) -> bool:
     return bool(a != b)
 
 
+#: the FMU's script: it imports the slave class from the installed package. pythonfmu 0.7's
+#: binary runs the script again in the module's namespace at each instantiation and then
+#: releases that namespace once more than it took it; one reference per run keeps it alive
+#: (without it the second instance in a process fails and a freed one can crash Python).
+_SCRIPT = '''"""{cls} FMU: the slave class of the installed package."""
+
+import ctypes
+
+ctypes.pythonapi.Py_IncRef(ctypes.py_object(globals()))
+
+from {module} import {cls}  # noqa: E402
+
+__all__ = ["{cls}"]
+'''
+
+
 def build_fmu(slave: type[Fmi2Slave], out: Path, files: Mapping[str, Path]) -> Path:
     """Build ``out`` (.fmu) for the slave class; ``files``: resource name -> file to carry."""
     if out.suffix != ".fmu":
         raise FmuError(f"{out}: expected a file name ending in .fmu, but got {out.name!r}")
     with tempfile.TemporaryDirectory(prefix="eha_fmu_") as tmp:
         script = Path(tmp) / f"{slave.__name__}.py"
-        script.write_text(
-            f'"""{slave.__name__} FMU: the slave class of the installed package."""\n\n'
-            f"from {slave.__module__} import {slave.__name__}\n\n"
-            f'__all__ = ["{slave.__name__}"]\n', encoding="utf-8")
+        script.write_text(_SCRIPT.format(module=slave.__module__, cls=slave.__name__),
+                          encoding="utf-8")
         carried = []
         for name, src in files.items():
             dst = Path(tmp) / name
@@ -255,9 +269,7 @@ def build_fmu(slave: type[Fmi2Slave], out: Path, files: Mapping[str, Path]) -> P
             carried.append(dst)
         out.parent.mkdir(parents=True, exist_ok=True)
         try:
-            # pythonfmu 0.7 finds the slave class only in the first instance of a process
-            built = FmuBuilder.build_FMU(script, dest=out, project_files=carried,
-                                         canBeInstantiatedOnlyOncePerProcess=True)
+            built = FmuBuilder.build_FMU(script, dest=out, project_files=carried)
         finally:  # the builder puts the script's folder on the path for its import
             while tmp in sys.path:
                 sys.path.remove(tmp)

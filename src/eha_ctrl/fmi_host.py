@@ -113,14 +113,12 @@ class FmuInstance:
         self.time += h
 
     def close(self) -> None:
-        """Terminate the instance and remove the extracted files; the instance is freed
-        when the process ends (a pythonfmu FMU is instantiated once per process)."""
+        """Terminate and free the instance, remove the extracted files."""
         try:
             self.fmu.terminate()
         except Exception:  # noqa: BLE001 - an instance that failed may refuse; free it anyway
             pass
-        # the instance and its binary stay with the process: freeing a pythonfmu
-        # instance under the running interpreter can crash it later (its worker thread)
+        self.fmu.freeInstance()
         shutil.rmtree(self._dir, ignore_errors=True)
 
     def __enter__(self) -> FmuInstance:

@@ -84,9 +84,10 @@ OUTPUTS = (*(s for s, _ in COMMAND_SIGNALS), *STATUS_SIGNALS, *STATUS_EXTRA)
 
 
 def _kind(codec: Codec, signal: str) -> type:
-    """float for a scaled signal, bool for one bit, int for the other integers."""
+    """float for a physical quantity, bool for a one-bit flag, int for the other
+    dimensionless integers (states, counters)."""
     info = codec.signals[signal]
-    if not info.is_integer:
+    if not info.is_integer or info.unit != "-":
         return float
     length = next(s.length for s in codec.message(info.message).signals if s.name == signal)
     return bool if length == 1 else int

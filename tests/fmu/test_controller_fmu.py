@@ -179,3 +179,17 @@ def test_the_command_without_the_extra_names_it(tmp_path: Path) -> None:
     assert res.stderr.strip().count("\n") == 0
     assert "pythonfmu" in res.stderr and "eha-ctrl[fmu]" in res.stderr
     assert not (tmp_path / "x.fmu").exists()
+
+
+def test_instances_side_by_side_and_one_after_another(controller_fmu: Path) -> None:
+    inputs = {"Press_Pist": 35e5, "Press_Rod": 3e5, "Press_A": 3e5, "Press_B": 3e5,
+              "Press_Acc": 3e5, "Motion_RodPosition": 0.1, "MotReq_Velocity": 0.05}
+    outs = ["InvCmd_SpeedReq", "ValveCmd_LhPist", "CtrlSt_SyncPhase", "status.requested"]
+    for _ in range(2):
+        with FmuInstance(controller_fmu, name="a", inputs=inputs) as a, \
+                FmuInstance(controller_fmu, name="b", inputs=inputs) as b:
+            a.step(0.005)
+            for _ in range(5):
+                b.step(1e-3)
+            assert a.get(outs) == b.get(outs)
+            assert a.get(["status.requested"])["status.requested"] == 1
