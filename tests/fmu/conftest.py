@@ -2,20 +2,9 @@
 
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path
 
 import pytest
-
-MISSING = [m for m in ("pythonfmu", "fmpy") if importlib.util.find_spec(m) is None]
-if MISSING:
-    pytest.skip(f"the FMU tests need the extra 'fmu' ({', '.join(MISSING)} not installed)",
-                allow_module_level=True)
-
-#: the suite case both FMUs are checked on (a velocity reversal Q1 -> Q4 at -30 kN) and
-#: its periods: rest, ramp, hold and the reversal
-CASE = "vr_F-30kN_v+100"
-PERIODS = 1900
 
 
 @pytest.fixture(scope="session")

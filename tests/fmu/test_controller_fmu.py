@@ -3,6 +3,13 @@
 
 from __future__ import annotations
 
+import pytest
+
+from .common import REASON
+
+pytest.importorskip("pythonfmu", reason=REASON)
+pytest.importorskip("fmpy", reason=REASON)
+
 import doctest
 import math
 import subprocess
@@ -23,7 +30,8 @@ from hil.harness.closed_loop import run, sensors_of
 from hil.plant import Command as PlantCommand
 from hil.plant import Plant
 from hil.suite.cases import load_suite
-from tests.fmu.conftest import CASE, PERIODS
+
+from .common import CASE, PERIODS
 
 #: controller output -> plant command slot
 SLOTS = {"InvCmd_SpeedReq": L.C_SPEED, "InvCmd_TorqueLimit": L.C_TORQUE_LIMIT,

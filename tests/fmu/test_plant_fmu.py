@@ -3,6 +3,13 @@ FMU behind the in-process controller, and the example co-simulation of both FMUs
 
 from __future__ import annotations
 
+import pytest
+
+from .common import REASON
+
+pytest.importorskip("pythonfmu", reason=REASON)
+pytest.importorskip("fmpy", reason=REASON)
+
 import subprocess
 import sys
 import xml.etree.ElementTree as ET
@@ -19,7 +26,8 @@ from firmware_model import slots as L
 from hil.harness.closed_loop import run
 from hil.plant import load_rig
 from hil.suite.cases import load_suite
-from tests.fmu.conftest import CASE, PERIODS
+
+from .common import CASE, PERIODS
 
 ROOT = Path(__file__).resolve().parents[2]
 #: sensor channel -> plant output

@@ -3,6 +3,13 @@ the project's own plant FMU reproduces the in-process closed loop; bad mappings 
 
 from __future__ import annotations
 
+import pytest
+
+from .common import REASON
+
+pytest.importorskip("pythonfmu", reason=REASON)
+pytest.importorskip("fmpy", reason=REASON)
+
 from pathlib import Path
 
 import numpy as np
@@ -17,7 +24,8 @@ from hil.harness.closed_loop import run, sensors_of
 from hil.plant import Command as PlantCommand
 from hil.plant_fmu.external import FmuPlant, load_plant_map
 from hil.suite.cases import load_suite
-from tests.fmu.conftest import CASE
+
+from .common import CASE
 
 MAP = Path(__file__).resolve().parents[2] / "hil" / "data" / "plant_fmu_map.toml"
 PERIODS = 700  # rest and the ramp into Q1
