@@ -111,3 +111,16 @@ def test_the_example_cosimulation_of_both_fmus_is_the_closed_loop(
     have = np.column_stack([got["Press_Pist"], got["Motion_RodPosition"]])[1:]
     assert _rel(have, want) <= 1e-9
     np.testing.assert_array_equal(got["InvCmd_SpeedReq"], ref.cmd[:, L.C_SPEED])
+
+
+def test_the_commands_refuse_a_bad_parameter_file_writing_nothing(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.toml"
+    bad.write_text((ROOT / "hil" / "data" / "rig.toml").read_text()
+                   .replace("[cylinder]", "[cylinder]\nbogus = 1.0", 1))
+    for cmd in ([sys.executable, "-m", "hil", "fmu", str(tmp_path / "p.fmu"), "--rig", str(bad)],
+                [sys.executable, "-m", "eha_ctrl.cli", "fmu", str(tmp_path / "c.fmu"),
+                 "--params", str(bad)]):
+        res = subprocess.run(cmd, capture_output=True, text=True, timeout=120, cwd=ROOT)
+        assert res.returncode == 2, res.stderr
+        assert res.stderr.strip().count("\n") == 0 and "unknown key" in res.stderr
+    assert not list(tmp_path.glob("*.fmu"))
