@@ -63,9 +63,11 @@ class JogState(NamedTuple):
 REST = JogState()
 
 
-def on_key(state: JogState, key: str, *, step: float, v_max: float) -> tuple[JogState, bool]:
+def on_key(state: JogState, key: str, *, step: float, v_max: float,
+           reset_frames: int = RESET_FRAMES) -> tuple[JogState, bool]:
     """(new state, quit) after ``key``: "up"/"+", "down"/"-", " " (stop), "r", "q";
-    any other key changes nothing. ``step``, ``v_max`` [m/s]."""
+    any other key changes nothing. ``step``, ``v_max`` [m/s]; ``reset_frames``: how many
+    frames "r" holds the reset for."""
     if key in ("up", "+"):
         return JogState(v=round(min(v_max, state.v + step), 9)), False
     if key in ("down", "-"):
@@ -73,7 +75,7 @@ def on_key(state: JogState, key: str, *, step: float, v_max: float) -> tuple[Jog
     if key == " ":
         return JogState(), False
     if key == "r":
-        return JogState(reset=RESET_FRAMES), False
+        return JogState(reset=reset_frames), False
     if key in ("q", "\x03", "\x04"):  # q, Ctrl-C and Ctrl-D in raw mode
         return JogState(), True
     return state, False
@@ -186,7 +188,8 @@ def _interactive(jog: Jogger, args: argparse.Namespace, stop: Callable[[], bool]
     with raw_terminal() as poll:
         def keys(state: JogState) -> tuple[JogState, bool]:
             for k in poll():
-                new, quit_ = on_key(state, k, step=args.step, v_max=args.max_velocity)
+                new, quit_ = on_key(state, k, step=args.step, v_max=args.max_velocity,
+                                    reset_frames=args.reset_frames)
                 if quit_:
                     return new, True
                 if new != state:
@@ -206,6 +209,8 @@ def add_parser(sub: Any) -> None:
     p.add_argument("--velocity", type=float, help="velocity request [m/s]")
     p.add_argument("--position", type=float, help="position request [m]")
     p.add_argument("--reset", action="store_true", help="send a reset request")
+    p.add_argument("--reset-frames", type=int, default=RESET_FRAMES,
+                   help=f"frames a reset is held for (default {RESET_FRAMES}, at 10 ms each)")
     p.add_argument("--for", dest="duration", type=float,
                    help="send for this long [s] (default: 1 with --velocity/--position)")
     p.add_argument("--step", type=float, default=0.01, help="interactive velocity step [m/s]")
@@ -219,6 +224,9 @@ def _check(args: argparse.Namespace) -> None:
                             ("--max-velocity", args.max_velocity, 1e-3, 1.0)):
         if v is not None and not lo <= v <= hi:
             raise EhaError(f"{name} [m/s]: expected {lo} <= value <= {hi}, but got {v}")
+    if not 1 <= args.reset_frames <= 1000:
+        raise EhaError(f"--reset-frames [-]: expected 1 <= value <= 1000, but got "
+                       f"{args.reset_frames}")
     if args.position is not None and not 0.0 <= args.position <= 10.0:
         raise EhaError(f"--position [m]: expected 0 <= value <= 10, but got {args.position}")
     if args.duration is not None and not 0.0 < args.duration <= 3600.0:
@@ -246,8 +254,8 @@ def jog_main(args: argparse.Namespace, bus: Any = None) -> int:
         else:
             state = JogState(v=args.velocity or 0.0,
                              x_ref=math.nan if args.position is None else args.position,
-                             reset=RESET_FRAMES if args.reset else 0)
-            default = RESET_FRAMES * jog.cycle if (args.reset and args.velocity is None
+                             reset=args.reset_frames if args.reset else 0)
+            default = args.reset_frames * jog.cycle if (args.reset and args.velocity is None
                                                    and args.position is None) else 1.0
             jog.run(lambda s: (s, False), state,
                     duration=args.duration if args.duration is not None else default,

@@ -74,9 +74,14 @@ def test_jog_extends_the_rod_over_vcan() -> None:
                 host.period()
             x0 = host.x
             # the jog lasts about 300 periods, however fast the (emulated) machine runs them
-            duration = min(120.0, max(1.5, 300 * (time.monotonic() - t0) / 20))
+            per_period = (time.monotonic() - t0) / 20  # [s] of wall time
+            duration = min(120.0, max(1.5, 300 * per_period))
+            # the daemon sees the latest request at each step: the reset must outlast a
+            # few periods (at 10 ms a frame), however slow the machine
+            reset_frames = min(1000, max(5, int(5 * per_period / 0.01) + 1))
             jog = subprocess.Popen([sys.executable, "-m", "eha_ctrl.cli", "jog", "--interface",
                                     "socketcan", "--channel", "vcan0", "--reset",
+                                    "--reset-frames", str(reset_frames),
                                     "--velocity", "0.05", "--for", f"{duration:.2f}"], text=True)
             moved = False
             while jog.poll() is None and host.k < MAX_PERIODS:
