@@ -325,9 +325,9 @@ def eha_stored_energy(y: np.ndarray, packed: np.ndarray) -> float:
     The accumulator is a boundary, so its gas is not counted. ``packed`` is ``Plant.params``.
     """
     from hil.plant import L
-    from hil.plant.core import chamber_volumes, pressures
     from hil.plant.laws import liquid_energy
     from hil.plant.pack import K_B, K_J, K_KSTOP, K_MPIST, K_PREF, K_STROKE, K_VPORT
+    from hil.plant.state import chamber_volumes, pressures
 
     alg = np.empty(L.NALG)
     pressures(y, packed, alg)
