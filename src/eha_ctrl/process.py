@@ -19,11 +19,7 @@ log = logging.getLogger("eha_ctrl.loop")
 def realtime_setup(cpu: int | None = None, priority: int = 50) -> list[str]:
     """SCHED_FIFO, mlockall and CPU affinity where permitted; returns what was not granted."""
     missing = []
-    try:
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
-    except (PermissionError, OSError, AttributeError) as exc:
-        missing.append(f"SCHED_FIFO({priority}): {exc}")
-    libc_name = ctypes.util.find_library("c")
+    libc_name = ctypes.util.find_library("c")  # may fork a helper: before SCHED_FIFO
     try:
         libc = ctypes.CDLL(libc_name, use_errno=True)
         if libc.mlockall(3) != 0:  # MCL_CURRENT | MCL_FUTURE
@@ -35,6 +31,10 @@ def realtime_setup(cpu: int | None = None, priority: int = 50) -> list[str]:
             os.sched_setaffinity(0, {cpu})
         except OSError as exc:
             missing.append(f"CPU affinity {cpu}: {exc}")
+    try:  # last: a SCHED_FIFO process that forks can starve its own child
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except (PermissionError, OSError, AttributeError) as exc:
+        missing.append(f"SCHED_FIFO({priority}): {exc}")
     for m in missing:
         log.warning("real-time set-up not granted: %s", m)
     return missing
