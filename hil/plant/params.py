@@ -16,6 +16,7 @@ from pathlib import Path
 
 from eha_ctrl.errors import ParamError
 from eha_ctrl.paramfile import load_toml, param
+from eha_ctrl.units import annulus_area, piston_area
 
 
 def orifice_k(rated_flow: float, rated_dp: float) -> float:
@@ -42,11 +43,11 @@ class Cylinder:
 
     @property
     def area_piston(self) -> float:
-        return math.pi / 4.0 * self.bore**2
+        return piston_area(self.bore)
 
     @property
     def area_annulus(self) -> float:
-        return math.pi / 4.0 * (self.bore**2 - self.rod**2)
+        return annulus_area(self.bore, self.rod)
 
     @property
     def alpha(self) -> float:

@@ -23,7 +23,7 @@ from pathlib import Path
 from eha_ctrl.errors import ParamError
 from eha_ctrl.paramfile import load_toml, param
 from eha_ctrl.types import Quadrant
-from eha_ctrl.units import RPM
+from eha_ctrl.units import RPM, annulus_area, piston_area
 
 TRANSITIONS = tuple(f"Q{a}>Q{b}" for a in range(1, 5) for b in range(1, 5) if a != b)
 
@@ -61,12 +61,12 @@ class Actuator:
     @cached_property
     def area_piston(self) -> float:
         """[m^2]"""
-        return math.pi / 4.0 * self.bore**2
+        return piston_area(self.bore)
 
     @cached_property
     def area_annulus(self) -> float:
         """[m^2]"""
-        return math.pi / 4.0 * (self.bore**2 - self.rod**2)
+        return annulus_area(self.bore, self.rod)
 
     @cached_property
     def alpha(self) -> float:

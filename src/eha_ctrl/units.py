@@ -12,3 +12,17 @@ import math
 
 #: [rad/s] per rpm (one revolution per minute)
 RPM = 2.0 * math.pi / 60.0
+
+
+def piston_area(bore: float) -> float:
+    """Piston area [m^2] of a cylinder of ``bore`` [m].
+
+    >>> round(piston_area(0.063) * 1e6, 1)  # [mm^2]
+    3117.2
+    """
+    return math.pi / 4.0 * bore**2
+
+
+def annulus_area(bore: float, rod: float) -> float:
+    """Annulus (rod-side) area [m^2] of a cylinder of ``bore`` and ``rod`` diameter [m]."""
+    return math.pi / 4.0 * (bore**2 - rod**2)
