@@ -10,7 +10,7 @@ import pytest
 MODULES = [
     "eha_ctrl.params", "eha_ctrl.quadrant", "eha_ctrl.boundaries", "eha_ctrl.throttle",
     "eha_ctrl.speed_sync", "eha_ctrl.supervisor", "eha_ctrl.position", "eha_ctrl.controller",
-    "eha_ctrl.tuning",
+    "eha_ctrl.tuning", "eha_ctrl.units",
 ]
 
 
