@@ -21,3 +21,14 @@ settings.register_profile(
 )
 settings.register_profile("dev", max_examples=25, deadline=None)
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
+
+
+import pytest  # noqa: E402
+
+
+@pytest.fixture(autouse=True)
+def _no_realtime_scheduling_in_process(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A daemon run in this process (``eha_ctrl.cli.main``) must not switch the test process
+    to SCHED_FIFO: the pool workers it forks later would inherit it and starve the machine.
+    Daemons started as processes of their own keep their real-time set-up."""
+    monkeypatch.setattr("eha_ctrl.cli.realtime_setup", lambda *a, **k: [])

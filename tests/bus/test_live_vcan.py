@@ -30,6 +30,8 @@ def _profile() -> HostProfile:
 
 
 @pytest.mark.vcan
+@pytest.mark.skipif(os.environ.get("EHA_VCAN_LONG") != "1",
+                    reason="several minutes under emulation: EHA_VCAN_LONG=1 runs it")
 @pytest.mark.skipif(not os.path.exists("/sys/class/net/vcan0"),
                     reason="no vcan0 here: run scripts/test-vcan")
 def test_live_mcap_over_vcan_matches_status_frames(tmp_path: Path) -> None:
