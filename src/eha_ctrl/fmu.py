@@ -26,9 +26,10 @@ from typing import Any
 from eha_ctrl.controller import Controller, ControllerState
 from eha_ctrl.fmi import PeriodSlave, build_fmu
 from eha_ctrl.io.codec import Codec
+from eha_ctrl.loop import FAULT_SIGNALS
 from eha_ctrl.params import ControllerParams, default_params_path, load_params
 from eha_ctrl.speed_sync import LIMIT_POWER, LIMIT_SPEED
-from eha_ctrl.types import Command, Fault, Request, Sensors, Status
+from eha_ctrl.types import Command, Request, Sensors, Status
 
 __all__ = ["EhaController", "INPUTS", "OUTPUTS", "build"]
 
@@ -58,17 +59,6 @@ COMMAND_SIGNALS = (
     ("ValveCmd_LhRod", "i_lh_rod"), ("ValveCmd_DiffPist", "diff_pist"),
     ("ValveCmd_DiffRod", "diff_rod"),
 )
-#: CTRL_Status fault bits from Fault (as the bus loop sends them)
-FAULT_SIGNALS = {
-    "CtrlSt_FltInputStale": Fault.STALE_PRESSURE | Fault.STALE_POSITION | Fault.STALE_DRIVE
-    | Fault.STALE_VALVES | Fault.STALE_REQUEST | Fault.SYNC_TIMEOUT,
-    "CtrlSt_FltInverter": Fault.DRIVE_FAULT,
-    "CtrlSt_FltValve": Fault.VALVE_FAULT,
-    "CtrlSt_FltSensor": Fault.IMPLAUSIBLE,
-    "CtrlSt_FltPressure": Fault.OVERPRESSURE,
-    "CtrlSt_FltAccu": Fault.ACC_LOW | Fault.ACC_HIGH,
-    "CtrlSt_FltTemp": Fault.OVERTEMPERATURE,
-}
 STATUS_SIGNALS = ("CtrlSt_Quadrant", "CtrlSt_Hold", "CtrlSt_SyncPhase", "CtrlSt_Mode",
                   "CtrlSt_LimSpeed", "CtrlSt_LimPower", *FAULT_SIGNALS, "CtrlSt_VelocityCmd")
 #: the controller's own status beyond CTRL_Status: name -> (type, unit, description)

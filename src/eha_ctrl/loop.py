@@ -64,7 +64,8 @@ INPUT_FRAMES = ("SENS_Pressures", "SENS_Motion", "INV_Status", "VALVE_Status")
 #: the safe state's command (motor to zero speed, LH valves closed, Diff valves off)
 HOLD_COMMAND = Command(speed=0.0, enable=True, torque_limit=HOLD_TORQUE_LIMIT)
 
-_FAULT_BITS = {
+#: CTRL_Status fault bits from Fault
+FAULT_SIGNALS = {
     "CtrlSt_FltInputStale": Fault.STALE_PRESSURE | Fault.STALE_POSITION | Fault.STALE_DRIVE
     | Fault.STALE_VALVES | Fault.STALE_REQUEST | Fault.SYNC_TIMEOUT,
     "CtrlSt_FltInverter": Fault.DRIVE_FAULT,
@@ -208,7 +209,7 @@ class BusIO:
         sig["CtrlSt_LimPower"] = int(bool(status.limits & LIMIT_POWER))
         # the velocity the loops work on (the limited request)
         sig["CtrlSt_VelocityCmd"] = self.codec.clip("CtrlSt_VelocityCmd", status.v_req)
-        for name, mask in _FAULT_BITS.items():
+        for name, mask in FAULT_SIGNALS.items():
             sig[name] = int(bool(status.faults & mask))
         sig["CtrlSt_FltE2E"] = int(drops["crc"] + drops["jump"] > 0)
         sig["CtrlSt_DropCrc"] = min(65535, drops["crc"])

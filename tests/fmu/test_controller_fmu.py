@@ -164,7 +164,7 @@ def test_status_fault_bits_are_those_of_the_bus_loop() -> None:
     from eha_ctrl import loop
     from eha_ctrl.fmu import FAULT_SIGNALS
 
-    assert dict(FAULT_SIGNALS) == dict(loop._FAULT_BITS)
+    assert dict(FAULT_SIGNALS) == dict(loop.FAULT_SIGNALS)
 
 
 def test_docstring_examples() -> None:
