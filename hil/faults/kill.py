@@ -78,10 +78,12 @@ def rig_loop(proc: object, bus: can.BusABC) -> None:
         due += period
 
 
-def serve_rig(interface: str, channel: str, x0: float, force0: float) -> int:
-    """The simulated rig in real time; frames that arrived while it was late are read
-    before the period is stepped (``RigProcess.run_realtime`` skips reading when late,
-    so on a loaded machine its drives see no commands and time out)."""
+def serve_rig(interface: str, channel: str, x0: float, force0: float,
+              lockstep: bool = False) -> int:
+    """The simulated rig in real time (``lockstep``: one period per HOST_Sync); frames that
+    arrived while it was late are read before the period is stepped
+    (``RigProcess.run_realtime`` skips reading when late, so on a loaded machine its
+    drives see no commands and time out)."""
 
     from eha_ctrl.io.bus import open_bus
     from hil.harness.rig_process import RigProcess
@@ -96,7 +98,10 @@ def serve_rig(interface: str, channel: str, x0: float, force0: float) -> int:
     plant.step(proc.nodes.command())  # compiled code loaded before "ready"
     print(RIG_READY, flush=True)
     try:
-        rig_loop(proc, bus)
+        if lockstep:
+            proc.run_lockstep()
+        else:
+            rig_loop(proc, bus)
     finally:
         bus.shutdown()
     return 0
@@ -178,17 +183,23 @@ def relaxed_params(path: str) -> str:
 
 
 class _Processes:
-    """Rig and daemon as processes; the kill is SIGKILL."""
+    """Rig and daemon as processes; the kill is SIGKILL. In real time the daemon runs with
+    :func:`relaxed_params`; in ``lockstep`` (host SYNC every period) with the reference
+    parameters."""
 
-    def __init__(self, interface: str, channel: str) -> None:
+    def __init__(self, interface: str, channel: str, lockstep: bool = False) -> None:
         import tempfile
 
         self.dir = tempfile.mkdtemp(prefix="eha-kill-")
-        params = relaxed_params(os.path.join(self.dir, "controller.toml"))
         self.common = ["--interface", interface, "--channel", channel]
-        self.daemon_args = [*self.common, "--params", params]
+        if lockstep:
+            self.daemon_args = [*self.common, "--lockstep"]
+        else:
+            params = relaxed_params(os.path.join(self.dir, "controller.toml"))
+            self.daemon_args = [*self.common, "--params", params]
         self.errlog = tempfile.TemporaryFile("w+")
-        self.rig = _spawn(["-m", "hil.faults.kill", "--serve-rig", *self.common], RIG_READY)
+        self.rig = _spawn(["-m", "hil.faults.kill", "--serve-rig", *self.common,
+                           *(["--lockstep"] if lockstep else [])], RIG_READY)
         self.ctl: subprocess.Popen[str] | None = None
 
     def start_controller(self) -> None:
@@ -322,18 +333,23 @@ def _reset_and_move(host: _Host, tries: int = 5) -> tuple[int, float]:
     return tries, moved
 
 
-def run_kill(interface: str, channel: str, *, threads: bool = False) -> KillResult:
+def run_kill(interface: str, channel: str, *, threads: bool = False,
+             lockstep: bool = False) -> KillResult:
     """The whole sequence of the module doc on ``interface``/``channel`` (``threads``:
-    rig and controller as threads, see :class:`_Threads`)."""
-    res = KillResult(interface + (" (threads)" if threads else ""))
-    parts = (_Threads if threads else _Processes)(interface, channel)
+    rig and controller as threads, see :class:`_Threads`, always in lockstep;
+    ``lockstep``: processes that step on the host's SYNC instead of in real time)."""
+    lockstep = lockstep or threads
+    res = KillResult(interface + (" (threads)" if threads else "")
+                     + (" (lockstep)" if lockstep and not threads else ""))
+    parts = _Threads(interface, channel) if threads else _Processes(interface, channel,
+                                                                     lockstep)
     bus = can.Bus(interface=interface, channel=channel, fd=True)
     try:
         host = _Host(bus)
-        host.lockstep = threads
+        host.lockstep = lockstep
         host.run(50, 0.0)
         parts.start_controller()
-        host.expect_cmd = threads
+        host.expect_cmd = lockstep
         host.run(100, 0.0)
         # the daemon starts in HOLD (inputs absent); a starved host may hold again on
         # stale inputs: the host resets until the actuator has moved (at most 5 times)
@@ -358,7 +374,7 @@ def run_kill(interface: str, channel: str, *, threads: bool = False) -> KillResu
         if first_stop and host.last_cmd_k >= 0:
             res.timeout_periods = first_stop[0][0] - host.last_cmd_k
         parts.start_controller()
-        host.expect_cmd = threads
+        host.expect_cmd = lockstep
         host.run(100, V_MOVE)
         res.resets, res.moved_after_mm = _reset_and_move(host)
         res.hold_after_reset = host.hold
@@ -393,15 +409,18 @@ def main(argv: list[str] | None = None) -> int:
                     help="udp_multicast inside a private network namespace")
     ap.add_argument("--threads", action="store_true",
                     help="rig and controller as threads (python-can virtual only)")
+    ap.add_argument("--lockstep", action="store_true",
+                    help="processes step on the host's SYNC (no wall clock)")
     ap.add_argument("--serve-rig", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.serve_rig:
-        return serve_rig(args.interface, args.channel, 0.15, FORCE)
+        return serve_rig(args.interface, args.channel, 0.15, FORCE, args.lockstep)
     if args.netns:
-        rc, out = in_netns([])
+        rc, out = in_netns(["--lockstep"] if args.lockstep else [])
         print(out, end="")
         return rc
-    res = run_kill(args.interface, args.channel, threads=args.threads)
+    res = run_kill(args.interface, args.channel, threads=args.threads,
+                   lockstep=args.lockstep)
     print(json.dumps(asdict(res)))
     return 0
 

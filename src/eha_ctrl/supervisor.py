@@ -156,8 +156,12 @@ def step(
                 f |= _ACC_HI
             # a live stream whose values never change: sensor noise makes bit-identical
             # samples of all five pressures over frozen_time improbable
+            # (only periods with a new sample count: a late frame repeats its values)
             p_now = (pp, pr, pa, pb, pacc)
-            t_frz = t_frz + dt if p_now == p_last else 0.0
+            if p_now != p_last:
+                t_frz = 0.0
+            elif s.age_pressure < dt:
+                t_frz += dt
             if p_last:
                 pd_p += a_f * ((pp - p_last[0]) / dt - pd_p)
                 pd_r += a_f * ((pr - p_last[1]) / dt - pd_r)

@@ -41,9 +41,12 @@ def test_stopped_controller_thread_drives_hold():
                     reason="real processes on udp_multicast need a private network "
                     "namespace (root, unshare)")
 def test_sigkill_daemon_processes_netns():
-    """Rig and daemon as real processes in real time on udp_multicast, in a private network
-    namespace; the daemon gets SIGKILL."""
-    p = subprocess.run([sys.executable, "-m", "hil.faults.kill", "--netns"],
+    """Rig and daemon as real processes on udp_multicast, in a private network namespace;
+    the daemon gets SIGKILL. They step on the host's SYNC: three Python processes at
+    1 kHz real time on a shared two-core machine miss 30 ms now and then, and the daemon
+    would hold on stale inputs before the kill is reached (``python -m hil.faults.kill
+    --netns`` without ``--lockstep`` runs the real-time variant by hand)."""
+    p = subprocess.run([sys.executable, "-m", "hil.faults.kill", "--netns", "--lockstep"],
                        capture_output=True, text=True, timeout=300)
     assert p.returncode == 0, p.stdout[-2000:] + p.stderr[-2000:]
     _check(json.loads(p.stdout.strip().splitlines()[-1]))
