@@ -59,6 +59,13 @@ class Diagnosis:
     updated: Model
 
     @property
+    def unused_channels(self) -> list[dict[str, str]]:
+        """The recording's channels the model uses neither as input nor as output: name, unit."""
+        used = set(self.model.inputs) | set(self.model.outputs) | {self.recording.time}
+        return [{"name": n, "unit": self.recording.units[n]} for n in self.recording.names
+                if n not in used]
+
+    @property
     def effects(self) -> list[dict[str, Any]]:
         """The chosen effects: id, params {name: {value, unit, stderr}}, held-out gain [%].
 

@@ -51,6 +51,7 @@ def summary(d: Diagnosis) -> dict[str, Any]:
     return {
         "recording": d.recording.source,
         "model": d.model.name,
+        "unused_channels": d.unused_channels,
         "mismatch": _located(d.before),
         "effects": d.effects,
         "nothing_missing": sel.nothing_missing,
@@ -158,6 +159,10 @@ def markdown(d: Diagnosis, s: dict[str, Any]) -> str:
                          f"{max(abs(float(u['corr_level'])), abs(float(u['corr_edges']))):.2f})"
                          for u in flagged) if flagged else "none lines up with the residual"
                if d.before.unused else "none recorded"), ""]
+    unused = d.unused_channels
+    out += [f"Recorded channels the model does not use ({len(unused)}): "
+            + (", ".join(f"{u['name']} [{u['unit']}]" for u in unused) if unused else "none"),
+            ""]
     out += ["## 2-3. What was left out, fitted", ""]
     if sel.nothing_missing:
         out += ["**Nothing missing**: no candidate effect pays for itself on held-out data "

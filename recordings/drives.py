@@ -25,8 +25,8 @@ import numpy as np
 
 from eha_ctrl.errors import ProtocolError, RecordingError
 from eha_ctrl.io.codec import Codec
-from recordings import Recording
 from recordings.can import Decoder, UndecodableFrame, decoded_frames, iter_log
+from recordings.core import Recording
 
 #: channel -> (DBC signal, unit)
 CHANNELS: dict[str, tuple[str, str]] = {
@@ -188,30 +188,142 @@ def decode_frames(frames: Iterable[can.Message], codec: Codec | None = None,
                   ) -> dict[str, np.ndarray]:
     """Per-period channels (plus ``t`` [s]) from frames in bus order; ``drives``: the
     real-drive frames to decode (default: the shipped set-up, :func:`shipped_drives`)."""
-    codec = codec if codec is not None else Codec()
-    drives = drives if drives is not None else shipped_drives()
-    latest: dict[str, float] = {}
-    rows: list[list[float]] = []
-    times: list[float] = []
-    names = list(CHANNELS)
-    row_id = codec.message(ROW_MESSAGE).frame_id
-    for msg, name, values in decoded_frames(frames, _rig_decoder(codec, drives), source):
-        latest.update({n: float(v) for n, v in values.items()})
-        if name != DRIVE_NAME and msg.arbitration_id == row_id:
-            rows.append([latest.get(CHANNELS[n][0], np.nan) for n in names])
-            times.append(float(msg.timestamp))
-    if not rows:
-        raise RecordingError(f"{source}: expected {ROW_MESSAGE} frames, but got none")
-    table = np.array(rows)
-    out = {n: table[:, i] for i, n in enumerate(names)}
-    out["t"] = np.array(times) - times[0]
+    table = decode_table(frames, codec, source, drives)
+    out = {n: table.columns[n] for n in CHANNELS}
+    out["t"] = table.times - table.times[0]
     return out
 
 
-def load_can_recording(path: str | os.PathLike[str]) -> Recording:
-    """A CAN log (.blf, .asc, .log, .mf4) as a :class:`recordings.Recording` of the rig."""
-    ch = decode_frames(iter_log(path), source=str(path))
+class FrameTable:
+    """Every own-DBC signal sampled at each ``SENS_Motion`` (see :func:`decode_table`).
+
+    ``columns``: channel -> values, one per row (NaN before the signal's first frame):
+    the rig's channels (:data:`CHANNELS`) under their names, every other signal of the DBC
+    as ``MESSAGE.SIGNAL``; ``units`` their SI units; ``times`` the rows' receive times [s];
+    ``syncs`` the ``HOST_Sync`` counter in force at each row (NaN before the first SYNC).
+    """
+
+    def __init__(self, columns: dict[str, np.ndarray], units: dict[str, str],
+                 times: np.ndarray, syncs: np.ndarray) -> None:
+        self.columns = columns
+        self.units = units
+        self.times = times
+        self.syncs = syncs
+
+
+def decode_table(frames: Iterable[can.Message], codec: Codec | None = None,
+                 source: str = "<frames>", drives: DriveChannels | None = None) -> FrameTable:
+    """The one decode loop of a rig's CAN log: a row at every ``SENS_Motion``, holding the
+    latest value of every signal (own DBC and, through ``drives``, the real drives')."""
+    codec = codec if codec is not None else Codec()
+    drives = drives if drives is not None else shipped_drives()
+    by_signal = {sig: n for n, (sig, _) in CHANNELS.items()}
+    names: list[str] = list(CHANNELS)
     units = {n: u for n, (_, u) in CHANNELS.items()}
+    index: dict[str, int] = {sig: i for i, (sig, _) in enumerate(CHANNELS.values())}
+    for m in codec.db.messages:
+        for s in m.signals:
+            if s.name not in by_signal:
+                index[s.name] = len(names)
+                names.append(f"{m.name}.{s.name}")
+                units[names[-1]] = codec.signals[s.name].unit
+    latest = np.full(len(names), np.nan)
+    rows: list[np.ndarray] = []
+    times: list[float] = []
+    syncs: list[float] = []
+    sync = np.nan
+    row_id = codec.message(ROW_MESSAGE).frame_id
+    sync_id = codec.message("HOST_Sync").frame_id
+    for msg, name, values in decoded_frames(frames, _rig_decoder(codec, drives), source):
+        for n, v in values.items():
+            latest[index[n]] = float(v)
+        if name == DRIVE_NAME:
+            continue
+        if msg.arbitration_id == sync_id:
+            sync = float(values["Sync_Counter"])
+        elif msg.arbitration_id == row_id:
+            rows.append(latest.copy())
+            times.append(float(msg.timestamp))
+            syncs.append(sync)
+    if not rows:
+        raise RecordingError(f"{source}: expected {ROW_MESSAGE} frames (ID 0x{row_id:03X}) "
+                             f"of the project's DBC, but got none")
+    table = np.array(rows)
+    return FrameTable({n: table[:, i] for i, n in enumerate(names)}, units,
+                      np.array(times), np.array(syncs))
+
+
+#: the largest run of missing periods a recording may have before it is refused
+MAX_GAP_PERIODS = 10_000
+
+
+def control_period(codec: Codec | None = None) -> float:
+    """The control period [s]: the DBC's cycle time of the row message (``SENS_Motion``)."""
+    codec = codec if codec is not None else Codec()
+    return float(codec.message(ROW_MESSAGE).cycle_time or 1) * 1e-3
+
+
+def period_indices(syncs: np.ndarray, source: str) -> tuple[np.ndarray, np.ndarray]:
+    """(rows kept, their period index from 0) of a :class:`FrameTable`.
+
+    Without ``HOST_Sync`` frames in the log the k-th row is period k. With them each row
+    belongs to the SYNC before it: rows before the first SYNC are left out, and of two rows
+    in one period the later is kept. The 32-bit counter may wrap; a counter that goes back
+    or jumps by more than :data:`MAX_GAP_PERIODS` raises RecordingError.
+    """
+    n = syncs.size
+    if not np.isfinite(syncs).any():
+        return np.arange(n), np.arange(n)
+    rows = np.flatnonzero(np.isfinite(syncs))
+    c = syncs[rows].astype(np.int64)
+    d = np.diff(c)
+    d = np.where(d < -(2**31), d + 2**32, d)
+    bad = np.flatnonzero((d < 0) | (d > MAX_GAP_PERIODS))
+    if bad.size:
+        k = int(bad[0])
+        raise RecordingError(
+            f"{source}: HOST_Sync.Sync_Counter: expected one run with consecutive periods, "
+            f"but got {int(c[k + 1])} after {int(c[k])} (row {int(rows[k + 1]) + 1} of "
+            f"{ROW_MESSAGE})")
+    idx = np.concatenate([[0], np.cumsum(d)])
+    last = np.concatenate([idx[1:] != idx[:-1], [True]])
+    return rows[last], idx[last]
+
+
+def load_can_recording(path: str | os.PathLike[str], *, period: float | None = None,
+                       drives: DriveChannels | None = None) -> Recording:
+    """A CAN log (.blf, .asc, .log, .csv frame log, bus-logging .mf4) as a recording of the rig.
+
+    The frames are decoded by :func:`decode_table` (the decoding of ``replay --bus``
+    results): one row per period at ``SENS_Motion``, the rig's channels under their names
+    (as the CSV of the same run names them), every other signal of the DBC as
+    ``MESSAGE.SIGNAL``, all in SI units. The rows are put on the control period ``period``
+    (default :func:`control_period`): row k at k*period, the period taken from the
+    ``HOST_Sync`` counter where the log has SYNC frames (:func:`period_indices`); a
+    missing period holds the previous one's values (counted in the constant
+    ``missing_periods``). Samples before a signal's first frame take its first value; a
+    signal never received is left out.
+    """
+    source = str(path)
+    codec = Codec()
+    table = decode_table(iter_log(path), codec, source, drives)
+    dt = period if period is not None else control_period(codec)
+    rows, idx = period_indices(table.syncs, source)
+    grid = np.arange(int(idx[-1]) + 1)
+    pos = np.searchsorted(idx, grid, side="right") - 1
+    channels: dict[str, np.ndarray] = {}
+    units: dict[str, str] = {}
+    for name, col in table.columns.items():
+        a = col[rows][pos]
+        seen = np.flatnonzero(np.isfinite(a))
+        if not seen.size:
+            continue
+        a[: seen[0]] = a[seen[0]]
+        channels[name] = a
+        units[name] = table.units[name]
+    channels["t"] = grid * dt
     units["t"] = "s"
-    keep = {n: a for n, a in ch.items() if not np.isnan(a).all()}
-    return Recording.from_arrays(keep, {n: units[n] for n in keep}, source=str(path))
+    return Recording.from_arrays(
+        channels, units, source=source,
+        constants={"period": dt, "missing_periods": float(grid.size - idx.size)},
+        constant_units={"period": "s", "missing_periods": "-"})
