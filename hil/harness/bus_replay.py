@@ -14,6 +14,7 @@ force times velocity).
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -42,8 +43,9 @@ def parse_bus(spec: str) -> tuple[str, str]:
 
 
 def run_case_over_bus(case: Any, interface: str, channel: str, workdir: Path,
-                      period: float = 1e-3) -> Result:
-    """Run one case in lockstep over ``interface:channel``; the recording stays in workdir."""
+                      period: float = 1e-3, plant_args: Sequence[str] = ()) -> Result:
+    """Run one case in lockstep over ``interface:channel``; the recording stays in workdir.
+    ``plant_args``: the rig's plant options (``PlantSetup.rig_args``)."""
     import can
 
     from eha_ctrl.io.bus import open_bus
@@ -54,7 +56,7 @@ def run_case_over_bus(case: Any, interface: str, channel: str, workdir: Path,
                        force=np.array([case.force(t) for t in tk]))
     rig_args = ["-m", "hil", "rig", "--interface", interface, "--channel", channel,
                 "--lockstep", "--x0", str(case.spec.x0), "--force0", str(case.force(0.0)),
-                "--max-periods", str(n)]
+                "--max-periods", str(n), *plant_args]
     ctl_args = ["-m", "eha_ctrl.cli", "run", "--interface", interface, "--channel", channel,
                 "--lockstep", "--max-steps", str(n)]
     rec_path = workdir / "recordings" / f"{case.name}.blf"

@@ -18,6 +18,7 @@ import time
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import can
@@ -78,6 +79,7 @@ class DriveSetup:
         return ["--inverter", self.inverter, "--inverter-node-id", str(self.node_id),
                 "--valves", self.rig_valves]
 
+
     def answer(self, codec: Codec, period: float = 1e-3) -> dict[int, str]:
         """What the controller sends every period (the host waits for it)."""
         return answer_frames(codec, inverter=self.inverter, valves=self.rig_valves,
@@ -95,6 +97,36 @@ class DriveSetup:
         io = make_io(bus, cfg, drive_bus, valve_bus)
         assert isinstance(io, BusIO)
         return io
+
+
+@dataclass(frozen=True)
+class PlantSetup:
+    """The plant behind the rig's nodes: the built-in one, or a user's co-simulation FMU
+    ``fmu`` with the mapping ``map`` (default: the project's own plant FMU's;
+    :class:`hil.plant_fmu.external.FmuPlant`)."""
+
+    fmu: str = ""
+    map: str = ""
+
+    def make(self, x0: float, force0: float) -> Any:
+        """The plant at rest at ``x0`` [m] under the rig force ``force0`` [N]."""
+        from hil.harness.rig_process import make_plant
+        from hil.plant import InitialConditions
+
+        return make_plant(InitialConditions(x0=x0, force0=force0),
+                          plant_fmu=Path(self.fmu) if self.fmu else None,
+                          plant_map=Path(self.map) if self.map else None)
+
+    def close(self, plant: Any) -> None:
+        """Free an FMU plant made by :meth:`make`."""
+        if self.fmu:
+            plant.close()
+
+    def rig_args(self) -> list[str]:
+        """The rig process's options for this plant."""
+        return ([*(["--plant-fmu", self.fmu] if self.fmu else []),
+                 *(["--plant-map", self.map] if self.map else [])])
+
 
 
 def _toml_value(v: Any) -> str:

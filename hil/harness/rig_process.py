@@ -226,18 +226,17 @@ def make_nodes(bus: object, plant: Plant, *, inverter: str = "own", inverter_nod
     return DriveRigNodes(bus, inverter=inv, valves=val, force0=plant.initial.force0)
 
 
-def main(argv: list[str]) -> int:
-    """``python -m hil rig``: run the simulated rig on a bus."""
-    from eha_ctrl.io.bus import open_buses
+def _parser() -> argparse.ArgumentParser:
+    from eha_ctrl.io.bus import add_bus_arguments
 
     ap = argparse.ArgumentParser(prog="python -m hil rig", description=__doc__.splitlines()[0])
-    ap.add_argument("--interface", default="socketcan")
-    ap.add_argument("--channel", default="vcan0")
-    ap.add_argument("--drive-interface", help="the drive bus's interface (default: --interface)")
-    ap.add_argument("--drive-channel", help="a separate bus for the CiA 402 / mapped devices")
-    ap.add_argument("--valve-interface", help="the valve bus's interface")
-    ap.add_argument("--valve-channel", help="a bus of its own for the mapped valve driver")
+    add_bus_arguments(ap, interface="socketcan", channel="vcan0")
     ap.add_argument("--rig", type=Path, help="rig parameter file (default: the reference rig)")
+    ap.add_argument("--plant-fmu", type=Path, metavar="FMU",
+                    help="a co-simulation FMU as the plant (extra 'fmu'; docs/fmu.md)")
+    ap.add_argument("--plant-map", type=Path, metavar="TOML",
+                    help="--plant-fmu: its variables for the plant interface (default: "
+                    "hil/data/plant_fmu_map.toml, the project's own plant FMU)")
     ap.add_argument("--lockstep", action="store_true", help="advance on SYNC frames")
     ap.add_argument("--duration", type=float, help="real time: stop after this many seconds")
     ap.add_argument("--max-periods", type=int, help="lockstep: stop after this many periods")
@@ -251,33 +250,77 @@ def main(argv: list[str]) -> int:
     ap.add_argument("--inverter-node-id", type=int, default=5, help="CiA 402 node ID")
     ap.add_argument("--valves", default="own",
                     help="valve-driver protocol: own or mapped:PATH (mapping TOML)")
-    args = ap.parse_args(argv)
-    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(message)s",
-                        stream=sys.stderr)
-    live = RigLive.from_args(args)  # --live without foxglove-sdk fails here
-    rig = load_rig(args.rig)
-    plant = Plant(rig, initial=InitialConditions(x0=args.x0, force0=args.force0))
-    Plant(rig, initial=plant.initial).step(RigNodes(None).command())  # load compiled code now
+    return ap
+
+
+def _check_args(args: argparse.Namespace) -> None:
+    """EhaError for option combinations that cannot work, before anything is opened."""
     if args.drive_channel and args.inverter == "own" and args.valves == "own":
         raise EhaError("--drive-channel: expected --inverter cia402 or --valves mapped:PATH "
                        "(the own protocol stays on --channel), but got neither")
     if args.valve_channel and not args.valves.startswith("mapped:"):
         raise EhaError(f"--valve-channel: expected --valves mapped:PATH, but got "
                        f"{args.valves!r}")
+    if args.plant_map and not args.plant_fmu:
+        raise EhaError("--plant-map: expected --plant-fmu FMU as well, but got none")
+    if args.plant_fmu and args.rig:
+        raise EhaError("--rig: the rig file parametrises the built-in plant; with --plant-fmu "
+                       "the FMU's parameters are set in --plant-map's [parameters]")
+    if args.plant_fmu and args.live:
+        raise EhaError("--live: the rig's live view shows the built-in plant's states; "
+                       "expected no --live with --plant-fmu")
+
+
+def make_plant(initial: InitialConditions, rig: Path | None = None,
+               plant_fmu: Path | None = None, plant_map: Path | None = None) -> Any:
+    """The rig's plant, its compiled code loaded: the built-in one with the rig file ``rig``
+    or a user's co-simulation FMU ``plant_fmu`` with the mapping ``plant_map``
+    (:class:`hil.plant_fmu.external.FmuPlant`, default: the project's own plant FMU's)."""
+    if plant_fmu is not None:
+        from hil.plant_fmu.external import DEFAULT_MAP, FmuPlant
+
+        return FmuPlant(plant_fmu, plant_map or DEFAULT_MAP, initial=initial,
+                        start_command=RigNodes(None, force0=initial.force0).command())
+    params = load_rig(rig)
+    Plant(params, initial=initial).step(RigNodes(None).command())  # load compiled code now
+    return Plant(params, initial=initial)
+
+
+def _open(args: argparse.Namespace, plant: Any) -> tuple[RigProcess, list[can.BusABC]]:
+    """The rig process on its buses (all of them returned for the shutdown)."""
+    from eha_ctrl.io.bus import open_buses
+
     bus, dbus, vbus = open_buses(
         args.interface, args.channel, drive_interface=args.drive_interface or "",
         drive_channel=args.drive_channel or "", valve_interface=args.valve_interface or "",
         valve_channel=args.valve_channel or "")
-    extra = [b for b in (dbus, vbus) if b is not None]
+    buses = [b for b in (bus, dbus, vbus) if b is not None]
     try:
         nodes = make_nodes(bus, plant, inverter=args.inverter,
                            inverter_node_id=args.inverter_node_id, valves=args.valves,
                            lockstep=args.lockstep, drive_bus=dbus)
     except EhaError:
-        for b in (bus, *extra):
+        for b in buses:
             b.shutdown()
         raise
-    proc = RigProcess(bus, plant, nodes, drive_bus=dbus, valve_bus=vbus)
+    return RigProcess(bus, plant, nodes, drive_bus=dbus, valve_bus=vbus), buses
+
+
+def main(argv: list[str]) -> int:
+    """``python -m hil rig``: run the simulated rig on a bus."""
+    args = _parser().parse_args(argv)
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(message)s",
+                        stream=sys.stderr)
+    _check_args(args)
+    live = RigLive.from_args(args)  # --live without foxglove-sdk fails here
+    plant = make_plant(InitialConditions(x0=args.x0, force0=args.force0), args.rig,
+                       args.plant_fmu, args.plant_map)
+    try:
+        proc, buses = _open(args, plant)
+    except BaseException:
+        if args.plant_fmu:
+            plant.close()
+        raise
     if live is not None:
         live.start()
         proc.observer = live
@@ -293,17 +336,15 @@ def main(argv: list[str]) -> int:
         realtime_setup(None, args.priority)  # a log line names what was not granted
     print(RIG_READY, flush=True)
     try:
-        if args.lockstep:
-            stats = proc.run_lockstep(max_periods=args.max_periods)
-        else:
-            stats = proc.run_realtime(duration=args.duration)
-    except EhaError:
-        raise
+        stats = (proc.run_lockstep(max_periods=args.max_periods) if args.lockstep
+                 else proc.run_realtime(duration=args.duration))
     finally:
         if live is not None:
             live.stop()
-        for b in (bus, *extra):
+        for b in buses:
             b.shutdown()
+        if args.plant_fmu:
+            plant.close()
         for sig, h in old_handlers.items():
             signal.signal(sig, h)
     log.info("periods=%d overruns=%d drops=%s", stats.periods, stats.overruns, stats.drops)

@@ -12,8 +12,11 @@ names the FMU's variable for each command and sensor slot::
     [outputs]                        # sensor channel -> FMU output
     p_pist = "Press_Pist"            # [Pa]
     ...
+    [initial]                        # FMU parameters that take a run's initial conditions
+    x0 = "initial.x0"                # [m] rod position   (optional; '' = the FMU's own)
+    force0 = "initial.force0"        # [N] rig force      (optional)
     [parameters]                     # FMU parameters set before initialisation (optional)
-    "initial.x0" = 0.08
+    "seed" = 3
 
 ``hil/data/plant_fmu_map.toml`` maps the project's own plant FMU (``python -m hil fmu``).
 Everything is checked when the FMU is loaded: an unknown or missing key of the mapping
@@ -37,7 +40,11 @@ from eha_ctrl.fmu_cli import require_fmu_extra
 from eha_ctrl.paramfile import load, param
 from firmware_model import slots as L
 
-__all__ = ["FmuPlant", "InputMap", "OutputMap", "PlantMap", "load_plant_map"]
+__all__ = ["DEFAULT_MAP", "FmuPlant", "InitialMap", "InputMap", "OutputMap", "PlantMap",
+           "load_plant_map"]
+
+#: the mapping of the project's own plant FMU (``python -m hil fmu``)
+DEFAULT_MAP = Path(__file__).resolve().parents[1] / "data" / "plant_fmu_map.toml"
 
 
 def _var(unit: str, doc: str, optional: bool = False) -> Any:
@@ -83,13 +90,28 @@ class OutputMap:
 
 
 @dataclass(frozen=True)
+class InitialMap:
+    """The FMU parameters that take a run's initial conditions (a suite case's rod position
+    and rig force); '' leaves the FMU's own."""
+
+    x0: str = _var("m", "initial rod position", optional=True)
+    force0: str = _var("N", "initial rig force", optional=True)
+
+
+@dataclass(frozen=True)
 class PlantMap:
     """A user's plant FMU's variables for the plant interface."""
 
     inputs: InputMap = param("-")
     outputs: OutputMap = param("-")
+    initial: InitialMap = param("-", default=InitialMap())
     period: float = param("s", 1e-5, 0.1, doc="communication step = plant period",
                           default=1e-3)
+    first_period_at_init: bool = param(
+        "-", doc="the FMU runs its first period in initialisation (its outputs then are "
+        "those after one period, as the project's plant FMU does): the first step() then "
+        "returns them without a communication step, so the run keeps the built-in plant's "
+        "timing", default=False)
     #: FMU parameter -> value, set before initialisation
     parameters: tuple[tuple[str, float | int | bool], ...] = ()
 
@@ -97,6 +119,7 @@ class PlantMap:
 _C_SLOT = {"speed": L.C_SPEED, "enable": L.C_ENABLE, "torque_limit": L.C_TORQUE_LIMIT,
            "i_lh_pist": L.C_I_LHP, "i_lh_rod": L.C_I_LHR, "diff_pist": L.C_DIFF_PIST,
            "diff_rod": L.C_DIFF_ROD, "force": L.C_FORCE}
+_FLAGS = ("enable", "diff_pist", "diff_rod")  # boolean inputs
 
 
 def load_plant_map(path: str | os.PathLike[str]) -> PlantMap:
@@ -122,33 +145,54 @@ def load_plant_map(path: str | os.PathLike[str]) -> PlantMap:
 class FmuPlant:
     """A co-simulation FMU stepped as the plant (see module doc).
 
-    ``start``: FMU inputs set in initialisation (e.g. the first rig force).
+    ``start``: FMU inputs set in initialisation (e.g. the first rig force);
+    ``start_command``: a plant command array those inputs are taken from instead (e.g. the
+    rig nodes' command before any frame); ``initial``: the run's initial conditions, set on
+    the mapping's ``[initial]`` parameters (and the rig force input, if mapped, starts at
+    ``initial.force0``).
     """
 
-    def __init__(self, fmu: str | os.PathLike[str], plant_map: PlantMap | str | os.PathLike[str],
-                 *, start: dict[str, Any] | None = None) -> None:
+    def __init__(self, fmu: str | os.PathLike[str],
+                 plant_map: PlantMap | str | os.PathLike[str] = DEFAULT_MAP,
+                 *, start: dict[str, Any] | None = None, initial: Any = None,
+                 start_command: np.ndarray | None = None) -> None:
         require_fmu_extra("--plant-fmu")
         from eha_ctrl.fmi_host import FmuInstance
+        from hil.plant import InitialConditions
 
         self.map = (plant_map if isinstance(plant_map, PlantMap)
                     else load_plant_map(plant_map))
         self.period = self.map.period
+        self.initial = initial if initial is not None else InitialConditions()
         inputs = {k: v for k, v in dataclasses.asdict(self.map.inputs).items() if v}
         outputs = {k: v for k, v in dataclasses.asdict(self.map.outputs).items() if v}
-        self.fmu = FmuInstance(fmu, name="plant", parameters=dict(self.map.parameters),
-                               inputs=start or {})
+        parameters = dict(self.map.parameters)
+        start = dict(start or {})
+        if start_command is not None:
+            for key, var in inputs.items():
+                x = start_command[_C_SLOT[key]]
+                start.setdefault(var, bool(x > 0.5) if key in _FLAGS else float(x))
+        if initial is not None:
+            ini = self.map.initial
+            parameters.update({var: float(getattr(initial, key)) for key, var in
+                               (("x0", ini.x0), ("force0", ini.force0)) if var})
+            if self.map.inputs.force:
+                start.setdefault(self.map.inputs.force, float(initial.force0))
+        self.fmu = FmuInstance(fmu, name="plant", parameters=parameters, inputs=start)
         try:
             self._check(inputs, outputs)
+            self.fmu.check([v for v in dataclasses.asdict(self.map.initial).values() if v],
+                           ("parameter",))
         except BaseException:
             self.fmu.close()
             raise
-        self._inputs = [(v, _C_SLOT[k], k in ("enable", "diff_pist", "diff_rod"))
-                        for k, v in inputs.items()]
+        self._inputs = [(v, _C_SLOT[k], k in _FLAGS) for k, v in inputs.items()]
         self._outputs = [(v, L.MEAS_NAMES.index(k)) for k, v in outputs.items()]
         self._names = [v for v, _ in self._outputs]
         self.meas = np.zeros(L.NM)
         self.meas[L.M_INV_STATE] = 1.0
         self.time = 0.0
+        self._ahead = self.map.first_period_at_init  # the FMU is a period ahead
 
     def _check(self, inputs: dict[str, str], outputs: dict[str, str]) -> None:
         from eha_ctrl.fmi_host import FmuLoadError
@@ -165,10 +209,15 @@ class FmuPlant:
                                        f"'{key}': expected unit {want[key]}, but got {got}")
 
     def step(self, cmd: np.ndarray) -> np.ndarray:
-        """Advance one period under the command array; the sensor array after it."""
-        self.fmu.set({var: (cmd[slot] > 0.5) if flag else float(cmd[slot])
-                      for var, slot, flag in self._inputs})
-        self.fmu.step(self.period)
+        """Advance one period under the command array; the sensor array after it. With
+        ``first_period_at_init`` the first call only returns the outputs after the period
+        the FMU ran in initialisation (on its start inputs)."""
+        if self._ahead:
+            self._ahead = False
+        else:
+            self.fmu.set({var: (cmd[slot] > 0.5) if flag else float(cmd[slot])
+                          for var, slot, flag in self._inputs})
+            self.fmu.step(self.period)
         self.time += self.period
         return self.measure()
 

@@ -6,6 +6,7 @@
            [--valve-bus socketcan:vcan2] --inverter cia402 --valves mapped --out DIR
     replay --suite synthetic --bus direct [--inverter cia402 --valves mapped] --out DIR
     replay --suite synthetic --cases q1_q2 --out DIR --live [--live-port 8765] [--live-mcap F]
+    replay --suite synthetic --bus direct|INTERFACE:CHANNEL --plant-fmu F.fmu [--plant-map M]
 
 With ``--bus INTERFACE:CHANNEL`` every case runs in lockstep over that bus, the rig
 and the controller daemon as separate processes; the recordings (BLF) stay in
@@ -17,7 +18,9 @@ valve driver on a bus of its own). ``--bus direct`` runs
 the same lockstep with direct calls in this process and decodes its frames like a
 recording: the result any bus gives in lockstep. ``--live`` streams the in-process
 controller of the case being run to Foxglove (in-process or ``--bus direct``, one case
-after the other; :mod:`hil.suite.live`, docs/live.md). Exit status: 0 all cases pass, 1
+after the other; :mod:`hil.suite.live`, docs/live.md). ``--plant-fmu`` puts a user's
+co-simulation FMU behind the rig's nodes in place of the built-in plant (docs/fmu.md).
+Exit status: 0 all cases pass, 1
 some fail, 2 usage error.
 """
 
@@ -55,6 +58,11 @@ def _parser() -> argparse.ArgumentParser:
                    help="with --bus: the valve-driver protocol")
     p.add_argument("--valve-mapping", default="", metavar="TOML",
                    help="--valves mapped: the mapping (default: the shipped example)")
+    p.add_argument("--plant-fmu", default="", metavar="FMU",
+                   help="with --bus: a co-simulation FMU as the rig's plant (extra 'fmu')")
+    p.add_argument("--plant-map", default="", metavar="TOML",
+                   help="--plant-fmu: its variables for the plant interface (default: the "
+                   "project's own plant FMU's, hil/data/plant_fmu_map.toml)")
     p.add_argument("--no-progress", action="store_true")
     from eha_ctrl.daemon_tools import add_live_arguments
 
@@ -73,43 +81,66 @@ def suite_provenance(suite: Path, command: list[str]) -> dict[str, Any]:
                        "controller": default_params_path()}, command)
 
 
+def _drive_setup(args: argparse.Namespace) -> Any:
+    """The drive protocols of a ``--bus`` run (None in-process); EhaError for options that
+    do not go together."""
+    if args.bus is None:
+        if (args.drive_bus is not None or args.valve_bus is not None
+                or args.inverter != "own" or args.valves != "own"):
+            raise EhaError("expected --bus with --drive-bus, --inverter or --valves, but got "
+                           "none")
+        return None
+    from hil.harness.bus_replay import parse_bus
+    from hil.harness.direct import DriveSetup
+
+    for b in (args.bus, args.drive_bus, args.valve_bus):
+        if b is not None and b != "direct":
+            parse_bus(b)
+    seen = [args.bus]
+    for opt, b in (("--drive-bus", args.drive_bus), ("--valve-bus", args.valve_bus)):
+        if b is not None and ("direct" in (args.bus, b) or b in seen):
+            raise EhaError(f"{opt} {b!r}: expected a bus of its own beside "
+                           f"{', '.join(x for x in seen if x)}, but got it again")
+        seen.append(b)
+    if args.valve_bus is not None and args.valves != "mapped":
+        raise EhaError(f"--valve-bus: expected --valves mapped, but got --valves {args.valves}")
+    if args.drive_bus is not None and args.inverter == "own" and args.valves == "own":
+        raise EhaError("--drive-bus: expected --inverter cia402 or --valves mapped "
+                       "(the own protocol stays on --bus), but got neither")
+    drives = DriveSetup(inverter=args.inverter, valves=args.valves, mapping=args.valve_mapping)
+    if drives.valves == "mapped":
+        from eha_ctrl.drives import load_mapping
+
+        load_mapping(drives.mapping_path)  # a bad mapping fails before anything runs
+    return drives
+
+
+def _plant_setup(args: argparse.Namespace) -> Any:
+    """The rig's plant (:class:`hil.harness.direct.PlantSetup`); an FMU plant is loaded and
+    checked against its mapping once here, so a bad one fails before any case runs."""
+    from hil.harness.direct import PlantSetup
+
+    if args.plant_map and not args.plant_fmu:
+        raise EhaError("--plant-map: expected --plant-fmu FMU as well, but got none")
+    if not args.plant_fmu:
+        return PlantSetup()
+    if args.bus is None:
+        raise EhaError("--plant-fmu: expected --bus (direct or INTERFACE:CHANNEL): the FMU "
+                       "runs behind the rig's bus nodes, but got no --bus")
+    setup = PlantSetup(fmu=str(Path(args.plant_fmu).resolve()),
+                       map=str(Path(args.plant_map).resolve()) if args.plant_map else "")
+    setup.close(setup.make(0.05, 0.0))
+    return setup
+
+
 def replay_main(argv: list[str] | None = None) -> int:
     """Entry point of ``replay``; returns the exit status."""
     args = _parser().parse_args(argv)
-    drives = None
-    if args.bus is not None:
-        from hil.harness.bus_replay import parse_bus
-        from hil.harness.direct import DriveSetup
-
-        try:
-            for b in (args.bus, args.drive_bus, args.valve_bus):
-                if b is not None and b != "direct":
-                    parse_bus(b)
-            seen = [args.bus]
-            for opt, b in (("--drive-bus", args.drive_bus), ("--valve-bus", args.valve_bus)):
-                if b is not None and ("direct" in (args.bus, b) or b in seen):
-                    raise EhaError(f"{opt} {b!r}: expected a bus of its own beside "
-                                   f"{', '.join(x for x in seen if x)}, but got it again")
-                seen.append(b)
-            if args.valve_bus is not None and args.valves != "mapped":
-                raise EhaError("--valve-bus: expected --valves mapped, but got "
-                               f"--valves {args.valves}")
-            if args.drive_bus is not None and args.inverter == "own" and args.valves == "own":
-                raise EhaError("--drive-bus: expected --inverter cia402 or --valves mapped "
-                               "(the own protocol stays on --bus), but got neither")
-            drives = DriveSetup(inverter=args.inverter, valves=args.valves,
-                                mapping=args.valve_mapping)
-            if drives.valves == "mapped":
-                from eha_ctrl.drives import load_mapping
-
-                load_mapping(drives.mapping_path)  # a bad mapping fails before anything runs
-        except EhaError as exc:
-            print(f"replay: {exc}", file=sys.stderr)
-            return 2
-    elif (args.drive_bus is not None or args.valve_bus is not None or args.inverter != "own"
-          or args.valves != "own"):
-        print("replay: expected --bus with --drive-bus, --inverter or --valves, but got none",
-              file=sys.stderr)
+    try:
+        drives = _drive_setup(args)
+        plant = _plant_setup(args)
+    except EhaError as exc:
+        print(f"replay: {exc}", file=sys.stderr)
         return 2
     if args.workers < 1:
         print(f"replay: expected --workers >= 1, but got {args.workers}", file=sys.stderr)
@@ -128,7 +159,7 @@ def replay_main(argv: list[str] | None = None) -> int:
         from hil.suite.live import run_cases_live
 
         try:
-            results = run_cases_live(cases, args, drives)
+            results = run_cases_live(cases, args, drives, plant)
         except EhaError as exc:
             print(f"replay: {exc}", file=sys.stderr)
             return 2
@@ -139,7 +170,7 @@ def replay_main(argv: list[str] | None = None) -> int:
             results = run_cases_over_bus(cases, args.bus, args.out,
                                          progress=not args.no_progress, drives=drives,
                                          drive_bus=args.drive_bus,
-                                         valve_bus=args.valve_bus)
+                                         valve_bus=args.valve_bus, plant=plant)
         except EhaError as exc:
             print(f"replay: {exc}", file=sys.stderr)
             return 2

@@ -42,9 +42,10 @@ class CaseOffset:
 
 
 def run_cases_live(cases: list[Case], args: argparse.Namespace,
-                   drives: Any = None) -> list[tuple[dict[str, Any], Any]]:
+                   drives: Any = None, plant: Any = None) -> list[tuple[dict[str, Any], Any]]:
     """Run ``cases`` with the live view of ``args`` (``--live-port``, ``--live-mcap``,
-    ``--live-queue``); in-process, or ``--bus direct``."""
+    ``--live-queue``); in-process, or ``--bus direct`` (with ``plant``, a
+    :class:`hil.harness.direct.PlantSetup`)."""
     from eha_ctrl.live import LiveStream, require_foxglove
     from hil.suite.runner import DIRECT, run_case, run_case_direct, summarise
 
@@ -64,7 +65,7 @@ def run_cases_live(cases: list[Case], args: argparse.Namespace,
             if args.bus is None:
                 out.append(run_case(c, sink=sink))
             else:
-                res = run_case_direct(c, Path(args.out), drives, sink=sink)
+                res = run_case_direct(c, Path(args.out), drives, sink=sink, plant=plant)
                 out.append(summarise(c, res))
             sink.next_case()
     finally:

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
@@ -79,22 +79,25 @@ def host_profile(case: Case, period: float = 1e-3) -> Any:
 
 
 def run_case_direct(case: Case, workdir: Path, drives: Any = None,
-                    period: float = 1e-3, sink: Any = None) -> Any:
+                    period: float = 1e-3, sink: Any = None, plant: Any = None) -> Any:
     """``case`` in lockstep with direct calls (:func:`hil.harness.direct.run_direct`), its frames
     written as a recording and decoded like one from a bus: the result any bus run in
     lockstep gives (the frames are the same). ``sink``: the live view's (every step's
-    observation)."""
+    observation); ``plant``: a :class:`hil.harness.direct.PlantSetup` (default: built-in)."""
     from eha_ctrl.cli import make_step
     from eha_ctrl.observe import StepObserver
     from hil.harness.bus_replay import result_from_recording
-    from hil.harness.direct import run_direct
-    from hil.plant import Plant
+    from hil.harness.direct import PlantSetup, run_direct
 
     prof = host_profile(case, period)
     step = make_step()
-    frames = run_direct(prof, Plant(x0=case.spec.x0, force0=case.force(0.0)), step,
-                        period, drives=drives,
-                        observer=None if sink is None else StepObserver(sink, step))
+    setup = plant if plant is not None else PlantSetup()
+    the_plant = setup.make(case.spec.x0, case.force(0.0))
+    try:
+        frames = run_direct(prof, the_plant, step, period, drives=drives,
+                            observer=None if sink is None else StepObserver(sink, step))
+    finally:
+        setup.close(the_plant)
     path = workdir / "recordings" / f"{case.name}.blf"
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(".blf.tmp")
@@ -107,7 +110,7 @@ def run_case_direct(case: Case, workdir: Path, drives: Any = None,
 
 def run_case_over_buses(case: Case, bus: str, workdir: Path, drives: Any,
                         drive_bus: str | None = None, valve_bus: str | None = None,
-                        period: float = 1e-3) -> Any:
+                        period: float = 1e-3, plant_args: Sequence[str] = ()) -> Any:
     """``case`` in lockstep over ``bus`` (the drives on ``drive_bus``, the valve driver on
     ``valve_bus`` if given; all INTERFACE:CHANNEL), the rig and the daemon as processes
     with the drive protocols of ``drives`` (:class:`hil.harness.direct.DriveSetup`); the
@@ -141,7 +144,8 @@ def run_case_over_buses(case: Case, bus: str, workdir: Path, drives: Any,
     # the daemon first: its CiA 402 start-up waits for the drive's boot-up at power-on
     ctl_args = ["-m", "eha_ctrl.cli", "run", "--config", str(cfg), "--max-steps", str(n)]
     rig_args = ["-m", "hil", "rig", *rig_bus, "--lockstep", "--x0", str(case.spec.x0),
-                "--force0", str(case.force(0.0)), "--max-periods", str(n), *drives.rig_args()]
+                "--force0", str(case.force(0.0)), "--max-periods", str(n), *drives.rig_args(),
+                *plant_args]
     with rig_and_daemon(rig_args, ctl_args, daemon_first=True):
         hbus = open_bus(iface, channel, fd=True)
         dbus = open_bus(d_iface, d_channel, fd=True) if drive_bus else None
@@ -161,25 +165,29 @@ def run_case_over_buses(case: Case, bus: str, workdir: Path, drives: Any,
 def run_cases_over_bus(
     cases: Iterable[Case], bus: str, workdir: Any, *, progress: bool = True,
     drives: Any = None, drive_bus: str | None = None, valve_bus: str | None = None,
+    plant: Any = None,
 ) -> list[tuple[dict[str, Any], dict[str, np.ndarray]]]:
     """Run cases one after the other over ``bus`` (INTERFACE:CHANNEL, or ``direct``: direct
     calls) in lockstep, the rig and the controller daemon as separate processes; every
     case's recording stays in workdir. ``drives``: the drive protocols
     (:class:`hil.harness.direct.DriveSetup`, default the own), on ``drive_bus`` / ``valve_bus``
-    if given."""
+    if given; ``plant``: the rig's plant (:class:`hil.harness.direct.PlantSetup`, default
+    the built-in one)."""
     from hil.harness.bus_replay import parse_bus, run_case_over_bus
-    from hil.harness.direct import DriveSetup
+    from hil.harness.direct import DriveSetup, PlantSetup
 
     drives = drives if drives is not None else DriveSetup()
+    plant = plant if plant is not None else PlantSetup()
     workdir = Path(workdir)
     out = []
     for c in tqdm(list(cases), desc=f"cases over {bus}", disable=not progress):
         if bus == DIRECT:
-            res = run_case_direct(c, workdir, drives)
+            res = run_case_direct(c, workdir, drives, plant=plant)
         elif drives.own and not drive_bus and not valve_bus:
             iface, channel = parse_bus(bus)
-            res = run_case_over_bus(c, iface, channel, workdir)
+            res = run_case_over_bus(c, iface, channel, workdir, plant_args=plant.rig_args())
         else:
-            res = run_case_over_buses(c, bus, workdir, drives, drive_bus, valve_bus)
+            res = run_case_over_buses(c, bus, workdir, drives, drive_bus, valve_bus,
+                                      plant_args=plant.rig_args())
         out.append(summarise(c, res))
     return out

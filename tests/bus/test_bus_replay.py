@@ -128,3 +128,22 @@ def test_power_limited_run_is_judged_alike_from_its_recording(tmp_path: Path) ->
     assert any(s["CtrlSt_LimPower"] for s in st)
     # the limited request stays below the 150 mm/s asked for
     assert 0.1 < max(float(s["CtrlSt_VelocityCmd"]) for s in st) < 0.149
+
+
+@pytest.mark.vcan
+@pytest.mark.skipif(not os.path.exists("/sys/class/net/vcan0"),
+                    reason="no vcan0 here: run scripts/test-vcan")
+def test_replay_over_vcan_with_the_plant_fmu_matches_in_process(
+        in_process: tuple[Path, dict], tmp_path: Path) -> None:
+    """``hil rig --plant-fmu`` (the project's plant FMU behind the rig's nodes) and the
+    daemon as processes over vcan0: the built-in plant's sequence and verdict."""
+    pytest.importorskip("pythonfmu", reason="needs the extra 'fmu'")
+    pytest.importorskip("fmpy", reason="needs the extra 'fmu'")
+    from hil.plant_fmu import build
+
+    suite, ref = in_process
+    fmu = build(tmp_path / "EhaPlant.fmu")
+    got = replay(["--suite", str(suite), "--bus", "socketcan:vcan0", "--plant-fmu", str(fmu),
+                  "--out", str(tmp_path / "bus")])
+    check_same(ref, got)
+    assert got["passed"] == ref["passed"]

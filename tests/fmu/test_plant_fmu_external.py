@@ -41,7 +41,9 @@ def test_the_own_plant_fmu_behind_the_step_interface_is_the_closed_loop(
     ctl = Controller()
     st = ctl.initial_state()
     cmd = PlantCommand(enable=True, force=f0).to_array()
-    m = plant.measure().copy()  # the FMU ran closed_loop's first period at initialisation
+    # closed_loop's first period before the controller's first step: the FMU ran it in
+    # initialisation (first_period_at_init), so this step only returns its outputs
+    m = plant.step(cmd).copy()
     meas = np.zeros((PERIODS, L.NM))
     try:
         for k in range(PERIODS):

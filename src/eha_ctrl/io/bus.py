@@ -103,3 +103,18 @@ def open_buses(
             b.shutdown()
         raise
     return bus, dbus, vbus
+
+
+def add_bus_arguments(parser: Any, *, interface: str | None = None,
+                      channel: str | None = None, note: str = "") -> None:
+    """The bus options every process on the bus takes (``argparse`` parser): the project's
+    bus (``--interface``/``--channel``, with these defaults) and the drive and valve buses
+    of the CiA 402 and mapped devices (default: the one before). ``note`` ends the first
+    two helps, e.g. " (overrides the config)"."""
+    parser.add_argument("--interface", default=interface, help=f"python-can interface{note}")
+    parser.add_argument("--channel", default=channel, help=f"bus channel{note}")
+    parser.add_argument("--drive-interface",
+                        help="the drive bus's interface (default: --interface)")
+    parser.add_argument("--drive-channel", help="a separate bus for the CiA 402 / mapped drives")
+    parser.add_argument("--valve-interface", help="the valve bus's interface")
+    parser.add_argument("--valve-channel", help="a bus of its own for the mapped valve driver")
