@@ -119,6 +119,20 @@ def test_a_frozen_pressure_stream_is_implausible() -> None:
     assert out.hold and Fault(out.faults) == Fault.IMPLAUSIBLE
 
 
+def test_a_late_pressure_frame_is_not_a_frozen_stream() -> None:
+    """Periods without a new sample (the age grows) repeat the last values: they do not
+    count as frozen, so with an age limit above frozen_time a late stream is only STALE once
+    it is older than its limit, never IMPLAUSIBLE."""
+    lax = replace(P, supervisor=replace(SP, age_pressure=3 * SP.frozen_time))
+    n = int(round(2 * SP.frozen_time / DT))
+    state = SupervisorState()
+    for k in range(n):
+        late = sensors(age_pressure=(k + 1) * DT)  # one frame, then none for n periods
+        state, out, _ = sv.step(state, SupervisorInputs(late, REQ, k * DT), lax, DT)
+        assert not out.hold, (k, Fault(out.faults))
+    assert state.t_frozen == 0.0
+
+
 @pytest.mark.parametrize("rod", [False, True])
 def test_a_port_pressure_contradicting_an_open_lh_valve_is_implausible(rod: bool) -> None:
     i_full = P.actuator.lh_current_full
