@@ -297,7 +297,7 @@ def recording_load(path: str, drive_bitrate: float, period: float = 1e-3,
     return out
 
 
-def main() -> int:
+def _parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=2000, help="latency samples per bus")
     ap.add_argument("--udp", action="store_true", help="also measure udp_multicast (netns)")
@@ -311,17 +311,13 @@ def main() -> int:
     ap.add_argument("--recording", help="measure the load per bus of this recording instead")
     ap.add_argument("--drive-bitrate", type=float, default=1e6,
                     help="--recording: the drive bus's (classic) bit rate [bit/s]")
-    args = ap.parse_args()
-    if args.recording:
-        rl = recording_load(args.recording, args.drive_bitrate)
-        print(f"machine bus {rl['machine_bus_realtime_pct']} %, inverter bus "
-              f"{rl['inverter_bus_realtime_pct']} %, valve bus {rl['valve_bus_pct']} %, both "
-              f"drives on one bus {rl['drive_bus_realtime_pct']} % (real-time cycles)")
-        print(json.dumps(rl))
-        return 0
+    return ap
+
+
+def _inner(args: argparse.Namespace) -> dict[str, object] | list[float] | None:
+    """The result of a mode this script runs in a child process (None: the main run)."""
     if args.loop_inner:
-        print(json.dumps(loop_inner(args.loop_inner, args.loop_tick)))
-        return 0
+        return loop_inner(args.loop_inner, args.loop_tick)
     if args.udp_responder:
         react: list[float] = []
         bus = udp_bus()
@@ -331,21 +327,22 @@ def main() -> int:
             responder(bus, codec, args.udp_responder, react)
         finally:
             bus.shutdown()
-        print(json.dumps(react))
-        return 0
+        return react
     if args.udp_inner:
-        print(json.dumps(udp_inner(args.udp_inner)))
-        return 0
+        return udp_inner(args.udp_inner)
+    return None
 
+
+def _virtual_result(n: int) -> dict[str, object]:
     codec = Codec()
     load = bus_load(can_db.load_database())
     dec, full = decode_cost(codec)
     print(f"decode: {dec:.1f} µs/frame; full receive path (E2E+decode+store): {full:.1f} µs/frame")
     print(f"bus load (worst case, default set-up): {100 * load.total:.1f} %")
-    virt = virtual_latency(codec, args.n)
+    virt = virtual_latency(codec, n)
     print(f"virtual, {STAND_IN}: reaction p50 {virt['p50']:.0f} µs p99 {virt['p99']:.0f} µs; "
           f"round trip p50 {virt['rtt_p50']:.0f} µs p99 {virt['rtt_p99']:.0f} µs")
-    result: dict[str, object] = {
+    return {
         "decode_us_per_frame": round(dec, 2),
         "rx_us_per_frame": round(full, 2),
         "bus_load_pct": round(100 * load.total, 2),
@@ -359,67 +356,86 @@ def main() -> int:
         "load_avg_1min": round(os.getloadavg()[0], 2),  # p99 figures depend on it
         "cpus": os.cpu_count(),
     }
+
+
+def _udp_result(n: int) -> dict[str, object] | str:
+    udp = udp_latency(n)
+    if not isinstance(udp, dict):
+        print(f"udp_multicast: {udp}")
+        return udp
+    print(f"udp_multicast (2 processes, private netns): reaction p50 {udp['p50']:.0f} µs "
+          f"p99 {udp['p99']:.0f} µs; round trip p50 {udp['rtt_p50']:.0f} µs "
+          f"p99 {udp['rtt_p99']:.0f} µs")
+    return {
+        "where": "python-can udp_multicast, 2 processes, private network namespace",
+        "reaction_latency_p50_us": round(udp["p50"], 1),
+        "reaction_latency_p99_us": round(udp["p99"], 1),
+        "round_trip_p50_us": round(udp["rtt_p50"], 1),
+        "round_trip_p99_us": round(udp["rtt_p99"], 1),
+        "samples": udp["n"],
+    }
+
+
+def _loop_result(seconds: float, tick: bool) -> dict[str, object] | str:
+    """Daemon and rig in real time over udp_multicast for ``seconds`` (private netns)."""
+    if os.geteuid() != 0 or shutil.which("unshare") is None:
+        return "skipped: needs root and unshare for a private network namespace"
+    cmd = (f"{NETNS_SETUP} && exec {sys.executable} {__file__} --loop-inner {seconds}"
+           + (" --loop-tick" if tick else ""))
+    load_before = os.getloadavg()[0]
+    res = subprocess.run(["unshare", "-n", "sh", "-c", cmd], capture_output=True,
+                         text=True, timeout=600)
+    load_after = os.getloadavg()[0]
+    if res.returncode != 0:
+        return f"failed: {res.stderr.strip()[-400:]}"
+    lp = json.loads(res.stdout.strip().splitlines()[-1])
+    loop = {
+        "where": "udp_multicast, controller daemon and rig as real-time processes, "
+                 "private network namespace",
+        "reaction_latency_p50_us": round(lp.get("reaction_p50_us", float("nan")), 1),
+        "reaction_latency_p99_us": round(lp.get("reaction_p99_us", float("nan")), 1),
+        "overrun_rate_pct": round(lp["overrun_rate_pct"], 3),
+        "step_p50_us": round(lp.get("step_p50_us", float("nan")), 1),
+        "step_p99_us": round(lp.get("step_p99_us", float("nan")), 1),
+        "steps": lp["steps"],
+        "drops": lp.get("drops", {}),
+        "clock": "clock tick" if tick else
+                 "period_sync: the daemon's SYNC, step on the period's inputs",
+        "steps_at_deadline": lp.get("steps_at_deadline"),
+        "deadline_step_rate_pct": round(lp.get("deadline_step_rate_pct", 0.0), 3),
+        "missing_at_deadline": {k[8:]: v for k, v in lp.items() if k.startswith("missing_")},
+        "load_avg_1min": {"before": round(load_before, 2), "after": round(load_after, 2)},
+    }
+    print(f"real loop over udp_multicast: reaction p50 {loop['reaction_latency_p50_us']} µs "
+          f"p99 {loop['reaction_latency_p99_us']} µs; overruns {loop['overrun_rate_pct']} %; "
+          f"load average (1 min) {load_before:.2f} -> {load_after:.2f}")
+    return loop
+
+
+def main() -> int:
+    args = _parser().parse_args()
+    if args.recording:
+        rl = recording_load(args.recording, args.drive_bitrate)
+        print(f"machine bus {rl['machine_bus_realtime_pct']} %, inverter bus "
+              f"{rl['inverter_bus_realtime_pct']} %, valve bus {rl['valve_bus_pct']} %, both "
+              f"drives on one bus {rl['drive_bus_realtime_pct']} % (real-time cycles)")
+        print(json.dumps(rl))
+        return 0
+    inner = _inner(args)
+    if inner is not None:
+        print(json.dumps(inner))
+        return 0
+    result = _virtual_result(args.n)
     if args.udp:
-        udp = udp_latency(args.n)
-        if isinstance(udp, dict):
-            print(f"udp_multicast (2 processes, private netns): reaction p50 {udp['p50']:.0f} µs "
-                  f"p99 {udp['p99']:.0f} µs; round trip p50 {udp['rtt_p50']:.0f} µs "
-                  f"p99 {udp['rtt_p99']:.0f} µs")
-            result["udp_multicast"] = {
-                "where": "python-can udp_multicast, 2 processes, private network namespace",
-                "reaction_latency_p50_us": round(udp["p50"], 1),
-                "reaction_latency_p99_us": round(udp["p99"], 1),
-                "round_trip_p50_us": round(udp["rtt_p50"], 1),
-                "round_trip_p99_us": round(udp["rtt_p99"], 1),
-                "samples": udp["n"],
-            }
-        else:
-            print(f"udp_multicast: {udp}")
-            result["udp_multicast"] = udp
+        result["udp_multicast"] = _udp_result(args.n)
     if args.loop > 0:
-        if os.geteuid() != 0 or shutil.which("unshare") is None:
-            result["loop"] = "skipped: needs root and unshare for a private network namespace"
-        else:
-            cmd = (f"{NETNS_SETUP} && exec {sys.executable} {__file__} --loop-inner {args.loop}"
-                   + (" --loop-tick" if args.loop_tick else ""))
-            load_before = os.getloadavg()[0]
-            res = subprocess.run(["unshare", "-n", "sh", "-c", cmd], capture_output=True,
-                                 text=True, timeout=600)
-            load_after = os.getloadavg()[0]
-            if res.returncode != 0:
-                result["loop"] = f"failed: {res.stderr.strip()[-400:]}"
-            else:
-                lp = json.loads(res.stdout.strip().splitlines()[-1])
-                loop = {
-                    "where": "udp_multicast, controller daemon and rig as real-time processes, "
-                             "private network namespace",
-                    "reaction_latency_p50_us": round(lp.get("reaction_p50_us", float("nan")), 1),
-                    "reaction_latency_p99_us": round(lp.get("reaction_p99_us", float("nan")), 1),
-                    "overrun_rate_pct": round(lp["overrun_rate_pct"], 3),
-                    "step_p50_us": round(lp.get("step_p50_us", float("nan")), 1),
-                    "step_p99_us": round(lp.get("step_p99_us", float("nan")), 1),
-                    "steps": lp["steps"],
-                    "drops": lp.get("drops", {}),
-                    "clock": "clock tick" if args.loop_tick else
-                             "period_sync: the daemon's SYNC, step on the period's inputs",
-                    "steps_at_deadline": lp.get("steps_at_deadline"),
-                    "deadline_step_rate_pct": round(lp.get("deadline_step_rate_pct", 0.0), 3),
-                    "missing_at_deadline": {k[8:]: v for k, v in lp.items()
-                                            if k.startswith("missing_")},
-                    "load_avg_1min": {"before": round(load_before, 2),
-                                      "after": round(load_after, 2)},
-                }
-                print(f"real loop over udp_multicast: reaction p50 "
-                      f"{loop['reaction_latency_p50_us']} µs p99 "
-                      f"{loop['reaction_latency_p99_us']} µs; overruns "
-                      f"{loop['overrun_rate_pct']} %; load average (1 min) "
-                      f"{load_before:.2f} -> {load_after:.2f}")
-                result["loop"] = loop
-                result["reaction_latency_p50_us"] = loop["reaction_latency_p50_us"]
-                result["reaction_latency_p99_us"] = loop["reaction_latency_p99_us"]
-                result["overrun_rate_pct"] = loop["overrun_rate_pct"]
-                result["where"] = loop["where"]
-                result.pop("responder", None)
+        loop = _loop_result(args.loop, args.loop_tick)
+        result["loop"] = loop
+        if isinstance(loop, dict):
+            for key in ("reaction_latency_p50_us", "reaction_latency_p99_us",
+                        "overrun_rate_pct", "where"):
+                result[key] = loop[key]
+            result.pop("responder", None)
     print(json.dumps(result))
     return 0
 
