@@ -32,7 +32,8 @@ class _Parser(argparse.ArgumentParser):
 
 def _parser() -> argparse.ArgumentParser:
     p = _Parser(prog="diagnose", description="Locate and explain model/recording mismatch.")
-    p.add_argument("recording", help="recording file (.mat EMPS, .csv with units, .mf4)")
+    p.add_argument("recording", help="recording file: .mat, .csv (channels with units, or a "
+                   "python-can frame log), .mf4 (channels or bus logging), .blf, .asc, .log")
     p.add_argument("--model", default="emps", help="emps, rig, or a model TOML file")
     p.add_argument("--json", type=Path, help="write the JSON summary here")
     p.add_argument("--report", type=Path, help="write report.md, plots and model.toml here")

@@ -5,6 +5,7 @@
     eha-ctrl run --interface socketcan --channel vcan0 --lockstep
     eha-ctrl check --config daemon.toml [--params controller.toml]
     eha-ctrl run --channel can0 --live [--live-port 8765] [--live-mcap run.mcap]   live view
+    eha-ctrl run --channel can0 --record run.blf               black box (eha_ctrl.blackbox)
     eha-ctrl jog --channel vcan0 --velocity 0.05 --for 2       jog (eha_ctrl.jog)
     eha-ctrl reload --pid N                                    re-read the parameter file
     eha-ctrl run --channel can0 --inverter cia402 --inverter-node-id 5 \
@@ -42,6 +43,8 @@ from pathlib import Path
 
 import can
 
+from eha_ctrl.blackbox import FORMATS as RECORD_FORMATS
+from eha_ctrl.blackbox import BlackBox
 from eha_ctrl.daemon_tools import DaemonTools, add_live_arguments
 from eha_ctrl.drives import (
     INVERTERS,
@@ -237,10 +240,20 @@ def _run(args: argparse.Namespace) -> int:
     ds = drive_settings(cfg)
     inverter_factory(cfg.inverter, ds)
     valve_factory(cfg.valves, ds)
-    bus, dbus, vbus = open_buses(
-        cfg.interface, cfg.channel, drive_interface=cfg.drive_interface,
-        drive_channel=cfg.drive_channel, valve_interface=cfg.valve_interface,
-        valve_channel=cfg.valve_channel)
+    # the black box (--record): its file opened before the bus is touched
+    box = BlackBox(args.record) if args.record is not None else None
+    try:
+        bus, dbus, vbus = open_buses(
+            cfg.interface, cfg.channel, drive_interface=cfg.drive_interface,
+            drive_channel=cfg.drive_channel, valve_interface=cfg.valve_interface,
+            valve_channel=cfg.valve_channel)
+    except EhaError:
+        if box is not None:
+            box.abort()
+        raise
+    if box is not None:  # every frame of every bus, received and sent
+        bus = box.wrap(bus) or bus
+        dbus, vbus = box.wrap(dbus), box.wrap(vbus)
     extra = [b for b in (dbus, vbus) if b is not None]  # the drive and valve buses
     try:
         io = make_io(bus, cfg, dbus, vbus)
@@ -250,6 +263,8 @@ def _run(args: argparse.Namespace) -> int:
     except EhaError:
         for b in (bus, *extra):
             b.shutdown()
+        if box is not None:
+            box.close()
         raise
 
     def _watchdog() -> None:
@@ -292,10 +307,13 @@ def _run(args: argparse.Namespace) -> int:
             b.shutdown()
         for sig, h in old_handlers.items():
             signal.signal(sig, h)
+        record = box.close() if box is not None else None
     log.info("stopped after %d steps in %.1f s: overruns=%d drops=%s", stats.steps,
              time.monotonic() - t0, stats.overruns, dict(io.rx.drops))
     if args.stats is not None:
         summary = {**stats.summary(), "drops": dict(io.rx.drops)}
+        if record is not None:
+            summary["record"] = record
         write_atomic(args.stats, json.dumps(summary) + "\n")
     return 0
 
@@ -358,6 +376,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             p.add_argument("--duration", type=float, help="stop after this many seconds")
             p.add_argument("--max-steps", type=int, help="lockstep: stop after this many steps")
             p.add_argument("--stats", type=Path, help="write loop statistics (JSON) at exit")
+            p.add_argument("--record", type=Path, metavar="FILE",
+                           help="record every frame sent and received (format by suffix: "
+                           f"{', '.join(RECORD_FORMATS)}; written at exit, atomically)")
             add_live_arguments(p)
     _add_tool_parsers(sub)
     args = ap.parse_args(None if argv is None else list(argv))
