@@ -46,6 +46,8 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
+import shlex
 import shutil
 import subprocess
 import sys
@@ -191,9 +193,10 @@ def udp_latency(n: int) -> dict[str, float] | str:
     return json.loads(res.stdout.strip().splitlines()[-1])
 
 
-def loop_inner(seconds: float, tick: bool = False) -> dict[str, object]:
+def loop_inner(seconds: float, tick: bool = False, profile: str | None = None) -> dict[str, object]:
     """In the private namespace: rig + daemon in real time on udp_multicast, we are the host
-    (``tick``: the daemon steps on its clock tick, not on the period's inputs)."""
+    (``tick``: the daemon steps on its clock tick, not on the period's inputs; ``profile``:
+    run the daemon under cProfile and write its statistics to this file)."""
     import math
     import tempfile
 
@@ -208,11 +211,16 @@ def loop_inner(seconds: float, tick: bool = False) -> dict[str, object]:
         with open(os.path.join(tmp, "daemon.toml"), "w") as fh:
             fh.write("period_sync = false\n")
         config = ["--config", fh.name]
+    # the rig runs until the daemon is done (stopped by SIGTERM then; the duration only bounds
+    # a rig left behind): the daemon's start-up takes seconds on a loaded machine
+    rig_log = open(os.path.join(tmp, "rig.log"), "w")  # noqa: SIM115 - closed below
     rig = subprocess.Popen([sys.executable, "-m", "hil", "rig", *common, "--x0", "0.15",
-                            "--duration", str(seconds + 3.0)], stdout=subprocess.PIPE, text=True)
+                            "--duration", str(seconds + 600.0)], stdout=subprocess.PIPE,
+                           stderr=rig_log, text=True)
     assert rig.stdout is not None
     rig.stdout.readline()
-    ctl = subprocess.Popen([sys.executable, "-m", "eha_ctrl.cli", "run", *common, *config,
+    prof = ["-m", "cProfile", "-o", os.path.abspath(profile)] if profile else []
+    ctl = subprocess.Popen([sys.executable, *prof, "-m", "eha_ctrl.cli", "run", *common, *config,
                             "--duration", str(seconds), "--stats", stats],
                            stdout=subprocess.PIPE, text=True)
     assert ctl.stdout is not None
@@ -232,9 +240,16 @@ def loop_inner(seconds: float, tick: bool = False) -> dict[str, object]:
     finally:
         bus.shutdown()
         ctl.wait(timeout=30)
+        rig.terminate()
         rig.wait(timeout=30)
+        rig_log.close()
     with open(stats) as fh:
         out: dict[str, object] = json.load(fh)
+    with open(rig_log.name) as fh:  # the rig's last line: periods=N overruns=N drops={...}
+        m = re.search(r"periods=(\d+) overruns=(\d+)", fh.read())
+    if m:
+        out["rig"] = {"periods": int(m[1]), "overruns": int(m[2]),
+                      "overrun_rate_pct": 100.0 * int(m[2]) / max(1, int(m[1]))}
     return out
 
 
@@ -308,6 +323,9 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--loop-inner", type=float, help=argparse.SUPPRESS)
     ap.add_argument("--loop-tick", action="store_true",
                     help="--loop: the daemon steps on its clock tick (period_sync = false)")
+    ap.add_argument("--loop-profile", metavar="FILE",
+                    help="--loop: run the daemon under cProfile, its statistics to FILE "
+                         "(the figures then include the profiler's cost)")
     ap.add_argument("--recording", help="measure the load per bus of this recording instead")
     ap.add_argument("--drive-bitrate", type=float, default=1e6,
                     help="--recording: the drive bus's (classic) bit rate [bit/s]")
@@ -317,7 +335,7 @@ def _parser() -> argparse.ArgumentParser:
 def _inner(args: argparse.Namespace) -> dict[str, object] | list[float] | None:
     """The result of a mode this script runs in a child process (None: the main run)."""
     if args.loop_inner:
-        return loop_inner(args.loop_inner, args.loop_tick)
+        return loop_inner(args.loop_inner, args.loop_tick, args.loop_profile)
     if args.udp_responder:
         react: list[float] = []
         bus = udp_bus()
@@ -376,12 +394,14 @@ def _udp_result(n: int) -> dict[str, object] | str:
     }
 
 
-def _loop_result(seconds: float, tick: bool) -> dict[str, object] | str:
+def _loop_result(seconds: float, tick: bool,
+                 profile: str | None = None) -> dict[str, object] | str:
     """Daemon and rig in real time over udp_multicast for ``seconds`` (private netns)."""
     if os.geteuid() != 0 or shutil.which("unshare") is None:
         return "skipped: needs root and unshare for a private network namespace"
     cmd = (f"{NETNS_SETUP} && exec {sys.executable} {__file__} --loop-inner {seconds}"
-           + (" --loop-tick" if tick else ""))
+           + (" --loop-tick" if tick else "")
+           + (f" --loop-profile {shlex.quote(os.path.abspath(profile))}" if profile else ""))
     load_before = os.getloadavg()[0]
     res = subprocess.run(["unshare", "-n", "sh", "-c", cmd], capture_output=True,
                          text=True, timeout=600)
@@ -404,6 +424,7 @@ def _loop_result(seconds: float, tick: bool) -> dict[str, object] | str:
         "steps_at_deadline": lp.get("steps_at_deadline"),
         "deadline_step_rate_pct": round(lp.get("deadline_step_rate_pct", 0.0), 3),
         "missing_at_deadline": {k[8:]: v for k, v in lp.items() if k.startswith("missing_")},
+        "rig": lp.get("rig", {}),
         "load_avg_1min": {"before": round(load_before, 2), "after": round(load_after, 2)},
     }
     print(f"real loop over udp_multicast: reaction p50 {loop['reaction_latency_p50_us']} µs "
@@ -429,7 +450,7 @@ def main() -> int:
     if args.udp:
         result["udp_multicast"] = _udp_result(args.n)
     if args.loop > 0:
-        loop = _loop_result(args.loop, args.loop_tick)
+        loop = _loop_result(args.loop, args.loop_tick, args.loop_profile)
         result["loop"] = loop
         if isinstance(loop, dict):
             for key in ("reaction_latency_p50_us", "reaction_latency_p99_us",

@@ -10,6 +10,17 @@ or dimensionless ("-").
 ...                                     "Motion_RodPosition": 0.25, "Motion_Force": -1000.0})
 >>> codec.decode(0x230, data)[1]["Motion_RodPosition"]
 0.25
+
+Speed: a frame of the 1 kHz loop must cost a few microseconds, not the 20-150 µs of
+``Message.encode(strict=True)`` and ``Message.decode``, whose time goes into re-checking
+the message's structure on every call. :class:`Codec` therefore keeps one plan per
+message (:class:`_Plan`), built from cantools' own objects: the message's precompiled
+bitstruct formats (``bitstruct.c`` when present, as cantools picks them) and each signal's
+conversion. :meth:`Codec.encode` and :meth:`Codec.decode` run on the plan and produce the
+same bytes and values as cantools (``tests/io/test_fast_codec.py`` checks this for every
+message over random values). Whatever the plan does not cover exactly — a value that is
+not a plain number, out of its DBC range, a missing or unknown signal, a multiplexed or
+container message — takes cantools' strict path, which encodes it or raises as before.
 """
 
 from __future__ import annotations
@@ -18,6 +29,7 @@ import functools
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Any
 
 import cantools
 import cantools.database
@@ -34,6 +46,7 @@ SI: dict[str, tuple[str, float]] = {
 }
 
 Value = float | int
+_NUMBER = (int, float)  # what cantools encodes as a number (bool and numpy floats included)
 
 
 @dataclass(frozen=True)
@@ -64,6 +77,58 @@ def si_unit(dbc_unit: str | None) -> tuple[str, float]:
     """SI unit and factor for a DBC unit (``value_si = value_dbc * factor``)."""
     unit = dbc_unit or "-"
     return SI.get(unit, (unit, 1.0))
+
+
+@dataclass(frozen=True)
+class _Plan:
+    """Encoding and decoding of one plain (not multiplexed, not container) message, made of
+    cantools' own objects: its signals in cantools' order, their conversions and the
+    message's compiled bitstruct formats (``Message._codecs``)."""
+
+    msg: Message
+    names: frozenset[str]
+    #: per signal, cantools' order: (name, SI factor, the DBC minimum and maximum as
+    #: :meth:`Codec.to_dbc` computes them, cantools' strict limits minimum - |scale| * 1e-6
+    #: and maximum + |scale| * 1e-6 [DBC unit], cantools' scaled -> raw conversion)
+    encode: tuple[tuple[str, float, float, float, float, float, Any], ...]
+    #: (name, cantools' raw -> scaled conversion, SI factor) per signal, decode order
+    decode: tuple[tuple[str, Any, float], ...]
+    big: Any  #: the big-endian format, None when no signal is big-endian
+    little: Any  #: the little-endian format, None when no signal is little-endian
+    #: (name, lowest, highest SI value) per signal: :meth:`Codec.in_range`'s limits
+    ranges: tuple[tuple[str, float, float], ...]
+
+
+def _plan(msg: Message, infos: Mapping[str, SignalInfo]) -> _Plan | None:
+    """The plan of ``msg``, or None where only cantools' own path is exact."""
+    codecs = getattr(msg, "_codecs", None)
+    if msg.is_container or not isinstance(codecs, dict) or codecs.get("multiplexers"):
+        return None
+    signals = tuple(codecs.get("signals", ()))
+    formats = codecs.get("formats")
+    if formats is None or [s.name for s in signals] != [s.name for s in msg.signals]:
+        return None
+    enc = []
+    for s in signals:
+        info = infos[s.name]
+        tol = abs(s.conversion.scale) * 1e-6
+        lo = -math.inf if s.minimum is None else s.minimum - tol
+        hi = math.inf if s.maximum is None else s.maximum + tol
+        enc.append((s.name, info.factor, info.minimum / info.factor,
+                    info.maximum / info.factor, lo, hi, s.conversion.numeric_scaled_to_raw))
+    big = [s for s in signals if s.byte_order == "big_endian"]
+    ranges = []
+    for s in signals:
+        info = infos[s.name]
+        slack = 0.5 * info.resolution
+        ranges.append((s.name, info.minimum - slack, info.maximum + slack))
+    return _Plan(
+        msg=msg, names=frozenset(s.name for s in signals), encode=tuple(enc),
+        decode=tuple((s.name, s.conversion.raw_to_scaled, infos[s.name].factor)
+                     for s in signals),
+        big=formats.big_endian if big else None,
+        little=formats.little_endian if len(big) < len(signals) else None,
+        ranges=tuple(ranges))
 
 
 @functools.lru_cache(maxsize=1)
@@ -99,6 +164,12 @@ class Codec:
                     resolution=float(s.scale) * factor,
                     is_integer=(s.scale == 1 and s.offset == 0 and not s.is_float),
                 )
+        self._plans: dict[str, _Plan] = {}
+        for m in db.messages:
+            plan = _plan(m, self.signals)
+            if plan is not None:
+                self._plans[m.name] = plan
+        self._plans_by_id: dict[int, _Plan] = {p.msg.frame_id: p for p in self._plans.values()}
 
     def message(self, name_or_id: str | int) -> Message:
         """The cantools message for a name or a frame ID; unknown ones raise ProtocolError."""
@@ -129,6 +200,49 @@ class Codec:
         Unknown or missing signals and values out of the DBC range raise ProtocolError
         naming the frame ID.
         """
+        plan = self._plans.get(name)
+        if plan is not None and signals.keys() == plan.names:
+            data = self._encode_plan(plan, signals)
+            if data is not None:
+                return data
+        return self._encode_strict(name, signals)
+
+    def _encode_plan(self, plan: _Plan, signals: Mapping[str, Value]) -> bytes | None:
+        """``signals`` encoded on the plan; None if a value needs cantools' strict path.
+
+        What cantools' ``encode_data`` does for numbers: each value through its signal's
+        ``numeric_scaled_to_raw``, the raw values packed by the message's big- and
+        little-endian formats, the two ORed.
+        """
+        raw: dict[str, int | float] = {}
+        for name, factor, snap_lo, snap_hi, lo, hi, to_raw in plan.encode:
+            v = signals[name]
+            if not isinstance(v, _NUMBER):
+                return None
+            if factor != 1.0:  # as to_dbc
+                v = v / factor
+                if abs(v - snap_lo) <= 1e-9 * max(1.0, abs(snap_lo)):
+                    v = snap_lo
+                elif abs(v - snap_hi) <= 1e-9 * max(1.0, abs(snap_hi)):
+                    v = snap_hi
+            if not lo <= v <= hi:  # as cantools' strict range check; NaN fails too
+                return None
+            try:
+                raw[name] = to_raw(v)
+            except (ValueError, OverflowError):  # NaN, inf: the strict path raises
+                return None
+        try:
+            packed = 0
+            if plan.big is not None:
+                packed = int.from_bytes(plan.big.pack(raw), "big")
+            if plan.little is not None:
+                packed |= int.from_bytes(plan.little.pack(raw), "little")
+            return packed.to_bytes(plan.msg.length, "big")
+        except Exception:  # the strict path raises it with its message
+            return None
+
+    def _encode_strict(self, name: str, signals: Mapping[str, Value]) -> bytes:
+        """:meth:`encode` through cantools' ``Message.encode(strict=True)``."""
         msg = self.message(name)
         known = {s.name for s in msg.signals}
         extra = set(signals) - known
@@ -150,6 +264,32 @@ class Codec:
         An unknown ID or a data length other than the DBC's raises ProtocolError.
         Enumerations are returned as their integers (names: ``message(...).signals``' choices).
         """
+        plan = self._plans_by_id.get(frame_id)
+        if plan is not None and len(data) == plan.msg.length:
+            out = self._decode_plan(plan, data)
+            if out is not None:
+                return plan.msg.name, out
+        return self._decode_strict(frame_id, data)
+
+    @staticmethod
+    def _decode_plan(plan: _Plan, data: bytes | bytearray) -> dict[str, Value] | None:
+        """``data`` decoded on the plan (as cantools' ``decode_data``); None on an error."""
+        b = bytes(data)
+        try:
+            raw = plan.little.unpack(b[::-1]) if plan.little is not None else {}
+            if plan.big is not None:
+                raw.update(plan.big.unpack(b))
+        except Exception:  # the strict path raises it with its message
+            return None
+        out: dict[str, Value] = {}
+        for k, to_scaled, factor in plan.decode:
+            v = to_scaled(raw[k], False)
+            out[k] = v * factor if factor != 1.0 else v
+        return out
+
+    def _decode_strict(self, frame_id: int,
+                       data: bytes | bytearray) -> tuple[str, dict[str, Value]]:
+        """:meth:`decode` through cantools' ``Message.decode``."""
         msg = self.message(frame_id)
         if len(data) != msg.length:
             raise ProtocolError(
@@ -169,6 +309,12 @@ class Codec:
             factor = self.signals[k].factor
             out[k] = v * factor if factor != 1.0 else v
         return msg.name, out
+
+    def ranges(self, frame_id: int) -> tuple[tuple[str, float, float], ...] | None:
+        """(signal, lowest, highest SI value) of :meth:`in_range` for every signal of the
+        message ``frame_id`` (None: not a planned message, use :meth:`in_range`)."""
+        plan = self._plans_by_id.get(frame_id)
+        return None if plan is None else plan.ranges
 
     def in_range(self, signal: str, value_si: Value) -> bool:
         """True if ``value_si`` is within the DBC's [min, max] of ``signal`` (+- half a step)."""

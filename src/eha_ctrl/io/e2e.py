@@ -154,7 +154,8 @@ class E2E:
 
     @staticmethod
     def _crc(lay: Layout, data: bytes | bytearray) -> int:
-        return crc8(lay.data_id, bytes(data[: lay.crc_byte]) + bytes(data[lay.crc_byte + 1 :]))
+        i = lay.crc_byte
+        return crc8(lay.data_id, data[1:] if i == 0 else bytes(data[:i]) + bytes(data[i + 1:]))
 
     def counter_of(self, frame_id: int, data: bytes | bytearray) -> int:
         """The alive counter in ``data``."""
@@ -175,7 +176,8 @@ class E2E:
             return Verdict.LENGTH, last_counter
         if data[lay.crc_byte] != self._crc(lay, data):
             return Verdict.CRC, last_counter
-        ctr = self.counter_of(frame_id, data)
+        byte, bit = divmod(lay.counter_bit, 8)
+        ctr = (data[byte] >> bit) & 0xF
         if last_counter is None:
             return Verdict.OK, ctr
         delta = (ctr - last_counter) % COUNTER_MODULO
@@ -199,7 +201,10 @@ class E2EReceiver:
         """Check one received frame; only :attr:`Verdict.OK` (or UNPROTECTED) may be used."""
         verdict, ref = self.e2e.check(frame_id, data, self._last.get(frame_id))
         self._last[frame_id] = ref
-        self.counts.setdefault(frame_id, Counter())[verdict] += 1
+        counts = self.counts.get(frame_id)
+        if counts is None:
+            counts = self.counts[frame_id] = Counter()
+        counts[verdict] += 1
         return verdict
 
     def reset(self, frame_id: int | None = None) -> None:

@@ -44,6 +44,7 @@ class Receiver:
         self.guard = guard
         self.drops: Counter[str] = Counter()
         self.accepted: Counter[str] = Counter()
+        self._known: set[int] = set()  # frame IDs the codec knows (looked up once)
 
     def on_frame(self, msg: can.Message, t_rx: float) -> str | None:
         """Handle one frame; returns the message name if it was stored, else None."""
@@ -53,11 +54,13 @@ class Receiver:
         if msg.is_remote_frame:
             self.drops["remote"] += 1
             return None
-        try:
-            self.codec.message(msg.arbitration_id)
-        except ProtocolError:
-            self.drops["unknown_id"] += 1
-            return None
+        if msg.arbitration_id not in self._known:
+            try:
+                self.codec.message(msg.arbitration_id)
+            except ProtocolError:
+                self.drops["unknown_id"] += 1
+                return None
+            self._known.add(msg.arbitration_id)
         g = self.guard
         if g is not None and msg.arbitration_id in g.own:
             if g.is_echo(msg):  # our own frame, echoed by the bus
@@ -95,7 +98,11 @@ class Receiver:
         except ProtocolError:
             self.drops[Verdict.LENGTH.value] += 1
             return None
-        bad = [k for k, v in values.items() if not self.codec.in_range(k, v)]
+        ranges = self.codec.ranges(msg.arbitration_id)
+        if ranges is not None:  # Codec.in_range's limits, per signal of the message
+            bad = [k for k, lo, hi in ranges if not lo <= values[k] <= hi]
+        else:
+            bad = [k for k, v in values.items() if not self.codec.in_range(k, v)]
         if bad:
             self.drops["range"] += len(bad)
             self.store.invalidate(bad)

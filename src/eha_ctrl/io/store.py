@@ -30,8 +30,9 @@ class RxStore:
         """Store decoded signals received at ``t_rx`` [s, caller's monotonic clock]."""
         if not math.isfinite(t_rx):
             raise ProtocolError(f"store: expected a finite receive time, but got {t_rx!r}")
+        values = self._values
         for k, v in signals.items():
-            self._values[k] = (v, t_rx)
+            values[k] = (v, t_rx)
 
     def invalidate(self, names: Iterable[str]) -> None:
         """Make signals absent at once (e.g. a value outside the DBC range)."""

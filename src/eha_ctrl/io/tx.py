@@ -25,30 +25,38 @@ class Transmitter:
         self.codec = codec if codec is not None else Codec()
         self.e2e = e2e if e2e is not None else E2E(self.codec)
         self._counter: dict[str, int] = {}
+        #: per message name: (frame ID, extended, FD, bit rate switch, E2E-protected)
+        self._meta: dict[str, tuple[int, bool, bool, bool, bool]] = {}
         self._tasks: list[PeriodicFrame] = []
         #: called with every frame :meth:`send` puts on the bus (e.g. a source guard that
         #: must tell this node's own frames, echoed by some buses, from another sender's)
         self.on_sent: Callable[[can.Message], None] | None = None
 
+    def _frame_meta(self, name: str) -> tuple[int, bool, bool, bool, bool]:
+        """What the frames of message ``name`` carry besides their data, from the DBC."""
+        msg = self.codec.message(name)
+        brs = True
+        if msg.dbc is not None and "CANFD_BRS" in msg.dbc.attributes:
+            brs = str(msg.dbc.attributes["CANFD_BRS"].value) == "1"
+        meta = (msg.frame_id, bool(msg.is_extended_frame), bool(msg.is_fd),
+                bool(msg.is_fd and brs), self.e2e.is_protected(msg.frame_id))
+        self._meta[name] = meta
+        return meta
+
     def frame(self, name: str, signals: Mapping[str, Value]) -> can.Message:
         """A frame of message ``name`` from SI ``signals``; protected ones get the next counter."""
-        msg = self.codec.message(name)
-        if self.e2e.is_protected(msg.frame_id):
+        meta = self._meta.get(name)
+        if meta is None:
+            meta = self._frame_meta(name)
+        frame_id, extended, fd, brs, protected = meta
+        if protected:
             ctr = self._counter.get(name, -1) + 1
             self._counter[name] = ctr % 16
             data = self.e2e.protect(name, signals, ctr)
         else:
             data = self.codec.encode(name, signals)
-        brs = True
-        if msg.dbc is not None and "CANFD_BRS" in msg.dbc.attributes:
-            brs = str(msg.dbc.attributes["CANFD_BRS"].value) == "1"
-        return can.Message(
-            arbitration_id=msg.frame_id,
-            is_extended_id=msg.is_extended_frame,
-            is_fd=msg.is_fd,
-            bitrate_switch=bool(msg.is_fd and brs),
-            data=data,
-        )
+        return can.Message(arbitration_id=frame_id, is_extended_id=extended, is_fd=fd,
+                           bitrate_switch=brs, data=data)
 
     def send(
         self, name: str, signals: Mapping[str, Value], timeout: float | None = None
