@@ -169,7 +169,11 @@ def _rig_decoder(codec: Codec, drives: DriveChannels) -> Decoder:
 
     def decode(msg: can.Message) -> tuple[str, Mapping[str, float]] | None:
         if (msg.arbitration_id, msg.is_extended_id) not in own:
-            got = drives.decode(msg)
+            try:
+                got = drives.decode(msg)
+            except Exception as exc:  # cantools' or canopen's decoders on a malformed frame
+                raise UndecodableFrame(f"expected a frame of the drive protocol, but got: "
+                                       f"{type(exc).__name__}: {exc}") from None
             return None if got is None else (DRIVE_NAME, {CHANNELS[n][0]: x
                                                           for n, x in got.items()})
         try:
