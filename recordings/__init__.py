@@ -4,7 +4,9 @@ Every loader returns a :class:`Recording`; a file that cannot be read raises
 :class:`~eha_ctrl.errors.RecordingError` naming the file and the line (CSV), the
 field (MAT, MF4) or the frame (CAN log). Loaders never write anything.
 
-* :mod:`recordings.core` — the :class:`Recording`; :mod:`recordings.load` — by suffix;
+* :mod:`recordings.core` — the :class:`Recording`; :mod:`recordings.load` — by suffix
+  (and contents): .mat, .csv, .mf4, and the CAN logs .blf, .asc, .log, python-can .csv and
+  bus-logging .mf4 (decoded by :mod:`recordings.drives`);
 * :mod:`recordings.csvfile`, :mod:`recordings.matfile`, :mod:`recordings.mf4` — the formats;
 * :mod:`recordings.can` — CAN logs: the one reading and decode loop, any DBC's signals;
 * :mod:`recordings.drives` — a rig's CAN log as per-period channels (the drives' frames too);

@@ -3,7 +3,10 @@
 Every period the sensor node ends with ``SENS_Motion``; one row is emitted there,
 holding the latest value of every signal (SI units, as the codec gives them) under
 the rig's channel names (``firmware_model.slots.MEAS_NAMES``) plus the controller's
-commands (``cmd_*``) and, where present, the controller status (``ctrl_*``).
+commands (``cmd_*``) and, where present, the controller status (``ctrl_*``); every other
+signal of the DBC is kept as ``MESSAGE.SIGNAL`` (:func:`decode_table`). The rows go onto
+the control period by the ``HOST_Sync`` counter where the log has SYNC frames
+(:func:`load_can_recording`, the loader :func:`recordings.load` uses for CAN logs).
 
 Frames of the real-drive protocols fill the same channels (:class:`DriveChannels`): the
 CiA 402 inverter's TPDO1 (speed, torque, state from the statusword), TPDO2 (DC link
