@@ -167,6 +167,28 @@ BENCHES: dict[str, Bench] = {
         goal="RSS growth ≤ 1 % after the warm-up; overruns of the last third ≤ 1.25 × those "
         "of the middle third + 5",
     ),
+    "generalise": Bench(
+        "Off the grid: the randomised suite",
+        "Cases drawn anywhere in the operating range (`python -m hil replay --suite random`) "
+        "with an evaluation seed no tuning uses, on the nominal rig and with a rig variant per "
+        "case (`--rig-spread`: leakage x0.5-3, bulk modulus 0.6-1.5 GPa, friction and mass "
+        "x0.5-2, valve time constants x0.7-1.5, precharge ±25 %, speed-loop gains x0.7-1.3); "
+        "the controller at its nominal parameters.",
+        args=("--n", "100", "--seeds", "1001"),
+        goal="3 evaluation seeds x 200 cases: ≥ 99 % pass on the nominal rig, ≥ 97 % with the "
+        "spread, 0 cases with extra switches, every HOLD named with its cause",
+        rows=(("random_pass_pct", "cases passed, nominal rig [%]"),
+              ("random_spread_pass_pct", "cases passed, rig spread [%]"),
+              ("extra_switch_cases.nominal", "cases with an extra switch, nominal rig"),
+              ("extra_switch_cases.spread", "cases with an extra switch, rig spread"),
+              ("worst_force_reversal_peak_mm_s.nominal",
+               "worst force-reversal peak, 0 < dF ≤ 5 kN, nominal [mm/s]"),
+              ("worst_force_reversal_peak_mm_s.spread",
+               "worst force-reversal peak, 0 < dF ≤ 5 kN, spread [mm/s]"),
+              ("seeds", "seeds"), ("n", "cases per seed and rig set"),
+              ("wall_s", "wall time [s]")),
+        skip=("failed", "hold_cases", "load_avg_1min"),
+    ),
     "fuzz": Bench(
         "Fuzzing",
         "10^5 generated inputs per target: frame decoding, the E2E check, rig, controller "
@@ -175,8 +197,8 @@ BENCHES: dict[str, Bench] = {
     ),
 }
 
-ORDER = ("suite", "plant", "controller", "closed_loop", "load_cycle", "faults", "diagnose",
-         "bus", "soak", "fuzz")
+ORDER = ("suite", "generalise", "plant", "controller", "closed_loop", "load_cycle", "faults",
+         "diagnose", "bus", "soak", "fuzz")
 
 
 # ---------------------------------------------------------------------------- running

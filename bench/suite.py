@@ -99,7 +99,7 @@ def main(argv: list[str] | None = None) -> int:
 
         cmd = ["python", "bench/suite.py", *(sys.argv[1:] if argv is None else argv)]
         write_report(args.out, results, title="Suite 'synthetic'",
-                     provenance=suite_provenance(SYNTHETIC, cmd))
+                     provenance=suite_provenance(SYNTHETIC, "", cmd))
     out = summary([m for m, _ in results])
     out["workers"] = args.workers
     out["wall_s"] = round(wall, 1)

@@ -43,9 +43,11 @@ def parse_bus(spec: str) -> tuple[str, str]:
 
 
 def run_case_over_bus(case: Any, interface: str, channel: str, workdir: Path,
-                      period: float = 1e-3, plant_args: Sequence[str] = ()) -> Result:
+                      period: float = 1e-3, plant_args: Sequence[str] = (),
+                      rig: RigParams | None = None) -> Result:
     """Run one case in lockstep over ``interface:channel``; the recording stays in workdir.
-    ``plant_args``: the rig's plant options (``PlantSetup.rig_args``)."""
+    ``plant_args``: the rig's plant options (``PlantSetup.rig_args``), ``rig`` its
+    parameters (the cylinder's areas for the result; default: the reference rig)."""
     import can
 
     from eha_ctrl.io.bus import open_bus
@@ -68,7 +70,7 @@ def run_case_over_bus(case: Any, interface: str, channel: str, workdir: Path,
         finally:
             rec.stop()
             bus.shutdown()
-    return result_from_recording(rec_path, prof, period)
+    return result_from_recording(rec_path, prof, period, rig)
 
 
 def result_from_recording(path: Path, prof: HostProfile, period: float,

@@ -101,12 +101,20 @@ class DriveSetup:
 
 @dataclass(frozen=True)
 class PlantSetup:
-    """The plant behind the rig's nodes: the built-in one, or a user's co-simulation FMU
-    ``fmu`` with the mapping ``map`` (default: the project's own plant FMU's;
-    :class:`hil.plant_fmu.external.FmuPlant`)."""
+    """The plant behind the rig's nodes: the built-in one on the rig file ``rig`` (default:
+    the reference rig), or a user's co-simulation FMU ``fmu`` with the mapping ``map``
+    (default: the project's own plant FMU's; :class:`hil.plant_fmu.external.FmuPlant`)."""
 
     fmu: str = ""
     map: str = ""
+    rig: str = ""
+
+    def rig_params(self) -> Any:
+        """The rig file's parameters (the reference rig's without one): the cylinder's
+        areas for a run rebuilt from its recording."""
+        from hil.plant.params import load_rig
+
+        return load_rig(self.rig or None)
 
     def make(self, x0: float, force0: float) -> Any:
         """The plant at rest at ``x0`` [m] under the rig force ``force0`` [N]."""
@@ -114,6 +122,7 @@ class PlantSetup:
         from hil.plant import InitialConditions
 
         return make_plant(InitialConditions(x0=x0, force0=force0),
+                          rig=Path(self.rig) if self.rig else None,
                           plant_fmu=Path(self.fmu) if self.fmu else None,
                           plant_map=Path(self.map) if self.map else None)
 
@@ -125,7 +134,8 @@ class PlantSetup:
     def rig_args(self) -> list[str]:
         """The rig process's options for this plant."""
         return ([*(["--plant-fmu", self.fmu] if self.fmu else []),
-                 *(["--plant-map", self.map] if self.map else [])])
+                 *(["--plant-map", self.map] if self.map else []),
+                 *(["--rig", self.rig] if self.rig else [])])
 
 
 

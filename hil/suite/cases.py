@@ -36,6 +36,8 @@ from eha_ctrl.errors import ParamError
 from eha_ctrl.paramfile import load, param, write_atomic
 
 SUITE_DIR = Path(__file__).resolve().parent
+#: what a suite file may say of itself beside name, timing and cases
+INFO_KEYS = ("seed", "rig_spread")
 SYNTHETIC = SUITE_DIR / "synthetic.toml"
 QUADRANTS = ("Q1", "Q2", "Q3", "Q4")
 
@@ -84,10 +86,24 @@ class CaseSpec:
 class Case:
     spec: CaseSpec
     timing: Timing
+    #: the case's rig variant: (dotted rig key, value [SI]) pairs over the suite's rig
+    variant: tuple[tuple[str, float], ...] = ()
 
     @property
     def name(self) -> str:
         return self.spec.name
+
+    def rig(self, base: Any = None) -> Any:
+        """The rig this case runs on: ``base`` (default: the reference rig) with the case's
+        variant (:mod:`hil.suite.spread`)."""
+        from hil.plant.params import load_rig
+
+        rig = base if base is not None else load_rig()
+        if not self.variant:
+            return rig
+        from hil.suite.spread import apply_variant
+
+        return apply_variant(rig, dict(self.variant), source=f"case {self.name!r} [case.rig]")
 
     @property
     def expected(self) -> tuple[str, ...]:
@@ -170,6 +186,8 @@ class Suite:
     name: str
     timing: Timing
     cases: tuple[Case, ...]
+    #: what the file says of itself beyond its cases (a drawn suite: seed, rig_spread)
+    info: tuple[tuple[str, Any], ...] = ()
 
     def case(self, name: str) -> Case:
         for c in self.cases:
@@ -188,30 +206,53 @@ def load_suite(path: str | Path | None = None) -> Suite:
     """Load and validate a suite file (the synthetic suite if None)."""
     p = Path(path) if path is not None else SYNTHETIC
     try:
-        data = tomllib.loads(p.read_text(encoding="utf-8"))
+        text = p.read_text(encoding="utf-8")
     except OSError as exc:
         raise ParamError(f"{p}: cannot read suite file: {exc.strerror}") from None
+    return loads_suite(text, str(p), default_name=p.stem)
+
+
+def _variant(raw: Any, where: str) -> tuple[tuple[str, float], ...]:
+    """A case's ``[case.rig]`` table, checked against the reference rig's file."""
+    if not isinstance(raw, dict):
+        raise ParamError(f"{where}: key 'rig': expected a table of rig keys, but got {raw!r}")
+    from hil.plant.params import load_rig
+    from hil.suite.spread import apply_variant
+
+    apply_variant(load_rig(), raw, source=f"{where} [case.rig]")
+    return tuple((k, float(v)) for k, v in raw.items())
+
+
+def loads_suite(text: str, source: str, default_name: str = "suite") -> Suite:
+    """A suite from the text of a suite file (``source`` names it in errors)."""
+    try:
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise ParamError(f"{p}: invalid TOML: {exc}") from None
-    unknown = set(data) - {"name", "timing", "case"}
+        raise ParamError(f"{source}: invalid TOML: {exc}") from None
+    unknown = set(data) - {"name", "timing", "case", *INFO_KEYS}
     if unknown:
-        raise ParamError(f"{p}: unknown key '{sorted(unknown)[0]}' (expected name, timing, case)")
-    timing = load(Timing, data.get("timing", {}), source=f"{p} [timing]")
+        raise ParamError(f"{source}: unknown key '{sorted(unknown)[0]}' (expected name, "
+                         f"timing, case, {', '.join(INFO_KEYS)})")
+    timing = load(Timing, data.get("timing", {}), source=f"{source} [timing]")
     cases = []
     for i, raw in enumerate(data.get("case", [])):
-        spec = load(CaseSpec, raw, source=f"{p} case[{i}]")
+        where = f"{source} case[{i}]"
+        raw = dict(raw)
+        variant = _variant(raw.pop("rig"), where) if "rig" in raw else ()
+        spec = load(CaseSpec, raw, source=where)
         if spec.kind not in ("velocity_reversal", "force_reversal"):
-            raise ParamError(f"{p} case[{i}]: key 'kind': expected velocity_reversal or "
+            raise ParamError(f"{where}: key 'kind': expected velocity_reversal or "
                              f"force_reversal, but got {spec.kind!r}")
         for q in spec.expected:
             if q not in QUADRANTS:
-                raise ParamError(f"{p} case[{i}]: key 'expected': expected quadrants "
+                raise ParamError(f"{where}: key 'expected': expected quadrants "
                                  f"Q1..Q4, but got {q!r}")
-        cases.append(Case(spec, timing))
+        cases.append(Case(spec, timing, variant))
     names = [c.name for c in cases]
     if len(set(names)) != len(names):
-        raise ParamError(f"{p}: expected unique case names, but got duplicates")
-    return Suite(str(data.get("name", p.stem)), timing, tuple(cases))
+        raise ParamError(f"{source}: expected unique case names, but got duplicates")
+    info = tuple((k, data[k]) for k in INFO_KEYS if k in data)
+    return Suite(str(data.get("name", default_name)), timing, tuple(cases), info)
 
 
 # ------------------------------------------------------------------ generator
@@ -227,6 +268,21 @@ DEFAULT_TIMING: dict[str, float] = dict(
 _COULOMB, _VISCOUS = 300.0, 2000.0
 _BAND_EXT, _BAND_RET = -8.0e5, 8.0e5  # middle of -10/-6 and +6/+10 bar
 _REST = {("Q1", "Q4"), ("Q3", "Q2"), ("Q3", "Q1")}
+
+
+def case_lines(d: dict[str, Any]) -> list[str]:
+    """The lines of one ``[[case]]`` table of a suite file (keys of :class:`CaseSpec`)."""
+    lines = ["", "[[case]]"]
+    for k, v in d.items():
+        if isinstance(v, str):
+            lines.append(f'{k} = "{v}"')
+        elif isinstance(v, bool):
+            lines.append(f"{k} = {'true' if v else 'false'}")
+        elif isinstance(v, tuple):
+            lines.append(f"{k} = [" + ", ".join(f'"{q}"' for q in v) + "]")
+        else:
+            lines.append(f"{k} = {v!r}")
+    return lines
 
 
 def _friction(v: float) -> float:
@@ -252,17 +308,7 @@ def generate() -> str:
     lines += [f"{k} = {v!r}" for k, v in DEFAULT_TIMING.items()]
 
     def emit(d: dict[str, Any]) -> None:
-        lines.append("")
-        lines.append("[[case]]")
-        for k, v in d.items():
-            if isinstance(v, str):
-                lines.append(f'{k} = "{v}"')
-            elif isinstance(v, bool):
-                lines.append(f"{k} = {'true' if v else 'false'}")
-            elif isinstance(v, tuple):
-                lines.append(f"{k} = [" + ", ".join(f'"{q}"' for q in v) + "]")
-            else:
-                lines.append(f"{k} = {v!r}")
+        lines.extend(case_lines(d))
 
     for f_kn in (-45, -30, -15, 0, 15, 30, 45):
         for v_mm in (50, 100, 150, -50, -100, -150):

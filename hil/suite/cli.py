@@ -7,6 +7,7 @@
     replay --suite synthetic --bus direct [--inverter cia402 --valves mapped] --out DIR
     replay --suite synthetic --cases q1_q2 --out DIR --live [--live-port 8765] [--live-mcap F]
     replay --suite synthetic --bus direct|INTERFACE:CHANNEL --plant-fmu F.fmu [--plant-map M]
+    replay --suite random --seed N [--n 200] [--rig-spread] [--rig rig.toml] --out DIR
 
 With ``--bus INTERFACE:CHANNEL`` every case runs in lockstep over that bus, the rig
 and the controller daemon as separate processes; the recordings (BLF) stay in
@@ -20,6 +21,8 @@ recording: the result any bus gives in lockstep. ``--live`` streams the in-proce
 controller of the case being run to Foxglove (in-process or ``--bus direct``, one case
 after the other; :mod:`hil.suite.live`, docs/live.md). ``--plant-fmu`` puts a user's
 co-simulation FMU behind the rig's nodes in place of the built-in plant (docs/fmu.md).
+``--suite random`` draws its cases (:mod:`hil.suite.random_suite`) into ``DIR/suite.toml``
+and runs them; ``--rig`` runs any suite on another rig file.
 Exit status: 0 all cases pass, 1
 some fail, 2 usage error.
 """
@@ -42,7 +45,14 @@ SUITES = {"synthetic": SYNTHETIC}
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="replay", description="Replay a test suite in-process.")
     p.add_argument("--suite", default="synthetic",
-                   help="suite name (synthetic) or path to a suite TOML file")
+                   help="synthetic (the shipped suite), random (drawn: --seed, --n) or the "
+                   "path of a suite TOML file")
+    p.add_argument("--seed", type=int, help="--suite random: the seed of the draw")
+    p.add_argument("--n", type=int, default=200, help="--suite random: cases (default 200)")
+    p.add_argument("--rig-spread", action="store_true",
+                   help="--suite random: a rig variant per case (hil.suite.spread)")
+    p.add_argument("--rig", default="", metavar="TOML",
+                   help="rig parameter file the cases run on (default: the reference rig)")
     p.add_argument("--out", required=True, type=Path, help="output directory")
     p.add_argument("--workers", type=int, default=2, help="processes (default 2)")
     p.add_argument("--cases", default="", help="only cases whose name contains this")
@@ -70,15 +80,40 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
-def suite_provenance(suite: Path, command: list[str]) -> dict[str, Any]:
-    """The suite run's provenance: the suite file, the reference rig and controller files
-    (the suite runs on them), the ``command`` line."""
+def suite_provenance(suite: Path, rig: str, command: list[str]) -> dict[str, Any]:
+    """The suite run's provenance: the suite file, the rig file (``rig``, '' = the reference
+    rig) and the controller file the suite runs on, the ``command`` line."""
     from eha_ctrl.params import default_params_path
     from eha_ctrl.provenance import provenance
     from hil.plant.params import default_rig_path
 
-    return provenance({"suite": suite, "rig": default_rig_path(),
+    return provenance({"suite": suite, "rig": Path(rig) if rig else default_rig_path(),
                        "controller": default_params_path()}, command)
+
+
+def _suite_path(args: argparse.Namespace) -> Path:
+    """The suite file to run: a shipped one, a path, or (``random``) the draw written to
+    ``OUT/suite.toml`` first."""
+    if args.suite != "random":
+        if args.seed is not None or args.rig_spread:
+            raise EhaError("--seed/--rig-spread: expected --suite random, but got --suite "
+                           f"{args.suite}")
+        return SUITES.get(args.suite, Path(args.suite))
+    if args.seed is None:
+        raise EhaError("--suite random: expected --seed N (hil.suite.random_suite: tuning "
+                       "and evaluation seeds), but got none")
+    if args.n < 1:
+        raise EhaError(f"--n: expected >= 1, but got {args.n}")
+    from eha_ctrl.paramfile import write_atomic
+    from hil.plant.params import load_rig
+    from hil.suite.random_suite import draw_suite
+
+    text = draw_suite(args.seed, args.n, rig=load_rig(args.rig or None),
+                      rig_spread=args.rig_spread)
+    args.out.mkdir(parents=True, exist_ok=True)
+    path = args.out / "suite.toml"
+    write_atomic(path, text)
+    return path
 
 
 def _drive_setup(args: argparse.Namespace) -> Any:
@@ -122,8 +157,11 @@ def _plant_setup(args: argparse.Namespace) -> Any:
 
     if args.plant_map and not args.plant_fmu:
         raise EhaError("--plant-map: expected --plant-fmu FMU as well, but got none")
+    if args.plant_fmu and args.rig:
+        raise EhaError("--rig: the rig file parametrises the built-in plant; with --plant-fmu "
+                       "the FMU's parameters are set in --plant-map's [parameters]")
     if not args.plant_fmu:
-        return PlantSetup()
+        return PlantSetup(rig=str(Path(args.rig).resolve()) if args.rig else "")
     if args.bus is None:
         raise EhaError("--plant-fmu: expected --bus (direct or INTERFACE:CHANNEL): the FMU "
                        "runs behind the rig's bus nodes, but got no --bus")
@@ -145,9 +183,12 @@ def replay_main(argv: list[str] | None = None) -> int:
     if args.workers < 1:
         print(f"replay: expected --workers >= 1, but got {args.workers}", file=sys.stderr)
         return 2
-    path = SUITES.get(args.suite, Path(args.suite))
     try:
+        path = _suite_path(args)
         suite = load_suite(path)
+        if args.bus is not None and any(c.variant for c in suite.cases):
+            raise EhaError("--bus: expected a suite without rig variants (they run "
+                           "in-process), but got cases with [case.rig]")
     except EhaError as exc:
         print(f"replay: {exc}", file=sys.stderr)
         return 2
@@ -176,9 +217,10 @@ def replay_main(argv: list[str] | None = None) -> int:
             return 2
     else:
         results = run_cases(cases, workers=args.workers, path=str(path),
-                            progress=not args.no_progress)
-    report = write_report(args.out, results, title=f"Suite '{suite.name}'",
-                          provenance=suite_provenance(path, [
+                            progress=not args.no_progress, rig_path=plant.rig or None)
+    title = f"Suite '{suite.name}'" + "".join(f", {k} {v}" for k, v in suite.info)
+    report = write_report(args.out, results, title=title,
+                          provenance=suite_provenance(path, plant.rig, [
                               "python", "-m", "hil", "replay",
                               *(sys.argv[1:] if argv is None else argv)]))
     n_pass = sum(m["passed"] for m, _ in results)

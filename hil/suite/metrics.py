@@ -183,6 +183,9 @@ def evaluate(case: Case, res: Result) -> dict[str, Any]:
         "late_deviation_from_limited_mm_s": _f(late_feasible * 1e3),
         **_energies(res.energy),
         "events": len(res.events),
+        #: the first HOLD's event text (its cause), None without one
+        "hold_cause": next((f"{e.t:.3f} s {e.detail}" for e in res.events
+                            if e.kind == "hold"), None),
         "error": res.error,
         "checks": checks,
         "passed": bool(not reasons),

@@ -82,14 +82,24 @@ def markdown(metrics: list[dict[str, Any]], title: str,
         lines += ["", "## Failing cases", ""]
         for m in fails:
             lines.append(f"- `{m['case']}`: {', '.join(m['fail_reasons'])}"
-                         + (f" ({m['error']})" if m["error"] else ""))
+                         + (f" ({m['error']})" if m["error"] else "")
+                         + (f"; HOLD at {m['hold_cause']}" if m.get("hold_cause") else "")
+                         + (f"; rig {m['rig_variant']}" if m.get("rig_variant") else ""))
+    cols = COLUMNS + ((("rig_variant", "rig variant"),)
+                      if any(m.get("rig_variant") for m in metrics) else ())
     for g, ms in groups.items():
         lines += ["", f"## {g}", "", f"![{g}]({g}.png)", "",
-                  "| " + " | ".join(h for _, h in COLUMNS) + " |",
-                  "|" + "---|" * len(COLUMNS)]
+                  "| " + " | ".join(h for _, h in cols) + " |",
+                  "|" + "---|" * len(cols)]
         for m in ms:
-            lines.append("| " + " | ".join(_fmt(m[k]) for k, _ in COLUMNS) + " |")
+            lines.append("| " + " | ".join(_fmt(m.get(k)) for k, _ in cols) + " |")
     return "\n".join(lines) + "\n"
+
+
+#: a force-reversal group with more distinct dF than this is drawn in one panel
+MAX_PANELS = 6
+#: a group with more cases than this has no legend (it would cover the plot)
+MAX_LEGEND = 12
 
 
 def plot_group(name: str, items: list[tuple[dict[str, Any], dict[str, np.ndarray]]],
@@ -101,14 +111,16 @@ def plot_group(name: str, items: list[tuple[dict[str, Any], dict[str, np.ndarray
     import matplotlib.pyplot as plt
 
     force_rev = items[0][0]["kind"] == "force_reversal"
-    if force_rev:  # one column per dF, lines per velocity (Fig. 4.2)
-        keys = sorted({m["df_kN"] for m, _ in items})
+    keys_df = sorted({m["df_kN"] for m, _ in items})
+    if force_rev and len(keys_df) <= MAX_PANELS:  # one column per dF, lines per velocity
+        keys: list[Any] = keys_df  # (Fig. 4.2)
         col = "df_kN"
         label = "v0 = {v0_mm_s:+.0f} mm/s"
-    else:  # one panel, lines per force (Fig. 4.1)
+    else:  # one panel, lines per force (Fig. 4.1; a drawn suite's force reversals too)
         keys = [None]
         col = ""
-        label = "F = {force_kN:+.0f} kN"
+        label = ("v0 = {v0_mm_s:+.0f} mm/s, dF = {df_kN:g} kN" if force_rev
+                 else "F = {force_kN:+.0f} kN")
     fig, axes = plt.subplots(2, len(keys), figsize=(4.2 * len(keys), 5.2), sharex=True,
                              squeeze=False)
     for j, key in enumerate(keys):
@@ -127,7 +139,8 @@ def plot_group(name: str, items: list[tuple[dict[str, Any], dict[str, np.ndarray
         ax_f.set_xlabel("time [s]")
         ax_v.grid(alpha=0.3)
         ax_f.grid(alpha=0.3)
-        ax_v.legend(fontsize=6, loc="best")
+        if len(items) <= MAX_LEGEND:
+            ax_v.legend(fontsize=6, loc="best")
     fig.tight_layout()
     _save_fig(fig, path)
     plt.close(fig)

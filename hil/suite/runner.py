@@ -22,18 +22,30 @@ PLOT_DECIMATE = 4  # keep every 4th period for the plots
 DIRECT = "direct"
 
 
-def run_case(case: Case, sink: Any = None) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
-    """(metrics, decimated traces for the plots) of one case; ``sink``: the live view's
+def run_case(case: Case, sink: Any = None, rig: Any = None,
+             ) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+    """(metrics, decimated traces for the plots) of one case on ``rig`` (default: the
+    reference rig) with the case's variant; ``sink``: the live view's
     (:func:`hil.harness.closed_loop.run`)."""
-    res = run(case.velocity, case.force, case.duration, x0=case.spec.x0, sink=sink)
-    return summarise(case, res)
+    case_rig = case.rig(rig)
+    res = run(case.velocity, case.force, case.duration, x0=case.spec.x0, sink=sink,
+              rig=case_rig)
+    return summarise(case, res, case_rig, base=rig)
 
 
-def summarise(case: Case, res: Any) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
-    """(metrics, decimated plot traces) of one finished run (in-process or from a bus)."""
+def summarise(case: Case, res: Any, rig: Any = None, base: Any = None,
+              ) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+    """(metrics, decimated plot traces) of one finished run (in-process or from a bus) on
+    ``rig`` (default: the reference rig); a case's variant over ``base`` is named in the
+    metrics (``rig_variant``)."""
     met = evaluate(case, res)
+    if case.variant:
+        from hil.suite.spread import variant_label
+
+        met["rig_variant"] = variant_label(base if base is not None else load_rig(),
+                                           dict(case.variant))
     k = PLOT_DECIMATE
-    cyl = load_rig().cylinder
+    cyl = (rig if rig is not None else load_rig()).cylinder
     a_p = cyl.area_piston
     p_load = res.alg[:, L.A_P_PIST] - cyl.area_annulus / a_p * res.alg[:, L.A_P_ROD]
     trace = {
@@ -47,21 +59,26 @@ def summarise(case: Case, res: Any) -> tuple[dict[str, Any], dict[str, np.ndarra
     return met, trace
 
 
-def _job(args: tuple[str | None, str]) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
-    path, name = args
-    return run_case(load_suite(path).case(name))
+def _job(args: tuple[str | None, str, str | None],
+         ) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+    path, name, rig_path = args
+    return run_case(load_suite(path).case(name),
+                    rig=load_rig(rig_path) if rig_path is not None else None)
 
 
 def run_cases(
-    cases: Iterable[Case], *, workers: int = 2, path: str | None = None, progress: bool = True
+    cases: Iterable[Case], *, workers: int = 2, path: str | None = None, progress: bool = True,
+    rig_path: str | None = None,
 ) -> list[tuple[dict[str, Any], dict[str, np.ndarray]]]:
-    """Run cases (in order of the input) on ``workers`` processes (1 = in this process)."""
+    """Run cases (in order of the input) on ``workers`` processes (1 = in this process), on
+    the rig file ``rig_path`` (default: the reference rig) with each case's variant."""
     cases = list(cases)
     if workers <= 1:
         it = tqdm(cases, desc="cases", disable=not progress)
-        return [run_case(c) for c in it]
+        rig = load_rig(rig_path) if rig_path is not None else None
+        return [run_case(c, rig=rig) for c in it]
     with ProcessPoolExecutor(max_workers=workers) as pool:
-        jobs = [(path, c.name) for c in cases]
+        jobs = [(path, c.name, rig_path) for c in cases]
         return list(tqdm(pool.map(_job, jobs), total=len(jobs), desc="cases",
                          disable=not progress))
 
@@ -105,12 +122,13 @@ def run_case_direct(case: Case, workdir: Path, drives: Any = None,
         for m in frames:
             w.on_message_received(m)
     tmp.replace(path)
-    return result_from_recording(path, prof, period)
+    return result_from_recording(path, prof, period, setup.rig_params())
 
 
 def run_case_over_buses(case: Case, bus: str, workdir: Path, drives: Any,
                         drive_bus: str | None = None, valve_bus: str | None = None,
-                        period: float = 1e-3, plant_args: Sequence[str] = ()) -> Any:
+                        period: float = 1e-3, plant_args: Sequence[str] = (),
+                        rig: Any = None) -> Any:
     """``case`` in lockstep over ``bus`` (the drives on ``drive_bus``, the valve driver on
     ``valve_bus`` if given; all INTERFACE:CHANNEL), the rig and the daemon as processes
     with the drive protocols of ``drives`` (:class:`hil.harness.direct.DriveSetup`); the
@@ -159,7 +177,7 @@ def run_case_over_buses(case: Case, bus: str, workdir: Path, drives: Any,
             for b in (hbus, dbus, vbus):
                 if b is not None:
                     b.shutdown()
-    return result_from_recording(rec_path, prof, period)
+    return result_from_recording(rec_path, prof, period, rig)
 
 
 def run_cases_over_bus(
@@ -185,9 +203,10 @@ def run_cases_over_bus(
             res = run_case_direct(c, workdir, drives, plant=plant)
         elif drives.own and not drive_bus and not valve_bus:
             iface, channel = parse_bus(bus)
-            res = run_case_over_bus(c, iface, channel, workdir, plant_args=plant.rig_args())
+            res = run_case_over_bus(c, iface, channel, workdir, plant_args=plant.rig_args(),
+                                    rig=plant.rig_params())
         else:
             res = run_case_over_buses(c, bus, workdir, drives, drive_bus, valve_bus,
-                                      plant_args=plant.rig_args())
-        out.append(summarise(c, res))
+                                      plant_args=plant.rig_args(), rig=plant.rig_params())
+        out.append(summarise(c, res, plant.rig_params()))
     return out
