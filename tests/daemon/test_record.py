@@ -68,7 +68,8 @@ def _run(tmp_path: Path, record: Path, *, periods: int | None = None,
         except BaseException as exc:  # reported by the test
             failure.append(exc)
 
-    threads = [threading.Thread(target=rig.run_lockstep, kwargs={"idle_timeout": 5}),
+    # the rig waits as long as the host does: a loaded machine may stall the host for seconds
+    threads = [threading.Thread(target=rig.run_lockstep, kwargs={"idle_timeout": 60}),
                threading.Thread(target=host)]
     for th in threads:
         th.start()
