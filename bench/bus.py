@@ -1,7 +1,11 @@
 """Bus I/O speed: decode cost, bus load, and reaction latency with a stand-in responder.
 
-* ``decode_us_per_frame``: cantools decode + SI conversion, averaged over every DBC frame;
-  ``rx_us_per_frame``: the whole receive path (E2E check, decode, range check, store).
+* ``decode_us_per_frame``: decode + SI conversion (``Codec.decode``), averaged over every DBC
+  frame; ``rx_us_per_frame``: the whole receive path (E2E check, decode, range check, store);
+  ``tx_us_per_frame``: the transmit path up to the bus (``Transmitter.frame``: encode, alive
+  counter, CRC, the python-can message); ``*_cantools_us_per_frame``: the same encode and
+  decode through cantools' ``Message.encode(strict=True)`` / ``Message.decode``, for
+  comparison.
 * ``bus_load_pct``: worst-case load of the default set-up from the DBC (eha_ctrl.io.busload).
 * reaction latency: a sensor node sends SENS_Pressures; a responder receives it, stores it,
   runs a TRIVIAL STAND-IN step (valve current from one pressure; not the controller) and
@@ -20,7 +24,9 @@
   (freshest pressure frame received -> command frames sent, measured in the daemon),
   ``overrun_rate_pct`` of the 1 kHz loop, the step time, how many periods stepped at the
   input deadline (a stream missing) and the 1-min load average before and after the run
-  (``load_avg_1min``; the percentiles depend on it). The daemon is the period's clock
+  (``load_avg_1min``; the percentiles depend on it) and ``rig``: the rig's periods and
+  overruns (a rig that falls behind delays every frame the daemon waits for). The daemon
+  runs under cProfile with ``--loop-profile FILE``. The daemon is the period's clock
   (``period_sync``, it sends the SYNC the rig's nodes answer); ``--loop-tick`` runs it
   on its clock tick instead (``period_sync = false``), for comparison.
 
@@ -53,6 +59,7 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Callable
 
 import can
 import numpy as np
@@ -80,25 +87,52 @@ def values(codec: Codec, name: str, k: int) -> dict[str, float]:
     return out
 
 
-def decode_cost(codec: Codec, reps: int = 300) -> tuple[float, float]:
-    """Mean decode time and mean full receive-path time per frame [µs]."""
+def decode_cost(codec: Codec, reps: int = 300) -> dict[str, float]:
+    """Mean time per frame [µs] of decode, the full receive path, the transmit path, and of
+    cantools' own strict encode and decode (see module doc)."""
     tx = Transmitter(None, codec)
-    frames = [tx.frame(m.name, values(codec, m.name, 1)) for m in codec.db.messages]
-    t0 = time.perf_counter()
-    for _ in range(reps):
+    names = [m.name for m in codec.db.messages]
+    frames = [tx.frame(n, values(codec, n, 1)) for n in names]
+    full_values = [dict(codec.decode(f.arbitration_id, f.data)[1]) for f in frames]
+    msgs = [codec.message(n) for n in names]
+
+    def per_frame(fn: Callable[[], object]) -> float:
+        t0 = time.perf_counter()
+        for _ in range(reps):
+            fn()
+        return (time.perf_counter() - t0) / (reps * len(frames)) * 1e6
+
+    def dec() -> None:
         for f in frames:
             codec.decode(f.arbitration_id, f.data)
-    dec = (time.perf_counter() - t0) / (reps * len(frames)) * 1e6
+
+    def dec_cantools() -> None:
+        for m, f in zip(msgs, frames, strict=True):
+            m.decode(bytes(f.data), decode_choices=False, scaling=True)
+
+    def enc_cantools() -> None:
+        for m, v in zip(msgs, full_values, strict=True):
+            m.encode({k: codec.to_dbc(k, x) for k, x in v.items()}, scaling=True,
+                     padding=False, strict=True)
+
+    sig = [values(codec, n, 1) for n in names]
+
+    def tx_path() -> None:
+        for n, v in zip(names, sig, strict=True):
+            tx.frame(n, v)
+
+    out = {"decode": per_frame(dec), "tx": per_frame(tx_path),
+           "decode_cantools": per_frame(dec_cantools),
+           "encode_cantools": per_frame(enc_cantools)}
     # the full receive path needs a fresh counter each time: pre-build the frame sequence
-    names = [m.name for m in codec.db.messages]
     seq = [tx.frame(n, values(codec, n, 1)) for _ in range(reps) for n in names]
     rx = Receiver(codec)
     t0 = time.perf_counter()
     for i, f in enumerate(seq):
         rx.on_frame(f, float(i))
-    full = (time.perf_counter() - t0) / len(seq) * 1e6
+    out["rx"] = (time.perf_counter() - t0) / len(seq) * 1e6
     assert not rx.drops, dict(rx.drops)
-    return dec, full
+    return out
 
 
 def responder(bus: can.BusABC, codec: Codec, n: int, out: list[float]) -> None:
@@ -354,8 +388,12 @@ def _inner(args: argparse.Namespace) -> dict[str, object] | list[float] | None:
 def _virtual_result(n: int) -> dict[str, object]:
     codec = Codec()
     load = bus_load(can_db.load_database())
-    dec, full = decode_cost(codec)
-    print(f"decode: {dec:.1f} µs/frame; full receive path (E2E+decode+store): {full:.1f} µs/frame")
+    cost = decode_cost(codec)
+    dec, full = cost["decode"], cost["rx"]
+    print(f"decode: {dec:.1f} µs/frame; full receive path (E2E+decode+store): {full:.1f} µs/frame;"
+          f" transmit path (encode+E2E+message): {cost['tx']:.1f} µs/frame; cantools' own "
+          f"decode {cost['decode_cantools']:.1f}, strict encode {cost['encode_cantools']:.1f} "
+          f"µs/frame")
     print(f"bus load (worst case, default set-up): {100 * load.total:.1f} %")
     virt = virtual_latency(codec, n)
     print(f"virtual, {STAND_IN}: reaction p50 {virt['p50']:.0f} µs p99 {virt['p99']:.0f} µs; "
@@ -363,6 +401,9 @@ def _virtual_result(n: int) -> dict[str, object]:
     return {
         "decode_us_per_frame": round(dec, 2),
         "rx_us_per_frame": round(full, 2),
+        "tx_us_per_frame": round(cost["tx"], 2),
+        "decode_cantools_us_per_frame": round(cost["decode_cantools"], 2),
+        "encode_cantools_us_per_frame": round(cost["encode_cantools"], 2),
         "bus_load_pct": round(100 * load.total, 2),
         "where": "python-can virtual (one process, responder thread)",
         "responder": STAND_IN,

@@ -18,6 +18,7 @@ next one on the same grid, instead of catching up with a burst of SYNCs and step
 
 from __future__ import annotations
 
+import gc
 import threading
 from collections import Counter
 from collections.abc import Callable, Sequence
@@ -125,8 +126,24 @@ def wait_until(loop: SyncLoop, end: float, pending: set[str] | None = None) -> f
 def run_period_sync(loop: SyncLoop, frames: Sequence[str],
                     deadline: float = DEFAULT_DEADLINE, duration: float | None = None) -> None:
     """The loop of the module doc until ``loop.stop_event`` or ``duration`` [s]; ``frames``:
-    the logical inputs of one period (:data:`eha_ctrl.loop.INPUT_FRAMES`)."""
+    the logical inputs of one period (:data:`eha_ctrl.loop.INPUT_FRAMES`).
+
+    The objects that exist when the loop starts (modules, the DBC, parameters: most of the
+    process) are moved out of the garbage collector's reach for the run (``gc.freeze``): a
+    full collection then scans only what the run allocated, a fraction of a millisecond,
+    instead of stopping the loop for tens of milliseconds every few seconds.
+    """
     check_deadline(deadline)
+    gc.collect()
+    gc.freeze()
+    try:
+        _run(loop, frames, deadline, duration)
+    finally:
+        gc.unfreeze()
+
+
+def _run(loop: SyncLoop, frames: Sequence[str], deadline: float,
+         duration: float | None) -> None:
     period = loop.period
     stats = loop.stats
     inputs = stats.inputs = stats.inputs or SyncStats()

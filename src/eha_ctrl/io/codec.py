@@ -87,11 +87,17 @@ class _Plan:
 
     msg: Message
     names: frozenset[str]
-    #: per signal, cantools' order: (name, SI factor, the DBC minimum and maximum as
-    #: :meth:`Codec.to_dbc` computes them, cantools' strict limits minimum - |scale| * 1e-6
-    #: and maximum + |scale| * 1e-6 [DBC unit], cantools' scaled -> raw conversion)
-    encode: tuple[tuple[str, float, float, float, float, float, Any], ...]
-    #: (name, cantools' raw -> scaled conversion, SI factor) per signal, decode order
+    #: the signals in SI units already (factor 1): (name, cantools' strict limits
+    #: minimum - |scale| * 1e-6 and maximum + |scale| * 1e-6 [DBC unit], cantools' scaled ->
+    #: raw conversion; the builtin ``round`` for an integer identity conversion, which is
+    #: what that conversion does)
+    encode: tuple[tuple[str, float, float, Any], ...]
+    #: the others: (name, SI factor, the DBC minimum and its snapping tolerance and the
+    #: maximum and its tolerance as :meth:`Codec.to_dbc` computes them, the strict limits,
+    #: the conversion)
+    encode_si: tuple[tuple[str, float, float, float, float, float, float, float, Any], ...]
+    #: (name, cantools' raw -> scaled conversion, SI factor) per signal in cantools' order;
+    #: no conversion for an identity one in SI units (it returns the raw value)
     decode: tuple[tuple[str, Any, float], ...]
     big: Any  #: the big-endian format, None when no signal is big-endian
     little: Any  #: the little-endian format, None when no signal is little-endian
@@ -108,14 +114,23 @@ def _plan(msg: Message, infos: Mapping[str, SignalInfo]) -> _Plan | None:
     formats = codecs.get("formats")
     if formats is None or [s.name for s in signals] != [s.name for s in msg.signals]:
         return None
-    enc = []
+    enc, enc_si, dec = [], [], []
     for s in signals:
         info = infos[s.name]
-        tol = abs(s.conversion.scale) * 1e-6
+        conv = s.conversion
+        identity = type(conv).__name__ == "IdentityConversion"
+        tol = abs(conv.scale) * 1e-6
         lo = -math.inf if s.minimum is None else s.minimum - tol
         hi = math.inf if s.maximum is None else s.maximum + tol
-        enc.append((s.name, info.factor, info.minimum / info.factor,
-                    info.maximum / info.factor, lo, hi, s.conversion.numeric_scaled_to_raw))
+        to_raw = round if identity and not conv.is_float else conv.numeric_scaled_to_raw
+        if info.factor == 1.0:
+            enc.append((s.name, lo, hi, to_raw))
+        else:
+            snap_lo, snap_hi = info.minimum / info.factor, info.maximum / info.factor
+            enc_si.append((s.name, info.factor, snap_lo, 1e-9 * max(1.0, abs(snap_lo)),
+                           snap_hi, 1e-9 * max(1.0, abs(snap_hi)), lo, hi, to_raw))
+        plain = identity and info.factor == 1.0
+        dec.append((s.name, None if plain else conv.raw_to_scaled, info.factor))
     big = [s for s in signals if s.byte_order == "big_endian"]
     ranges = []
     for s in signals:
@@ -124,8 +139,7 @@ def _plan(msg: Message, infos: Mapping[str, SignalInfo]) -> _Plan | None:
         ranges.append((s.name, info.minimum - slack, info.maximum + slack))
     return _Plan(
         msg=msg, names=frozenset(s.name for s in signals), encode=tuple(enc),
-        decode=tuple((s.name, s.conversion.raw_to_scaled, infos[s.name].factor)
-                     for s in signals),
+        encode_si=tuple(enc_si), decode=tuple(dec),
         big=formats.big_endian if big else None,
         little=formats.little_endian if len(big) < len(signals) else None,
         ranges=tuple(ranges))
@@ -215,22 +229,23 @@ class Codec:
         little-endian formats, the two ORed.
         """
         raw: dict[str, int | float] = {}
-        for name, factor, snap_lo, snap_hi, lo, hi, to_raw in plan.encode:
+        for name, lo, hi, to_raw in plan.encode:
+            v = signals[name]
+            if not isinstance(v, _NUMBER) or not lo <= v <= hi:  # NaN fails too
+                return None  # cantools' strict range check decides
+            raw[name] = to_raw(v)
+        for name, factor, snap_lo, tol_lo, snap_hi, tol_hi, lo, hi, to_raw in plan.encode_si:
             v = signals[name]
             if not isinstance(v, _NUMBER):
                 return None
-            if factor != 1.0:  # as to_dbc
-                v = v / factor
-                if abs(v - snap_lo) <= 1e-9 * max(1.0, abs(snap_lo)):
-                    v = snap_lo
-                elif abs(v - snap_hi) <= 1e-9 * max(1.0, abs(snap_hi)):
-                    v = snap_hi
-            if not lo <= v <= hi:  # as cantools' strict range check; NaN fails too
+            v = v / factor  # as to_dbc
+            if abs(v - snap_lo) <= tol_lo:
+                v = snap_lo
+            elif abs(v - snap_hi) <= tol_hi:
+                v = snap_hi
+            if not lo <= v <= hi:
                 return None
-            try:
-                raw[name] = to_raw(v)
-            except (ValueError, OverflowError):  # NaN, inf: the strict path raises
-                return None
+            raw[name] = to_raw(v)
         try:
             packed = 0
             if plan.big is not None:
@@ -283,8 +298,11 @@ class Codec:
             return None
         out: dict[str, Value] = {}
         for k, to_scaled, factor in plan.decode:
-            v = to_scaled(raw[k], False)
-            out[k] = v * factor if factor != 1.0 else v
+            if to_scaled is None:
+                out[k] = raw[k]
+            else:
+                v = to_scaled(raw[k], False)
+                out[k] = v * factor if factor != 1.0 else v
         return out
 
     def _decode_strict(self, frame_id: int,
