@@ -108,6 +108,7 @@ def test_command_line_takes_a_blf_and_reports_unused_channels(made: dict[str, Pa
 
 def test_replay_bus_direct_recordings_diagnose_like_their_csv(tmp_path: Path) -> None:
     from diagnosis.diagnosis import diagnose
+    from hil.harness.direct import DriveSetup
     from hil.rigmodel.model import load_rig_model
     from hil.suite.cases import load_suite
     from hil.suite.runner import run_case_direct
@@ -129,6 +130,19 @@ def test_replay_bus_direct_recordings_diagnose_like_their_csv(tmp_path: Path) ->
             assert eb["params"][p]["value"] == pytest.approx(ea["params"][p]["value"],
                                                              rel=0.01)
     assert a.before.errors == pytest.approx(b.before.errors, rel=1e-6)
+    # the same case with the CiA 402 inverter and the mapped valve driver: their frames are
+    # decoded through their mappings into the same channels (a run of its own: the drives'
+    # protocols differ in timing, so the values agree closely, not to the bit)
+    real = tmp_path / "real"
+    run_case_direct(case, real, DriveSetup(inverter="cia402", valves="mapped"))
+    rec2 = load(real / "recordings" / f"{CASE}.blf")
+    assert rec2.n == rec.n
+    for name in (*model.inputs, *model.outputs, "cmd_speed", "cmd_i_lh_pist", "torque"):
+        assert rec2.unit(name) == rec.unit(name), name
+        rms = float(np.sqrt(np.mean((rec2[name] - rec[name]) ** 2)))
+        assert rms <= 0.02 * np.ptp(rec[name]) + 1e-3 * np.max(np.abs(rec[name])), name
+    for name in ("speed", "i_lh_pist", "cmd_speed", "cmd_i_lh_pist"):
+        assert np.ptp(rec2[name]) > 0.5 * np.ptp(rec[name]) > 0, name
 
 
 def test_gaps_and_sync_periods(tmp_path: Path) -> None:
