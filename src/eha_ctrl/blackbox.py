@@ -9,7 +9,8 @@ asammdf); all are chosen by :func:`can.Logger`.
 Each of the daemon's buses is wrapped in a :class:`RecordingBus`: a frame received
 (``recv``) or sent (``send``, a copy stamped with the wall clock and marked as sent) is
 appended to a bounded queue and nothing more; the loop never waits on a lock, the disk or
-the writer. A writer thread empties the queue into the file. A full queue drops the frame
+the writer. A writer thread empties the queue into the file; started before the daemon takes
+SCHED_FIFO (which is per thread), it runs at normal priority. A full queue drops the frame
 and counts it; the writer thread logs a rising count (at most once a second), and
 :meth:`BlackBox.close` logs the totals and returns them for the daemon's statistics.
 
