@@ -128,18 +128,36 @@ def run_period_sync(loop: SyncLoop, frames: Sequence[str],
     """The loop of the module doc until ``loop.stop_event`` or ``duration`` [s]; ``frames``:
     the logical inputs of one period (:data:`eha_ctrl.loop.INPUT_FRAMES`).
 
-    The objects that exist when the loop starts (modules, the DBC, parameters: most of the
-    process) are moved out of the garbage collector's reach for the run (``gc.freeze``): a
-    full collection then scans only what the run allocated, a fraction of a millisecond,
-    instead of stopping the loop for tens of milliseconds every few seconds.
+    Garbage collection: the objects that exist when the loop starts (modules, the DBC,
+    parameters: most of the process) are moved out of the collector's reach for the run
+    (``gc.freeze``; a full collection of them takes tens of milliseconds), and the
+    collector runs only right after a step, when the period's commands are out
+    (:func:`collect_after_step`), never between a frame's arrival and the step it feeds.
     """
     check_deadline(deadline)
     gc.collect()
     gc.freeze()
+    was_enabled = gc.isenabled()
+    gc.disable()
     try:
         _run(loop, frames, deadline, duration)
     finally:
+        if was_enabled:
+            gc.enable()
         gc.unfreeze()
+
+
+def collect_after_step() -> None:
+    """The collection the interpreter would have started by now, if any, with its thresholds
+    (``gc.get_threshold``): once the objects allocated and not freed outnumber the first, the
+    oldest generation whose count of younger collections passed its threshold, else
+    generation 0. (The interpreter also puts off the oldest generation until it has grown
+    by a quarter; frozen, it holds only what the run allocated, a short scan.)"""
+    c0, c1, c2 = gc.get_count()
+    t0, t1, t2 = gc.get_threshold()
+    if t0 <= 0 or c0 <= t0:
+        return
+    gc.collect(2 if c2 > t2 else 1 if c1 > t1 else 0)
 
 
 def _run(loop: SyncLoop, frames: Sequence[str], deadline: float,
@@ -171,6 +189,7 @@ def _run(loop: SyncLoop, frames: Sequence[str], deadline: float,
         if loop.clock() > due + period:
             stats.overruns += 1
             loop.io.overruns = stats.overruns
+        collect_after_step()
         due += period
         if duration is not None and due - t0 > duration:
             break
