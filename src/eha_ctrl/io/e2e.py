@@ -139,9 +139,12 @@ class E2E:
                                     f"value for {k} (set by protect), but got {values[k]!r}")
         values[lay.crc_signal] = 0
         values[lay.counter_signal] = counter % COUNTER_MODULO
-        data = bytearray(self.codec.encode(msg_name, values))
-        data[lay.crc_byte] = self._crc(lay, data)
-        return bytes(data)
+        data = self.codec.encode(msg_name, values)
+        if lay.crc_byte == 0:  # the DBC's layout: the CRC first, the rest as encoded
+            return bytes((crc8(lay.data_id, data[1:]),)) + data[1:]
+        out = bytearray(data)
+        out[lay.crc_byte] = self._crc(lay, out)
+        return bytes(out)
 
     def seal(self, frame_id: int, data: bytes | bytearray, counter: int) -> bytes:
         """Set counter and CRC in already encoded ``data`` (used for periodic re-sends)."""
