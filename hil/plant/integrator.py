@@ -1,18 +1,20 @@
-"""The implicit integrator: SDIRK2 substeps with a simplified Newton iteration.
+"""The implicit integrator: SDIRK2 steps with a simplified Newton iteration.
 
 The small port volumes make the plant stiff (time constants of a few microseconds), so
 the implicit states are integrated with Alexander's two-stage SDIRK method (L-stable,
-order 2) at a fixed substep h [s], with a simplified Newton iteration on a
-finite-difference Jacobian. The factored Newton matrix I - h*GAMMA*J is formed once a
-control period and kept into the next while Newton converged fast with it
-(:func:`start_newton`, :func:`keep_newton`); it is refreshed whenever Newton is slow,
-and a substep where Newton still fails is split adaptively (:func:`substep`). Energies
-are integrated with the same quadrature as the states, so the loss breakdown closes
-the energy balance.
+order 2) at a fixed step, with a simplified Newton iteration on the analytic Jacobian
+(:mod:`hil.plant.jacobian`). A step covers the part [a, b] of the control period (as
+fractions of it); the right-hand side reads the period's input table there. The factored
+Newton matrix I - h*GAMMA*J is kept from step to step, and from period to period, while
+Newton converged fast with it (:func:`keep_newton`); it is refreshed
+when Newton is slow or fails, and a step where Newton still fails is split adaptively
+(:func:`step`). Energies are integrated with the same quadrature as the states, so the
+loss breakdown closes the energy balance.
 
 The Newton workspace ``work`` is an (NWORK, NY) array: rows 0..NY-1 the Jacobian,
-NY..2*NY-1 the factored Newton matrix, then the pivots, f(y) and three flags (matrix
-valid, its h [s], the last period's Newton iterations).
+NY..2*NY-1 the factored Newton matrix, then the pivots, f(y) and the flags (matrix
+valid, its h [s], the Newton iterations of the last step; then running counts of Jacobian
+refreshes, split steps and steps, for profiling).
 """
 
 from __future__ import annotations
@@ -23,7 +25,7 @@ import numpy as np
 from numba import njit
 
 from firmware_model import slots as L
-from hil.plant.inputs import openings_between
+from hil.plant.jacobian import jacobian
 from hil.plant.linalg import lu_factor, lu_solve
 from hil.plant.pack import K_NMAX, K_NTOL, SCALE0
 from hil.plant.rhs import rhs
@@ -31,29 +33,11 @@ from hil.plant.rhs import rhs
 GAMMA = 1.0 - math.sqrt(2.0) / 2.0  # Alexander's SDIRK2
 NWORK = 2 * L.NY + 3  # rows of the Newton workspace
 _PIVOTS, _F0, _FLAGS = 2 * L.NY, 2 * L.NY + 1, 2 * L.NY + 2  # its rows after the matrices
+N_REFRESH, N_SPLIT, N_STEP = 3, 4, 5  # the counters in the flags row
+MAX_SPLIT = 12  # a failing step is covered by steps down to 2**-MAX_SPLIT of it
 
 
-@njit(cache=True)
-def jacobian(y: np.ndarray, th: float, ub: np.ndarray, p: np.ndarray, jac: np.ndarray) -> None:
-    """Forward-difference Jacobian of rhs at (y, th)."""
-    n = L.NY
-    yp = y.copy()
-    f = np.empty(n)
-    fb = np.empty(n)
-    pw = np.empty(L.NPOW)
-    alg = np.empty(L.NALG)
-    rhs(y, th, ub, p, fb, pw, alg)
-    for j in range(n):
-        sc = p[SCALE0 + j]
-        d = 1.5e-8 * max(abs(y[j]), 1e4 * sc)
-        yp[j] = y[j] + d
-        rhs(yp, th, ub, p, f, pw, alg)
-        for i in range(n):
-            jac[i, j] = (f[i] - fb[i]) / d
-        yp[j] = y[j]
-
-
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def newton_matrix(jac: np.ndarray, hg: float, m: np.ndarray, piv: np.ndarray) -> bool:
     """Factor the Newton matrix I - hg*jac into m, piv; False if singular."""
     n = L.NY
@@ -64,19 +48,25 @@ def newton_matrix(jac: np.ndarray, hg: float, m: np.ndarray, piv: np.ndarray) ->
     return lu_factor(m, piv)
 
 
-@njit(cache=True)
-def refresh(y: np.ndarray, hg: float, ub: np.ndarray, p: np.ndarray, jac: np.ndarray,
-            m: np.ndarray, piv: np.ndarray) -> bool:
-    """A fresh Jacobian at y (mid-substep inputs) and the Newton matrix I - hg*J from it."""
-    jacobian(y, 0.5, ub, p, jac)
+@njit(cache=True, error_model="numpy")
+def refresh(y: np.ndarray, th: float, hg: float, ub: np.ndarray, p: np.ndarray,
+            jac: np.ndarray, m: np.ndarray, piv: np.ndarray, flags: np.ndarray) -> bool:
+    """The Jacobian at (y, th) and the Newton matrix I - hg*J from it (counted in
+    ``flags``)."""
+    flags[N_REFRESH] += 1.0
+    jacobian(y, th, ub, p, jac)
     return newton_matrix(jac, hg, m, piv)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _stage(ybase: np.ndarray, yguess: np.ndarray, th: float, hg: float, ub: np.ndarray,
            p: np.ndarray, m: np.ndarray, piv: np.ndarray, f: np.ndarray, pw: np.ndarray,
            alg: np.ndarray) -> int:
-    """Solve Y = ybase + hg*f(Y) in place in yguess; returns iterations used, -1 on failure."""
+    """Solve Y = ybase + hg*f(Y) in place in yguess; returns iterations used, -1 on failure.
+
+    On success f = (Y - ybase)/hg, the stage derivative the converged Y implies (it
+    conserves oil as Y does); pw and alg are those of the last evaluation.
+    """
     n = L.NY
     tol = p[K_NTOL]
     maxit = int(p[K_NMAX])
@@ -96,6 +86,8 @@ def _stage(ybase: np.ndarray, yguess: np.ndarray, th: float, hg: float, ub: np.n
         if not math.isfinite(norm):
             return -1
         if norm <= tol:
+            for i in range(n):
+                f[i] = (yguess[i] - ybase[i]) / hg
             return it + 1
         if it > 1 and norm > 0.9 * prev:
             return -1  # not contracting: the Jacobian is stale
@@ -103,18 +95,21 @@ def _stage(ybase: np.ndarray, yguess: np.ndarray, th: float, hg: float, ub: np.n
     return -1
 
 
-@njit(cache=True)
-def sdirk_step(y: np.ndarray, h: float, ub: np.ndarray, p: np.ndarray, f0: np.ndarray,
-               m: np.ndarray, piv: np.ndarray, energy: np.ndarray, alg: np.ndarray) -> int:
-    """One SDIRK2 step of length h, in place, with the factored Newton matrix m/piv.
+@njit(cache=True, error_model="numpy")
+def sdirk_step(y: np.ndarray, a: float, b: float, period: float, ub: np.ndarray,
+               p: np.ndarray, f0: np.ndarray, m: np.ndarray, piv: np.ndarray,
+               energy: np.ndarray, alg: np.ndarray) -> int:
+    """One SDIRK2 step over the part [a, b] of the period, in place, with the factored
+    Newton matrix m/piv (formed for h = (b - a)*period).
 
-    On entry f0 = f(y); on success y moves to the step's end, f0 = f(y_new) (from the
-    last Newton evaluation), alg holds the algebraic outputs there and ``energy`` has
-    gained h*((1-g)*pw(Y1) + g*pw(Y2)); returns the Newton iterations used. On failure
-    (-1) y, f0 and ``energy`` are as they were.
+    On entry f0 = f(y); on success y moves to the step's end, f0 = f(y_new), alg holds
+    the algebraic outputs there and ``energy`` has gained h*((1-g)*pw(Y1) + g*pw(Y2));
+    returns the Newton iterations used. On failure (-1) y, f0 and ``energy`` are as
+    they were.
     """
     n = L.NY
     g = GAMMA
+    h = (b - a) * period
     hg = h * g
     f1 = np.empty(n)
     f2 = np.empty(n)
@@ -125,13 +120,13 @@ def sdirk_step(y: np.ndarray, h: float, ub: np.ndarray, p: np.ndarray, f0: np.nd
     yb = np.empty(n)
     for i in range(n):
         y1[i] = y[i] + hg * f0[i]
-    it1 = _stage(y, y1, g, hg, ub, p, m, piv, f1, pw1, alg)
+    it1 = _stage(y, y1, a + g * (b - a), hg, ub, p, m, piv, f1, pw1, alg)
     if it1 <= 0:
         return -1
     for i in range(n):
         yb[i] = y[i] + h * (1.0 - g) * f1[i]
         y2[i] = y[i] + h * f1[i]
-    it2 = _stage(yb, y2, 1.0, hg, ub, p, m, piv, f2, pw2, alg)
+    it2 = _stage(yb, y2, b, hg, ub, p, m, piv, f2, pw2, alg)
     if it2 <= 0:
         return -1
     for i in range(n):
@@ -142,96 +137,91 @@ def sdirk_step(y: np.ndarray, h: float, ub: np.ndarray, p: np.ndarray, f0: np.nd
     return it1 + it2
 
 
-@njit(cache=True)
-def _split(y: np.ndarray, h: float, ub: np.ndarray, p: np.ndarray, f0: np.ndarray,
-           jac: np.ndarray, m: np.ndarray, piv: np.ndarray, energy: np.ndarray,
-           alg: np.ndarray) -> int:
-    """Cover a substep of length h with halved steps (down to h/2**12), the valve openings
-    interpolated within it, each with a fresh Jacobian; the step grows again after a
-    success. Returns Newton iterations used or -1. On return ``m`` is factored for h again.
+@njit(cache=True, error_model="numpy")
+def _split(y: np.ndarray, a: float, b: float, period: float, ub: np.ndarray, p: np.ndarray,
+           f0: np.ndarray, jac: np.ndarray, m: np.ndarray, piv: np.ndarray,
+           energy: np.ndarray, alg: np.ndarray, flags: np.ndarray) -> int:
+    """Cover [a, b] with halved steps (down to 2**-MAX_SPLIT of it), each with a fresh
+    Jacobian; the step grows again after a success. Returns Newton iterations used or -1.
+    On return ``m`` is factored for the whole step (b - a)*period again.
     """
+    flags[N_SPLIT] += 1.0
     total = 0
-    ubs = ub.copy()
     pw = np.empty(L.NPOW)
     level = 1
-    a = 0.0
-    while a < 1.0 - 1e-12:
+    u = 0.0
+    while u < 1.0 - 1e-12:
         frac = 0.5**level
-        if a + frac > 1.0:
-            frac = 1.0 - a
-        b = a + frac
-        openings_between(ub, a, b, ubs)
-        hs = h * frac
-        rhs(y, 0.0, ubs, p, f0, pw, alg)
-        if not refresh(y, hs * GAMMA, ubs, p, jac, m, piv):
+        if u + frac > 1.0:
+            frac = 1.0 - u
+        c = a + u * (b - a)
+        d = a + (u + frac) * (b - a)
+        hs = (d - c) * period
+        rhs(y, c, ub, p, f0, pw, alg)
+        if not refresh(y, 0.5 * (c + d), hs * GAMMA, ub, p, jac, m, piv, flags):
             return -1
-        it = sdirk_step(y, hs, ubs, p, f0, m, piv, energy, alg)
+        it = sdirk_step(y, c, d, period, ub, p, f0, m, piv, energy, alg)
         if it > 0:
             total += it
-            a = b
+            u += frac
             if level > 1:
                 level -= 1
         else:
             level += 1
-            if level > 12:
+            if level > MAX_SPLIT:
                 return -1
-    if not newton_matrix(jac, h * GAMMA, m, piv):
+    if not newton_matrix(jac, (b - a) * period * GAMMA, m, piv):
         return -1
     return total
 
 
-@njit(cache=True)
-def substep(y: np.ndarray, h: float, ub: np.ndarray, p: np.ndarray, f0: np.ndarray,
-            jac: np.ndarray, m: np.ndarray, piv: np.ndarray, energy: np.ndarray,
-            alg: np.ndarray, fresh: bool) -> int:
-    """One substep of length h, in place: an SDIRK2 step, retried once with a fresh
-    Jacobian when Newton fails on a kept one (``fresh`` False), else split adaptively.
+@njit(cache=True, error_model="numpy")
+def step(y: np.ndarray, a: float, b: float, period: float, ub: np.ndarray, p: np.ndarray,
+         f0: np.ndarray, jac: np.ndarray, m: np.ndarray, piv: np.ndarray,
+         energy: np.ndarray, alg: np.ndarray, fresh: bool, flags: np.ndarray) -> int:
+    """One step over [a, b] of the period, in place: an SDIRK2 step, retried once with a
+    fresh Jacobian when Newton fails on a kept one (``fresh`` False), else split.
 
     A pressure shock (a valve opening onto a loaded chamber, a check valve cracking) can
-    defeat Newton at the nominal substep; the interval is then covered by halved steps.
-    Returns Newton iterations used or -1. On return ``m`` is factored for h.
+    defeat Newton at the nominal step; the interval is then covered by halved steps.
+    Returns Newton iterations used or -1. On return ``m`` is factored for the step.
     """
-    it = sdirk_step(y, h, ub, p, f0, m, piv, energy, alg)
+    flags[N_STEP] += 1.0
+    it = sdirk_step(y, a, b, period, ub, p, f0, m, piv, energy, alg)
     if it > 0:
         return it
-    if not fresh and refresh(y, h * GAMMA, ub, p, jac, m, piv):
-        it = sdirk_step(y, h, ub, p, f0, m, piv, energy, alg)
+    h = (b - a) * period
+    if not fresh and refresh(y, 0.5 * (a + b), h * GAMMA, ub, p, jac, m, piv, flags):
+        it = sdirk_step(y, a, b, period, ub, p, f0, m, piv, energy, alg)
         if it > 0:
             return it
-    return _split(y, h, ub, p, f0, jac, m, piv, energy, alg)
+    return _split(y, a, b, period, ub, p, f0, jac, m, piv, energy, alg, flags)
 
 
-@njit(cache=True)
-def start_newton(y: np.ndarray, h: float, ub: np.ndarray, p: np.ndarray, work: np.ndarray,
-                 piv: np.ndarray, alg: np.ndarray, budget: float) -> int:
-    """f(y) and the Newton matrix for a period's first substep of length h, in ``work``.
-
-    Last period's matrix is kept if it was formed for the same h and Newton needed at
-    most ``budget`` iterations with it; else a fresh one is formed. Returns 1 (fresh),
-    0 (kept) or -1 (singular).
-    """
-    n = L.NY
-    pw = np.empty(L.NPOW)
-    rhs(y, 0.0, ub, p, work[_F0], pw, alg)
-    flags = work[_FLAGS]
-    if flags[0] != 1.0 or flags[1] != h or flags[2] > budget:
-        return 1 if refresh(y, h * GAMMA, ub, p, work[0:n], work[n : 2 * n], piv) else -1
-    for i in range(n):
-        piv[i] = int(work[_PIVOTS, i])
-    return 0
+@njit(cache=True, inline="always", error_model="numpy")
+def work_flags(work: np.ndarray) -> np.ndarray:
+    """The flags row of ``work``: matrix valid (1), its h [s], the last step's iterations."""
+    return work[_FLAGS]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def newton_rows(work: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(jac, m, f0): the Jacobian, the factored Newton matrix and the f(y) row of ``work``."""
     n = L.NY
     return work[0:n], work[n : 2 * n], work[_F0]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy")
+def load_pivots(work: np.ndarray, piv: np.ndarray) -> None:
+    """The kept matrix's pivots from ``work`` into ``piv``."""
+    for i in range(L.NY):
+        piv[i] = int(work[_PIVOTS, i])
+
+
+@njit(cache=True, inline="always", error_model="numpy")
 def keep_newton(work: np.ndarray, piv: np.ndarray, h: float, iters: int) -> None:
-    """Keep the Newton matrix in ``work`` for the next period: its pivots, its h [s] and
-    the Newton iterations this period needed."""
+    """Keep the Newton matrix in ``work`` for the next step: its pivots, its h [s] and
+    the Newton iterations the last step needed."""
     for i in range(L.NY):
         work[_PIVOTS, i] = piv[i]
     flags = work[_FLAGS]

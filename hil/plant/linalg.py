@@ -10,7 +10,7 @@ import numpy as np
 from numba import njit
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def lu_factor(a: np.ndarray, piv: np.ndarray) -> bool:
     """In-place LU with partial pivoting; False if singular."""
     n = a.shape[0]
@@ -39,7 +39,7 @@ def lu_factor(a: np.ndarray, piv: np.ndarray) -> bool:
     return True
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def lu_solve(a: np.ndarray, piv: np.ndarray, b: np.ndarray) -> None:
     """Solve in place a x = b with the factors from :func:`lu_factor`."""
     n = a.shape[0]

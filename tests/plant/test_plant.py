@@ -287,3 +287,47 @@ def test_injected_device_faults() -> None:
     f = Command(enable=True, fault=L.FAULT_LP_LEAK).to_array()
     tr = leak.run(np.tile(f, (4000, 1)))
     assert tr.alg[-1, L.A_P_LP] < RIG.accumulator.min_pressure  # drained below 1.2 bar
+
+
+def test_analytic_jacobian_matches_finite_differences() -> None:
+    """The Newton iteration's analytic Jacobian against central differences of the
+    right-hand side along the bench cycle (every mode's branch: rig mode here), and the
+    hydraulic rows' columns summing to zero (oil conservation of the Newton corrections)."""
+    from hil.plant.devices import ND, begin_period, devices, period_inputs
+    from hil.plant.inputs import NU
+    from hil.plant.jacobian import jacobian
+    from hil.plant.pack import SCALE0
+    from hil.plant.rhs import rhs
+
+    cmds, ic = bench_profile(RIG, 4.0)
+    plant = Plant(RIG, initial=ic)
+    tr = plant.run(cmds)
+    p = plant.params
+    sc = p[SCALE0 : SCALE0 + L.NY]
+    f, pw, alg = np.zeros(L.NY), np.zeros(L.NPOW), np.zeros(L.NALG)
+    for k in range(300, 4000, 173):
+        y = tr.y[k].copy()
+        aux = plant.aux.copy()
+        aux[: L.NAUX] = tr.aux[k]
+        ub, dev = np.zeros(NU), np.zeros(ND)
+        begin_period(aux, cmds[k], y, p, plant.period, dev)
+        period_inputs(aux, dev, p, plant.period, ub)
+        for j in range(int(ub[0])):
+            devices(aux, dev, p, plant.period / ub[0], j, y[L.OMEGA], aux[L.F_LC], 1e7, ub)
+        jac = np.zeros((L.NY, L.NY))
+        jacobian(y, 0.4, ub, p, jac)
+        num = np.zeros((L.NY, L.NY))
+        for c in range(L.NY):
+            d = 1e-8 * max(abs(y[c]), 1e4 * sc[c])
+            hi, lo = y.copy(), y.copy()
+            hi[c] += d
+            lo[c] -= d
+            rhs(hi, 0.4, ub, p, f, pw, alg)
+            fh = f.copy()
+            rhs(lo, 0.4, ub, p, f, pw, alg)
+            num[:, c] = (fh - f) / (2 * d)
+        scaled = lambda a: a * sc[None, :] / sc[:, None]  # noqa: E731
+        err = np.abs(scaled(jac) - scaled(num)).max() / np.abs(scaled(num)).max()
+        assert err < 1e-4, (k, err)
+        hyd = jac[L.OIL_PIST : L.OIL_LP + 1]
+        assert np.abs(hyd.sum(axis=0)).max() <= 1e-9 * np.abs(hyd).max()
