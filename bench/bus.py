@@ -24,7 +24,8 @@
   (freshest pressure frame received -> command frames sent, measured in the daemon),
   ``overrun_rate_pct`` of the 1 kHz loop, the step time, how many periods stepped at the
   input deadline (a stream missing) and the 1-min load average before and after the run
-  (``load_avg_1min``; the percentiles depend on it) and ``rig``: the rig's periods and
+  (``load_avg_1min``; the percentiles depend on it), ``cpu``: how busy all CPUs were and the
+  share the hypervisor took (``steal_pct``, /proc/stat), and ``rig``: the rig's periods and
   overruns (a rig that falls behind delays every frame the daemon waits for). The daemon
   runs under cProfile with ``--loop-profile FILE``. The daemon is the period's clock
   (``period_sync``, it sends the SYNC the rig's nodes answer); ``--loop-tick`` runs it
@@ -435,6 +436,16 @@ def _udp_result(n: int) -> dict[str, object] | str:
     }
 
 
+def _cpu_times() -> tuple[int, int, int] | None:
+    """(total, idle + iowait, steal) jiffies of all CPUs since boot (/proc/stat), or None."""
+    try:
+        with open("/proc/stat") as fh:
+            f = [int(x) for x in fh.readline().split()[1:]]
+    except (OSError, ValueError):
+        return None
+    return sum(f[:8]), f[3] + f[4], f[7] if len(f) > 7 else 0
+
+
 def _loop_result(seconds: float, tick: bool,
                  profile: str | None = None) -> dict[str, object] | str:
     """Daemon and rig in real time over udp_multicast for ``seconds`` (private netns)."""
@@ -444,9 +455,16 @@ def _loop_result(seconds: float, tick: bool,
            + (" --loop-tick" if tick else "")
            + (f" --loop-profile {shlex.quote(os.path.abspath(profile))}" if profile else ""))
     load_before = os.getloadavg()[0]
+    cpu_before = _cpu_times()
     res = subprocess.run(["unshare", "-n", "sh", "-c", cmd], capture_output=True,
                          text=True, timeout=600)
     load_after = os.getloadavg()[0]
+    cpu_after = _cpu_times()
+    cpu: dict[str, float] = {}
+    if cpu_before and cpu_after and cpu_after[0] > cpu_before[0]:
+        total = cpu_after[0] - cpu_before[0]
+        cpu = {"busy_pct": round(100 * (1 - (cpu_after[1] - cpu_before[1]) / total), 1),
+               "steal_pct": round(100 * (cpu_after[2] - cpu_before[2]) / total, 1)}
     if res.returncode != 0:
         return f"failed: {res.stderr.strip()[-400:]}"
     lp = json.loads(res.stdout.strip().splitlines()[-1])
@@ -459,6 +477,7 @@ def _loop_result(seconds: float, tick: bool,
         "step_p50_us": round(lp.get("step_p50_us", float("nan")), 1),
         "step_p99_us": round(lp.get("step_p99_us", float("nan")), 1),
         "steps": lp["steps"],
+        "max_lateness_us": round(lp.get("max_lateness_us", float("nan")), 1),
         "drops": lp.get("drops", {}),
         "clock": "clock tick" if tick else
                  "period_sync: the daemon's SYNC, step on the period's inputs",
@@ -467,10 +486,13 @@ def _loop_result(seconds: float, tick: bool,
         "missing_at_deadline": {k[8:]: v for k, v in lp.items() if k.startswith("missing_")},
         "rig": lp.get("rig", {}),
         "load_avg_1min": {"before": round(load_before, 2), "after": round(load_after, 2)},
+        # all CPUs over the run (rig start-up included): busy, and stolen by the hypervisor
+        # (a virtual machine's CPUs held for tens of milliseconds delay every process)
+        "cpu": cpu,
     }
     print(f"real loop over udp_multicast: reaction p50 {loop['reaction_latency_p50_us']} µs "
           f"p99 {loop['reaction_latency_p99_us']} µs; overruns {loop['overrun_rate_pct']} %; "
-          f"load average (1 min) {load_before:.2f} -> {load_after:.2f}")
+          f"load average (1 min) {load_before:.2f} -> {load_after:.2f}; CPU {cpu}")
     return loop
 
 
