@@ -21,7 +21,11 @@
   rig process (plant + firmware models, real time) as two processes on ``udp_multicast``
   in a private network namespace, this process as the host sending motion requests.
   ``loop`` in the JSON holds the daemon's own figures: ``reaction_latency_p50/p99_us``
-  (freshest pressure frame received -> command frames sent, measured in the daemon),
+  (freshest pressure frame received -> command frames sent, measured in the daemon, over
+  every step), the same over the steps on the period's complete set
+  (``reaction_on_complete_set_*``: the daemon's own time) and at the input deadline
+  (``reaction_at_deadline_p50_us``: mostly the age of a pressure frame that did not come,
+  i.e. a late rig),
   ``overrun_rate_pct`` of the 1 kHz loop, the step time, how many periods stepped at the
   input deadline (a stream missing) and the 1-min load average before and after the run
   (``load_avg_1min``; the percentiles depend on it), ``cpu``: how busy all CPUs were and the
@@ -473,6 +477,14 @@ def _loop_result(seconds: float, tick: bool,
                  "private network namespace",
         "reaction_latency_p50_us": round(lp.get("reaction_p50_us", float("nan")), 1),
         "reaction_latency_p99_us": round(lp.get("reaction_p99_us", float("nan")), 1),
+        # the same split by the kind of step: on the period's complete set (the daemon's own
+        # time), at the input deadline (mostly the age of a frame that did not come)
+        "reaction_on_complete_set_p50_us": round(lp.get("reaction_on_set_p50_us", float("nan")),
+                                                 1),
+        "reaction_on_complete_set_p99_us": round(lp.get("reaction_on_set_p99_us", float("nan")),
+                                                 1),
+        "reaction_at_deadline_p50_us": round(lp.get("reaction_at_deadline_p50_us",
+                                                    float("nan")), 1),
         "overrun_rate_pct": round(lp["overrun_rate_pct"], 3),
         "step_p50_us": round(lp.get("step_p50_us", float("nan")), 1),
         "step_p99_us": round(lp.get("step_p99_us", float("nan")), 1),
@@ -491,7 +503,10 @@ def _loop_result(seconds: float, tick: bool,
         "cpu": cpu,
     }
     print(f"real loop over udp_multicast: reaction p50 {loop['reaction_latency_p50_us']} µs "
-          f"p99 {loop['reaction_latency_p99_us']} µs; overruns {loop['overrun_rate_pct']} %; "
+          f"p99 {loop['reaction_latency_p99_us']} µs (steps on the complete set: p50 "
+          f"{loop['reaction_on_complete_set_p50_us']} µs p99 "
+          f"{loop['reaction_on_complete_set_p99_us']} µs; {loop['deadline_step_rate_pct']} % "
+          f"at the deadline); overruns {loop['overrun_rate_pct']} %; "
           f"load average (1 min) {load_before:.2f} -> {load_after:.2f}; CPU {cpu}")
     return loop
 

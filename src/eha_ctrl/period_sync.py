@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 from typing import Protocol
 
 import can
+import numpy as np
 
 from eha_ctrl.drives.base import FrameSource
 
@@ -38,18 +39,33 @@ MAX_LATE_FRAMES = 256
 @dataclass
 class SyncStats:
     """What the inputs did: steps on the complete set, steps at the deadline, which
-    streams were missing then (counts per logical input)."""
+    streams were missing then (counts per logical input).
+
+    With the loop's step times kept, its reaction samples (freshest pressure frame received
+    -> commands sent) are split as well: ``reaction_on_set_s`` of the steps on the complete
+    set (the time the daemon took), ``reaction_at_deadline_s`` of the steps at the deadline
+    (mostly the age of a pressure frame that did not come this period: a late sender's)."""
 
     complete: int = 0
     at_deadline: int = 0
     missing: Counter[str] = field(default_factory=Counter)
+    reaction_on_set_s: list[float] = field(default_factory=list)
+    reaction_at_deadline_s: list[float] = field(default_factory=list)
 
     def summary(self) -> dict[str, float]:
-        """Counts, the share of deadline steps [%] and ``missing_NAME`` counts."""
+        """Counts, the share of deadline steps [%], ``missing_NAME`` counts and the reaction
+        percentiles [us] of both kinds of step."""
         n = max(1, self.complete + self.at_deadline)
-        return {"steps_on_complete_set": self.complete, "steps_at_deadline": self.at_deadline,
-                "deadline_step_rate_pct": 100.0 * self.at_deadline / n,
-                **{f"missing_{k}": v for k, v in sorted(self.missing.items())}}
+        out = {"steps_on_complete_set": self.complete, "steps_at_deadline": self.at_deadline,
+               "deadline_step_rate_pct": 100.0 * self.at_deadline / n,
+               **{f"missing_{k}": v for k, v in sorted(self.missing.items())}}
+        for name, data in (("reaction_on_set", self.reaction_on_set_s),
+                           ("reaction_at_deadline", self.reaction_at_deadline_s)):
+            if data:
+                a = 1e6 * np.asarray(data)
+                out[f"{name}_p50_us"] = float(np.percentile(a, 50))
+                out[f"{name}_p99_us"] = float(np.percentile(a, 99))
+        return out
 
 
 class _IO(Protocol):
@@ -68,6 +84,7 @@ class _Stats(Protocol):
 
     overruns: int
     max_lateness_s: float
+    reaction_s: list[float]
     inputs: SyncStats | None
 
 
@@ -185,7 +202,11 @@ def _run(loop: SyncLoop, frames: Sequence[str], deadline: float,
             inputs.missing.update(pending)
         else:
             inputs.complete += 1
+        reactions = len(stats.reaction_s)
         loop._do_step(now, due - t0)
+        if len(stats.reaction_s) > reactions:  # the step's reaction, by the kind of step
+            (inputs.reaction_at_deadline_s if pending else inputs.reaction_on_set_s).append(
+                stats.reaction_s[-1])
         if loop.clock() > due + period:
             stats.overruns += 1
             loop.io.overruns = stats.overruns
