@@ -11,10 +11,11 @@ or dimensionless ("-").
 >>> codec.decode(0x230, data)[1]["Motion_RodPosition"]
 0.25
 
-Speed: a frame of the 1 kHz loop must cost a few microseconds, not the 20-150 µs of
-``Message.encode(strict=True)`` and ``Message.decode``, whose time goes into re-checking
-the message's structure on every call. :class:`Codec` therefore keeps one plan per
-message (:class:`_Plan`), built from cantools' own objects: the message's precompiled
+Speed: a frame of the 1 kHz loop must cost a few microseconds, not the tens of
+microseconds of ``Message.encode(strict=True)`` and ``Message.decode``, whose time goes
+into re-checking the message's structure and the values on every call. :class:`Codec`
+therefore keeps one plan per message (:class:`_Plan`), built from cantools' own objects:
+the message's precompiled
 bitstruct formats (``bitstruct.c`` when present, as cantools picks them) and each signal's
 conversion. :meth:`Codec.encode` and :meth:`Codec.decode` run on the plan and produce the
 same bytes and values as cantools (``tests/io/test_fast_codec.py`` checks this for every
