@@ -15,13 +15,13 @@ Speed: a frame of the 1 kHz loop must cost a few microseconds, not the tens of
 microseconds of ``Message.encode(strict=True)`` and ``Message.decode``, whose time goes
 into re-checking the message's structure and the values on every call. :class:`Codec`
 therefore keeps one plan per message (:class:`_Plan`), built from cantools' own objects:
-the message's precompiled
-bitstruct formats (``bitstruct.c`` when present, as cantools picks them) and each signal's
-conversion. :meth:`Codec.encode` and :meth:`Codec.decode` run on the plan and produce the
-same bytes and values as cantools (``tests/io/test_fast_codec.py`` checks this for every
-message over random values). Whatever the plan does not cover exactly — a value that is
-not a plain number, out of its DBC range, a missing or unknown signal, a multiplexed or
-container message — takes cantools' strict path, which encodes it or raises as before.
+the message's precompiled bitstruct formats (``bitstruct.c`` when present, as cantools
+picks them) and each signal's conversion. :meth:`Codec.encode` and :meth:`Codec.decode`
+run on the plan and produce the same bytes and values as cantools
+(``tests/io/test_fast_codec.py`` checks this for every message over random values).
+Whatever the plan does not cover exactly (a value that is not a plain number or is out of
+its DBC range, a missing or unknown signal, a multiplexed or container message) takes
+cantools' strict path, which encodes it or raises as before.
 """
 
 from __future__ import annotations
