@@ -26,7 +26,9 @@
   (``reaction_on_complete_set_*``: the daemon's own time) and at the input deadline
   (``reaction_at_deadline_p50_us``: mostly the age of a pressure frame that did not come,
   i.e. a late rig),
-  ``overrun_rate_pct`` of the 1 kHz loop, the step time, how many periods stepped at the
+  ``overrun_rate_pct`` of the 1 kHz loop (``overruns_late_step``: commands after the next
+  tick, ``overruns_skipped_tick``: ticks skipped, the loop held up for whole periods), the
+  step time, how many periods stepped at the
   input deadline (a stream missing) and the 1-min load average before and after the run
   (``load_avg_1min``; the percentiles depend on it), ``cpu``: how busy all CPUs were and the
   share the hypervisor took (``steal_pct``, /proc/stat), and ``rig``: the rig's periods and
@@ -486,6 +488,10 @@ def _loop_result(seconds: float, tick: bool,
         "reaction_at_deadline_p50_us": round(lp.get("reaction_at_deadline_p50_us",
                                                     float("nan")), 1),
         "overrun_rate_pct": round(lp["overrun_rate_pct"], 3),
+        # overruns by kind: commands after the next tick / ticks skipped (held up for whole
+        # periods: on a virtual machine mostly its CPUs held by the hypervisor)
+        "overruns_late_step": lp.get("overruns_late_step"),
+        "overruns_skipped_tick": lp.get("overruns_skipped_tick"),
         "step_p50_us": round(lp.get("step_p50_us", float("nan")), 1),
         "step_p99_us": round(lp.get("step_p99_us", float("nan")), 1),
         "steps": lp["steps"],
@@ -506,7 +512,9 @@ def _loop_result(seconds: float, tick: bool,
           f"p99 {loop['reaction_latency_p99_us']} µs (steps on the complete set: p50 "
           f"{loop['reaction_on_complete_set_p50_us']} µs p99 "
           f"{loop['reaction_on_complete_set_p99_us']} µs; {loop['deadline_step_rate_pct']} % "
-          f"at the deadline); overruns {loop['overrun_rate_pct']} %; "
+          f"at the deadline); overruns {loop['overrun_rate_pct']} % ("
+          f"{loop['overruns_late_step']} late steps, {loop['overruns_skipped_tick']} skipped "
+          f"ticks); "
           f"load average (1 min) {load_before:.2f} -> {load_after:.2f}; CPU {cpu}")
     return loop
 

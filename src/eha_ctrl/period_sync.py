@@ -49,15 +49,21 @@ class SyncStats:
     complete: int = 0
     at_deadline: int = 0
     missing: Counter[str] = field(default_factory=Counter)
+    #: the two kinds of overrun: a step whose commands went out after the next tick, and a
+    #: tick skipped because the loop was held up for whole periods (e.g. not scheduled)
+    late_steps: int = 0
+    skipped_ticks: int = 0
     reaction_on_set_s: list[float] = field(default_factory=list)
     reaction_at_deadline_s: list[float] = field(default_factory=list)
 
     def summary(self) -> dict[str, float]:
-        """Counts, the share of deadline steps [%], ``missing_NAME`` counts and the reaction
-        percentiles [us] of both kinds of step."""
+        """Counts, the share of deadline steps [%], ``missing_NAME`` counts, the overruns by
+        kind and the reaction percentiles [us] of both kinds of step."""
         n = max(1, self.complete + self.at_deadline)
         out = {"steps_on_complete_set": self.complete, "steps_at_deadline": self.at_deadline,
                "deadline_step_rate_pct": 100.0 * self.at_deadline / n,
+               "overruns_late_step": self.late_steps,
+               "overruns_skipped_tick": self.skipped_ticks,
                **{f"missing_{k}": v for k, v in sorted(self.missing.items())}}
         for name, data in (("reaction_on_set", self.reaction_on_set_s),
                            ("reaction_at_deadline", self.reaction_at_deadline_s)):
@@ -192,6 +198,7 @@ def _run(loop: SyncLoop, frames: Sequence[str], deadline: float,
             missed = int((now - due) / period)
             due += missed * period
             stats.overruns += missed
+            inputs.skipped_ticks += missed
         k += 1
         loop.io.send_sync(k, now)
         pending = set(frames)
@@ -209,6 +216,7 @@ def _run(loop: SyncLoop, frames: Sequence[str], deadline: float,
                 stats.reaction_s[-1])
         if loop.clock() > due + period:
             stats.overruns += 1
+            inputs.late_steps += 1
             loop.io.overruns = stats.overruns
         collect_after_step()
         due += period

@@ -138,3 +138,4 @@ def test_reaction_samples_split_by_the_kind_of_step() -> None:
     assert summary["reaction_on_set_p99_us"] == np.float64(
         np.percentile(1e6 * np.asarray(inputs.reaction_on_set_s), 99))
     assert summary["reaction_at_deadline_p50_us"] > 1e3
+    assert summary["overruns_late_step"] + summary["overruns_skipped_tick"] == summary["overruns"]
