@@ -57,7 +57,7 @@ from eha_ctrl.drives import (
 )
 from eha_ctrl.drives.cia402_config import Cia402Config
 from eha_ctrl.errors import EhaError, ParamError
-from eha_ctrl.io.bus import open_buses
+from eha_ctrl.io.bus import add_bus_arguments, open_buses
 from eha_ctrl.io.guard import GuardParams
 from eha_ctrl.loop import BusIO, ControlLoop
 from eha_ctrl.paramfile import load, load_toml, param, write_atomic
@@ -359,12 +359,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     for name in ("run", "check"):
         p = sub.add_parser(name)
         p.add_argument("--config", type=Path, help="daemon TOML (see DaemonConfig)")
-        p.add_argument("--interface", help="python-can interface (overrides the config)")
-        p.add_argument("--channel", help="bus channel (overrides the config)")
-        p.add_argument("--drive-interface", help="the drive bus's interface (default: --interface)")
-        p.add_argument("--drive-channel", help="a separate bus for the cia402 / mapped drives")
-        p.add_argument("--valve-interface", help="the valve bus's interface")
-        p.add_argument("--valve-channel", help="a bus of its own for the mapped valve driver")
+        add_bus_arguments(p, note=" (overrides the config)")
         p.add_argument("--params", help="controller parameter file")
         p.add_argument("--period", type=float, help="control period [s]")
         p.add_argument("--lockstep", action="store_true", help="step on SYNC frames")
