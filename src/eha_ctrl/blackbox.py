@@ -4,7 +4,10 @@
 
 The format follows the suffix: ``.blf``, ``.asc``, ``.log`` (candump) and ``.csv`` are
 python-can's writers, ``.mf4`` its ASAM MDF bus logging writer (``can.MF4Writer``, through
-asammdf); all are chosen by :func:`can.Logger`.
+asammdf); all are chosen by :func:`can.Logger`. The MF4 writer takes ~150 us a frame (one
+asammdf ``extend`` each), more than a 1 kHz loop's ten frames a period leave: an ``.mf4``
+run is written to a BLF journal beside it (``.NAME.tmp.mf4.journal.blf``) and converted
+with python-can's reader and MF4 writer at close, after the loop has ended.
 
 Each of the daemon's buses is wrapped in a :class:`RecordingBus`: a frame received
 (``recv``) or sent (``send``, a copy stamped with the wall clock and marked as sent) is
@@ -24,6 +27,7 @@ written); the next recording to the same name replaces it.
 from __future__ import annotations
 
 import collections
+import importlib.util
 import logging
 import os
 import threading
@@ -43,6 +47,9 @@ FORMATS = (".blf", ".asc", ".log", ".csv", ".mf4")
 QUEUE_FRAMES = 65536
 #: how long the writer thread sleeps when the queue is empty [s]
 WRITER_POLL = 0.02
+#: frames the writer writes before it sleeps WRITER_YIELD [s], releasing the interpreter lock
+WRITER_BATCH = 8
+WRITER_YIELD = 1e-4
 
 
 def temporary_path(path: Path) -> Path:
@@ -70,11 +77,18 @@ class BlackBox:
             raise ParamError(f"--record {self.path}: expected a suffix in {list(FORMATS)}, "
                              f"but got {self.path.suffix!r}")
         self.tmp = temporary_path(self.path)
+        # .mf4: python-can's MF4Writer costs ~150 us a frame, too slow for the loop's frame
+        # rate; the run goes to a BLF journal, converted to the MF4 at close
+        self.journal = (self.tmp.with_name(self.tmp.name + ".journal.blf") if ext == ".mf4"
+                        else self.tmp)
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)
-            self._writer: Any = can.Logger(str(self.tmp))
+            if ext == ".mf4" and importlib.util.find_spec("asammdf") is None:
+                # needed at close only: imported then (its import costs the loop GC time)
+                raise ImportError("the .mf4 writer needs asammdf (pip install asammdf)")
+            self._writer: Any = can.Logger(str(self.journal))
         except (OSError, ImportError, ValueError) as exc:
-            _remove(self.tmp)
+            _remove(self.journal)
             raise ParamError(f"--record {self.path}: cannot write a recording there: "
                              f"{type(exc).__name__}: {exc}") from None
         self.maxsize = QUEUE_FRAMES if maxsize is None else maxsize
@@ -110,9 +124,15 @@ class BlackBox:
         return None if bus is None else RecordingBus(bus, self)
 
     def _drain(self) -> None:
+        n = 0
         while self._queue:
             self._writer.on_message_received(self._queue.popleft())
             self.frames += 1
+            n += 1
+            if n % WRITER_BATCH == 0:
+                # the interpreter lock goes to the loop: woken by a frame or its tick, it must
+                # not wait for the writer's switch interval (5 ms)
+                time.sleep(WRITER_YIELD)
 
     def _write(self) -> None:
         reported = 0
@@ -139,10 +159,13 @@ class BlackBox:
             self._thread.join()
             try:
                 self._writer.stop()
+                if self.error is None and self.journal != self.tmp:
+                    self._convert()
                 if self.error is None:
                     os.replace(self.tmp, self.path)
             except Exception as exc:
                 self.error = self.error or f"{type(exc).__name__}: {exc}"
+            _remove(self.journal)
             if self.error is not None:
                 _remove(self.tmp)
                 log.error("record %s: not written: %s (%d frames dropped)", self.path,
@@ -153,6 +176,19 @@ class BlackBox:
         return {"file": str(self.path), "frames": self.frames, "dropped": self.dropped,
                 "error": self.error}
 
+    def _convert(self) -> None:
+        """The BLF journal into the temporary MF4 (python-can's reader and MF4Writer)."""
+        t0 = time.monotonic()
+        reader = can.LogReader(str(self.journal))
+        try:
+            with can.Logger(str(self.tmp)) as writer:
+                for msg in reader:
+                    writer.on_message_received(msg)
+        finally:
+            reader.stop()
+        log.info("record %s: MF4 written from its journal in %.1f s", self.path,
+                 time.monotonic() - t0)
+
     def abort(self) -> None:
         """Stop without keeping a file (nothing was recorded worth keeping)."""
         if not self._closed:
@@ -162,7 +198,7 @@ class BlackBox:
             try:
                 self._writer.stop()
             finally:
-                _remove(self.tmp)
+                _remove(self.journal)
 
 
 class RecordingBus(can.BusABC):

@@ -89,6 +89,10 @@ def _run(tmp_path: Path, record: Path, *, periods: int | None = None,
     return rc, host_log, json.loads(stats.read_text()) if stats.exists() else {}
 
 
+def tmp_names(f: Path) -> list[Path]:
+    return list(f.parent.glob(f".{f.stem}.tmp*"))
+
+
 def _head(prof: Any, n: int) -> Any:
     from hil.harness.bus_runner import HostProfile
 
@@ -118,7 +122,7 @@ def runs(tmp_path_factory: pytest.TempPathFactory) -> dict[str, tuple[Path, Path
 @pytest.mark.parametrize("suffix", [".blf", ".mf4"])
 def test_record_holds_every_frame_sent_and_received(runs: dict, suffix: str) -> None:
     f, host_log, stats = runs[suffix]
-    assert f.is_file() and not blackbox.temporary_path(f).exists()
+    assert f.is_file() and not list(tmp_names(f))  # no temporary file or journal left
     mine, host = _frames(f), _frames(host_log)
     for i in IDS:  # the host saw the same frames, bit for bit
         # the daemon sends HOLD at its exit; a RIG_State after its last step it does not read
