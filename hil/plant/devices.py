@@ -58,7 +58,11 @@ DELAY0 = NAUX_TOTAL  # four rings of NDELAY after the held command
 # the firmware within a step samples the force extrapolated from them
 F_STEP = DELAY0 + 4 * NDELAY
 H_STEP = F_STEP + 1
-NAUX_ALL = H_STEP + 1
+# the period's input table (hil.plant.inputs) and device set-points (D_*), kept here so
+# that a period allocates nothing for them
+UB0 = H_STEP + 1
+DEV0 = UB0 + U.NU
+NAUX_ALL = DEV0 + ND
 
 
 @njit(cache=True, error_model="numpy")

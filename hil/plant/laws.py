@@ -145,7 +145,7 @@ def motor_loss(torque: float, speed: float, k_copper: float, k_speed: float, idl
     return k_copper * torque * torque + k_speed * abs(speed) + idle
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy")
 def liquid_pressure(
     oil: float,
     volume: float,
@@ -202,7 +202,7 @@ def liquid_energy(oil: float, volume: float, p: float, bulk: float, p_ref: float
     return volume * dp * dp / (2.0 * bulk)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy")
 def gas_pressure(
     oil: float,
     gas_volume: float,

@@ -254,7 +254,9 @@ class Solver:
         doc="implicit SDIRK2 steps per device slot, used only with steps_per_period = 0",
     )
     newton_tol: float = param(
-        "-", 1e-6, 1e3, doc="Newton step norm, in units of the state scales (10 Pa per volume)"
+        "-", 1e-6, 1e3,
+        doc="Newton error left in a stage, in units of the state scales (10 Pa per volume): "
+        "the correction's norm times theta/(1 - theta), theta its contraction rate",
     )
     newton_max_iter: int = param("-", 2, 50)
     jacobian_reuse: float = param(

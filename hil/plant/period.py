@@ -22,9 +22,11 @@ from firmware_model import slots as L
 from hil.plant.devices import (
     D_FSET,
     D_WREF,
+    DEV0,
     F_STEP,
     H_STEP,
     ND,
+    UB0,
     begin_period,
     devices,
     period_inputs,
@@ -33,9 +35,9 @@ from hil.plant.inputs import NU, TM0
 from hil.plant.integrator import (
     GAMMA,
     keep_newton,
-    load_pivots,
     newton_rows,
     refresh,
+    scratch,
     step,
     work_flags,
 )
@@ -87,14 +89,13 @@ def advance(
     hs = period / nslot
     h = period / nstep
     budget = p[K_JREUSE]  # Newton iterations a kept matrix may need in a step
-    piv = np.empty(L.NY, np.int64)
-    dev = np.empty(ND)
+    dev = aux[DEV0 : DEV0 + ND]
     begin_period(aux, cmd, y, p, period, dev)
-    ub = np.empty(NU)
+    ub = aux[UB0 : UB0 + NU]
     period_inputs(aux, dev, p, period, ub)
-    jac, m, f0 = newton_rows(work)
+    jac, m, piv, f0 = newton_rows(work)
     flags = work_flags(work)
-    load_pivots(work, piv)
+    st = scratch()
     iters = 0
     pressures(y, p, alg)
     f_a = aux[L.F_LC]
@@ -128,10 +129,10 @@ def advance(
             if not refresh(y, 0.5 * (a + b), h * GAMMA, ub, p, jac, m, piv, flags):
                 return -1
             fresh = True
-        it = step(y, a, b, period, ub, p, f0, jac, m, piv, energy, alg, fresh, flags)
+        it = step(y, a, b, period, ub, p, f0, jac, m, piv, energy, alg, fresh, flags, st)
         if it < 0:
             return -1
-        keep_newton(work, piv, h, it)
+        keep_newton(work, h, it)
         iters += it
     for i in range(L.NY):
         if not np.isfinite(y[i]):

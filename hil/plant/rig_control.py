@@ -30,7 +30,7 @@ from hil.plant.pack import (
 )
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy")
 def rig_force_control(aux: np.ndarray, f_set: float, f_lc: float, p1: float, w: float,
                       p: np.ndarray, h: float) -> float:
     """HiL force controller: PID on the load-cell force + feed-forward of the servovalve
