@@ -174,7 +174,27 @@ class RigProcess:
         return self.stats
 
     def run_realtime(self, *, duration: float | None = None) -> RigStats:
-        """Advance every ``plant.period`` [s] against absolute deadlines until stopped."""
+        """Advance every ``plant.period`` [s] against absolute deadlines until stopped.
+
+        Garbage collection as in the daemon's loop (:mod:`eha_ctrl.period_sync`): what
+        exists at the start is frozen out of the collector's reach, and the collector runs
+        only right after a plant period, never while a SYNC waits for its answer."""
+        import gc
+
+        gc.collect()
+        gc.freeze()
+        was_enabled = gc.isenabled()
+        gc.disable()
+        try:
+            return self._run_realtime(duration)
+        finally:
+            if was_enabled:
+                gc.enable()
+            gc.unfreeze()
+
+    def _run_realtime(self, duration: float | None) -> RigStats:
+        from eha_ctrl.period_sync import collect_after_step
+
         period = self.plant.period
         t0 = time.monotonic()
         due = t0 + period
@@ -193,6 +213,7 @@ class RigProcess:
                 self.stats.overruns += 1
             self.stats.max_lateness_s = max(self.stats.max_lateness_s, late)
             self._step_realtime(now)
+            collect_after_step()
             due += period
             if duration is not None and due - t0 > duration:
                 break
