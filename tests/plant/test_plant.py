@@ -331,3 +331,19 @@ def test_analytic_jacobian_matches_finite_differences() -> None:
         assert err < 1e-4, (k, err)
         hyd = jac[L.OIL_PIST : L.OIL_LP + 1]
         assert np.abs(hyd.sum(axis=0)).max() <= 1e-9 * np.abs(hyd).max()
+
+
+def test_one_step_a_period_keeps_the_accuracy_budget() -> None:
+    """The default step (one SDIRK2 step a control period, the device firmware still once a
+    slot) against the same model at one step a slot, over strokes with load reversals:
+    every channel within 0.5 % of its range (NRMSE), the bench's accuracy budget."""
+    cmds, ic = bench_profile(RIG, 3.0)
+    fine = replace(RIG, {"solver.steps_per_period": 0})  # device_slots * substeps steps
+    a = Plant(RIG, initial=ic).run(cmds)
+    b = Plant(fine, initial=ic).run(cmds)
+    for idx in (L.A_P_PIST, L.A_P_ROD, L.A_P_A, L.A_P_B, L.A_P_LP):
+        r, s = b.alg[:, idx], a.alg[:, idx]
+        assert np.sqrt(np.mean((s - r) ** 2)) <= 5e-3 * (r.max() - r.min()), idx
+    for idx in (L.X, L.V, L.OMEGA):
+        r, s = b.y[:, idx], a.y[:, idx]
+        assert np.sqrt(np.mean((s - r) ** 2)) <= 5e-3 * (r.max() - r.min()), idx
