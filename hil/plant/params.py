@@ -265,7 +265,7 @@ class Solver:
         "iterations (two stages; 0: a fresh Jacobian every step)",
     )
     steps_per_period: int = param(
-        "-", 0, 256, default=1,
+        "-", 0, 256, default=0,
         doc="implicit SDIRK2 steps per control period, independent of the device slots "
         "(firmware within a step samples the state predicted from the step's start); "
         "0: device_slots*substeps steps, each within one slot",

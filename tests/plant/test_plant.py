@@ -334,12 +334,13 @@ def test_analytic_jacobian_matches_finite_differences() -> None:
 
 
 def test_one_step_a_period_keeps_the_accuracy_budget() -> None:
-    """The default step (one SDIRK2 step a control period, the device firmware still once a
-    slot) against the same model at one step a slot, over strokes with load reversals:
-    every channel within 0.5 % of its range (NRMSE), the bench's accuracy budget."""
+    """The fast step (``steps_per_period = 1``: one SDIRK2 step a control period, the device
+    firmware still once a slot) against the default of one step a slot, over strokes with
+    load reversals: every channel within 0.5 % of its range (NRMSE), the bench's budget."""
     cmds, ic = bench_profile(RIG, 3.0)
+    fast = replace(RIG, {"solver.steps_per_period": 1})
     fine = replace(RIG, {"solver.steps_per_period": 0})  # device_slots * substeps steps
-    a = Plant(RIG, initial=ic).run(cmds)
+    a = Plant(fast, initial=ic).run(cmds)
     b = Plant(fine, initial=ic).run(cmds)
     for idx in (L.A_P_PIST, L.A_P_ROD, L.A_P_A, L.A_P_B, L.A_P_LP):
         r, s = b.alg[:, idx], a.alg[:, idx]
