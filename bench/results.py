@@ -73,7 +73,10 @@ BENCHES: dict[str, Bench] = {
         "Plant speed and accuracy",
         "The 20 s open-loop bench scenario (extend/retract at 50–150 mm/s under up to ±30 kN) "
         "on the compiled plant, against scipy Radau at rtol 1e-9 as the reference; scipy BDF "
-        "on the same right-hand side in the same run for the speed ratio.",
+        "on the same right-hand side in the same run for the speed ratio. The saved run below "
+        "had one SDIRK2 step per control period as its default; the default is now one step "
+        "per device slot again (`solver.steps_per_period = 0`, ~80× real time), the fast "
+        "mode an option (docs/physics.md, Numerics).",
         goal="real-time factor ≥ 150 with the worst NRMSE ≤ 0.5 % and the energy balance "
         "within 1 %",
         rows=(("realtime_factor", "real-time factor, whole profile compiled [-]"),
