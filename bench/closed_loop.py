@@ -5,10 +5,7 @@
 Runs three suite cases (velocity reversal with rest, force reversals) after a warm-up of
 the compiled plant. realtime_factor = simulated time / CPU time of this process (robust
 against other load on the machine); realtime_factor_wall = simulated time / wall time.
-A second pass of the same cases times the plant's steps (``Plant.step``, CPU time) and
-the controller's (``Controller.step``) on their own, so the figures show which part of a
-period costs what (plant_us_per_period, controller_us_per_period, rest: the harness's
-recording). The last line is JSON.
+The last line is JSON.
 """
 
 from __future__ import annotations
@@ -17,15 +14,11 @@ import json
 import os
 import sys
 import time
-from collections.abc import Callable
 from pathlib import Path
-from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from eha_ctrl.controller import Controller  # noqa: E402
 from hil.harness.closed_loop import run  # noqa: E402
-from hil.plant import Plant  # noqa: E402
 from hil.suite.cases import load_suite  # noqa: E402
 
 CASES = ("vr_F-30kN_v+100", "fr_Q2-Q1_v+100_dF5", "fr_Q3-Q4_v-150_dF5")
@@ -42,46 +35,14 @@ def main() -> int:
         sim += float(res.t[-1])
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
-    shares = _shares(cases)
-    periods = shares.pop("periods")
     out = {"simulated_s": round(sim, 3), "cpu_s": round(cpu, 3), "wall_s": round(wall, 3),
            "realtime_factor": round(sim / cpu, 2), "realtime_factor_wall": round(sim / wall, 2),
-           "load_average_1min": round(load, 2), "goal": 30.0,
-           "us_per_period": round(1e6 * cpu / periods, 1),
-           **{f"{k}_us_per_period": round(1e6 * v / periods, 1) for k, v in shares.items()}}
+           "load_average_1min": round(load, 2), "goal": 10.0}
     print(f"controller + plant: {sim:.2f} s simulated in {cpu:.2f} s CPU ({wall:.2f} s wall, "
           f"load {load:.1f}) = {out['realtime_factor']}x real time "
-          f"({out['realtime_factor_wall']}x by wall clock); per period "
-          f"{out['us_per_period']} us, of which plant {out['plant_us_per_period']} us, "
-          f"controller {out['controller_us_per_period']} us")
+          f"({out['realtime_factor_wall']}x by wall clock)")
     print(json.dumps(out))
     return 0
-
-
-def _shares(cases: list) -> dict[str, float]:
-    """CPU time [s] inside Plant.step and Controller.step over the cases, and the periods."""
-    spent = {"plant": 0.0, "controller": 0.0, "periods": 0.0}
-    clock = time.thread_time
-
-    def timed(name: str, fn: Callable[..., Any]) -> Callable[..., Any]:
-        def wrapper(*args: Any, **kwargs: Any) -> Any:
-            t = clock()
-            try:
-                return fn(*args, **kwargs)
-            finally:
-                spent[name] += clock() - t
-        return wrapper
-
-    plant_step, ctl_step = Plant.step, Controller.step
-    Plant.step = timed("plant", plant_step)  # type: ignore[method-assign]
-    Controller.step = timed("controller", ctl_step)
-    try:
-        for c in cases:
-            res = run(c.velocity, c.force, c.duration, x0=c.spec.x0)
-            spent["periods"] += len(res.t)
-    finally:
-        Plant.step, Controller.step = plant_step, ctl_step  # type: ignore[method-assign]
-    return spent
 
 
 if __name__ == "__main__":

@@ -20,6 +20,7 @@ from firmware_model import slots as L
 from firmware_model.inverter import inverter_torque
 from firmware_model.valve_driver import lh_spool, switching_valve
 from hil.plant import inputs as U
+from hil.plant.inputs import lerp
 from hil.plant.pack import (
     K_ICR,
     K_IFULL,
@@ -54,18 +55,10 @@ ND = 8
 
 NDELAY = 128  # periods the valve-command delay line holds
 DELAY0 = NAUX_TOTAL  # four rings of NDELAY after the held command
-# the load-cell force at the start of the last implicit step [N] and that step's length [s]:
-# the firmware within a step samples the force extrapolated from them
-F_STEP = DELAY0 + 4 * NDELAY
-H_STEP = F_STEP + 1
-# the period's input table (hil.plant.inputs) and device set-points (D_*), kept here so
-# that a period allocates nothing for them
-UB0 = H_STEP + 1
-DEV0 = UB0 + U.NU
-NAUX_ALL = DEV0 + ND
+NAUX_ALL = DELAY0 + 4 * NDELAY
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def _delay_valves(aux: np.ndarray, dev: np.ndarray, nd: int) -> None:
     """Valve driver latency: the valves act on the command of ``nd`` periods ago."""
     if nd >= NDELAY:
@@ -78,7 +71,7 @@ def _delay_valves(aux: np.ndarray, dev: np.ndarray, nd: int) -> None:
     aux[L.DELAY_IDX] = (w + 1) % NDELAY
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def begin_period(aux: np.ndarray, cmd: np.ndarray, y: np.ndarray, p: np.ndarray,
                  period: float, dev: np.ndarray) -> None:
     """Drive firmware at the start of a period: latch a fresh command, apply timeouts.
@@ -149,50 +142,22 @@ def begin_period(aux: np.ndarray, cmd: np.ndarray, y: np.ndarray, p: np.ndarray,
         aux[L.REPLAY_SLOT] = 0.0
 
 
-@njit(cache=True, error_model="numpy")
-def period_inputs(aux: np.ndarray, dev: np.ndarray, p: np.ndarray, period: float,
-                  ub: np.ndarray) -> None:
-    """The period-wide entries of the input table ``ub`` (:mod:`hil.plant.inputs`).
-
-    The number of slots, the valve openings at the period's start, the inverter enable,
-    the injected leak; in replay and drives mode the measured load-cell force from last
-    period's sample to this one's, in replay mode the measured speed too (its slope fed
-    forward).
-    """
-    replay = p[K_MODE] > 0.5 and p[K_MODE] < 1.5
-    drives = p[K_MODE] > 1.5
-    ub[U.NSLOTS] = p[K_NSLOT]
-    ub[U.LHP] = aux[L.S_LHP]
-    ub[U.LHR] = aux[L.S_LHR]
-    ub[U.DP] = aux[L.S_DP]
-    ub[U.DR] = aux[L.S_DR]
-    ub[U.F0] = aux[L.REPLAY_F_PREV]
-    ub[U.F1] = dev[D_FSET] if replay or drives else 0.0
-    if replay:
-        ub[U.W0] = aux[L.REPLAY_W_PREV]
-        ub[U.W1] = dev[D_WREF]
-        ub[U.DW] = (dev[D_WREF] - aux[L.REPLAY_W_PREV]) / period
-        ub[U.EN] = 1.0
-        ub[U.LPLEAK] = 0.0
-        return
-    ub[U.W0] = 0.0
-    ub[U.W1] = 0.0
-    ub[U.DW] = 0.0
-    ub[U.EN] = 1.0 if dev[D_ENABLE] > 0.5 else 0.0
-    ub[U.LPLEAK] = LP_LEAK if int(aux[HELD0 + L.C_FAULT]) & L.FAULT_LP_LEAK else 0.0
+@njit(cache=True, inline="always")
+def _over_slot(prev: float, now: float, a: float, b: float) -> tuple[float, float]:
+    """A measured input at the slot's start and end, the fractions a and b of the period,
+    interpolated linearly from last period's sample ``prev`` to this one's, ``now``."""
+    return lerp(prev, now, a), lerp(prev, now, b)
 
 
-@njit(cache=True, error_model="numpy")
-def devices(aux: np.ndarray, dev: np.ndarray, p: np.ndarray, hs: float, j: int, w: float,
-            f_lc: float, p_l1: float, ub: np.ndarray) -> None:
-    """Device slot j (of length hs [s]): inverter, valve driver and spools, rig controller.
+@njit(cache=True)
+def devices(aux: np.ndarray, y: np.ndarray, dev: np.ndarray, p: np.ndarray, hs: float,
+            alg: np.ndarray, ub: np.ndarray) -> None:
+    """One device slot of length hs: inverter, valve driver and spools, rig controller.
 
-    The firmware samples the plant at the slot's start: motor speed ``w`` [rad/s], the
-    load-cell force ``f_lc`` [N] and the load cylinder's pressure ``p_l1`` [Pa]. Writes the
-    slot's entries of the input table ``ub``: the motor torque and servovalve command held
-    over the slot, the valve openings at its end. In replay mode the measured coil
-    currents drive the spools directly. (One function: a call per slot to a helper would
-    cost more than the slot's arithmetic.)
+    Fills ``ub`` with the inputs the implicit states see over the slot. In replay mode
+    the measured coil currents drive the spools directly; speed and load-cell force are
+    interpolated linearly over the period from the previous sample to this one. (One
+    function: a call per slot to a helper would cost more than the slot's arithmetic.)
     """
     replay = p[K_MODE] > 0.5 and p[K_MODE] < 1.5
     drives = p[K_MODE] > 1.5
@@ -204,7 +169,7 @@ def devices(aux: np.ndarray, dev: np.ndarray, p: np.ndarray, hs: float, j: int, 
         if p[K_WLAG] > 0.0:
             aux[L.W_FILT] = w_ref + (aux[L.W_FILT] - w_ref) * math.exp(-hs / p[K_WLAG])
             w_ref = aux[L.W_FILT]
-        t_ref, aux[L.T_INT] = inverter_torque(aux[L.T_INT], w_ref, w, enable,
+        t_ref, aux[L.T_INT] = inverter_torque(aux[L.T_INT], w_ref, y[L.OMEGA], enable,
                                               dev[D_TLIM], p[K_KP], p[K_KI], p[K_TPEAK],
                                               p[K_PMAX], p[K_WMAX], hs)
         tm, tau = aux[L.T_MOTOR], p[K_TTAU]
@@ -212,25 +177,43 @@ def devices(aux: np.ndarray, dev: np.ndarray, p: np.ndarray, hs: float, j: int, 
         aux[L.EN] = 1.0 if enable else 0.0
         i_lhp, i_lhr, t_coil = aux[L.I_LHP], aux[L.I_LHR], p[K_TCOIL]
     # the valve driver: coils and spools of the LH valves, the switching Diff valves
+    ub[U.LHP0] = aux[L.S_LHP]
+    ub[U.LHR0] = aux[L.S_LHR]
+    ub[U.DP0] = aux[L.S_DP]
+    ub[U.DR0] = aux[L.S_DR]
     aux[L.I_LHP], aux[L.S_LHP] = lh_spool(dev[D_ILHP], i_lhp, aux[L.S_LHP], hs,
                                           p[K_ICR], p[K_IFULL], p[K_IMAX], t_coil, p[K_TLH])
     aux[L.I_LHR], aux[L.S_LHR] = lh_spool(dev[D_ILHR], i_lhr, aux[L.S_LHR], hs,
                                           p[K_ICR], p[K_IFULL], p[K_IMAX], t_coil, p[K_TLH])
     aux[L.S_DP] = switching_valve(dev[D_DP], aux[L.S_DP], hs, p[K_TSW])
     aux[L.S_DR] = switching_valve(dev[D_DR], aux[L.S_DR], hs, p[K_TSW])
-    ub[U.LHP + j + 1] = aux[L.S_LHP]
-    ub[U.LHR + j + 1] = aux[L.S_LHR]
-    ub[U.DP + j + 1] = aux[L.S_DP]
-    ub[U.DR + j + 1] = aux[L.S_DR]
-    if replay:  # the measured speed drives the pump; the torque is implied
-        ub[U.TM0 + j] = 0.0
-        ub[U.USV0 + j] = 0.0
+    ub[U.LHP1] = aux[L.S_LHP]
+    ub[U.LHR1] = aux[L.S_LHR]
+    ub[U.DP1] = aux[L.S_DP]
+    ub[U.DR1] = aux[L.S_DR]
+    if replay or drives:  # the measured load-cell force replaces the load rig
+        a = aux[L.REPLAY_SLOT]
+        b = a + 1.0 / p[K_NSLOT]
+        ub[U.F0], ub[U.F1] = _over_slot(aux[L.REPLAY_F_PREV], dev[D_FSET], a, b)
+        aux[L.REPLAY_SLOT] = b
+    if replay:  # the measured speed, its slope fed forward; the torque is implied
+        w_prev, w_now = aux[L.REPLAY_W_PREV], dev[D_WREF]
+        ub[U.W0], ub[U.W1] = _over_slot(w_prev, w_now, a, b)
+        ub[U.DW] = (w_now - w_prev) / (hs * p[K_NSLOT])
+        ub[U.TM] = 0.0
+        ub[U.USV] = 0.0
+        ub[U.EN] = 1.0
+        ub[U.LPLEAK] = 0.0
         aux[L.EN] = 1.0
         return
-    ub[U.TM0 + j] = aux[L.T_MOTOR]
+    ub[U.TM] = aux[L.T_MOTOR]
+    ub[U.EN] = aux[L.EN]
+    ub[U.LPLEAK] = LP_LEAK if int(aux[HELD0 + L.C_FAULT]) & L.FAULT_LP_LEAK else 0.0
+    ub[U.DW] = 0.0
     if drives:  # the load rig's servovalve and controller are not simulated
-        usv = 0.0
+        ub[U.W0] = 0.0
+        ub[U.W1] = 0.0
+        ub[U.USV] = 0.0
     else:
-        usv = rig_force_control(aux, dev[D_FSET], f_lc, p_l1, w, p, hs)
-    ub[U.USV0 + j] = usv
-    aux[L.U_SV] = usv
+        ub[U.USV] = rig_force_control(aux, dev[D_FSET], alg, y, p, hs)
+    aux[L.U_SV] = ub[U.USV]

@@ -17,21 +17,19 @@ import math
 from numba import njit
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, inline="always")
 def reg_sqrt(dp: float, dp_lam: float) -> float:
     """sign(dp)*sqrt(|dp|), laminar (linear) below ~dp_lam: dp / (dp^2 + dp_lam^2)^(1/4)."""
     return dp / math.sqrt(math.sqrt(dp * dp + dp_lam * dp_lam))
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, inline="always")
 def orifice(k: float, opening: float, dp: float, dp_lam: float) -> float:
     """Turbulent orifice Q = k*opening*sqrt(dp) [m^3/s], regularised (k in m^3/(s*sqrt(Pa)))."""
-    if opening == 0.0:
-        return 0.0
     return k * opening * reg_sqrt(dp, dp_lam)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def valve_block_flow(
     k_lh: float, opening: float, leak: float, k_cv: float, crack: float, full: float,
     dp: float, dp_lam: float, c1: float, c2: float,
@@ -43,7 +41,7 @@ def valve_block_flow(
     Solves dp = dp_valves + dp_pipe(q_lh + q_cv) for the drop over the valves (monotone:
     bracketed Newton on the valve drop).
     """
-    q_lh = orifice(k_lh, opening, dp, dp_lam) + leak * dp
+    q_lh = k_lh * opening * reg_sqrt(dp, dp_lam) + leak * dp
     q_cv = check_valve(k_cv, crack, full, dp, dp_lam)
     if (c1 == 0.0 and c2 == 0.0) or dp == 0.0:
         return q_lh, q_cv
@@ -80,62 +78,47 @@ def valve_block_flow(
     return q_lh, q_cv
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, inline="always")
 def softplus(x: float, w: float) -> float:
     """Smooth max(x, 0) with transition width w."""
     z = x / w
     if z > 30.0:
         return x
     if z < -30.0:
-        # exp(-36) is below the double precision of the transition width: zero
-        return w * math.exp(z) if z > -36.0 else 0.0
+        return w * math.exp(z)
     return w * math.log1p(math.exp(z))
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, inline="always")
 def check_valve(k: float, cracking: float, full_dp: float, dp: float, dp_lam: float) -> float:
     """Poppet check valve, flow in the forward direction only (dp = p_in - p_out) [m^3/s].
 
     The opening rises from 0 at the cracking pressure to 1 at cracking + full_dp.
     """
-    if dp - cracking >= full_dp:  # fully open: softplus(x) > x >= full_dp
-        return k * reg_sqrt(dp, dp_lam)
     op = softplus(dp - cracking, 0.1 * full_dp) / full_dp
-    if op == 0.0:
-        return 0.0
     if op > 1.0:
         op = 1.0
     return k * op * reg_sqrt(dp, dp_lam)
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, inline="always")
 def relief(gradient: float, setting: float, dp: float) -> float:
     """Pressure relief valve, proportional above its setting [m^3/s] (0.1 bar transition)."""
     return gradient * softplus(dp - setting, 1e4)
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, inline="always")
 def friction_force(
     v: float, fc_pos: float, fc_neg: float, fs: float, vs: float, fv: float, veps: float
 ) -> float:
     """Seal friction [N]: asymmetric Coulomb + Stribeck bump + viscous, sign(v) as tanh."""
-    return friction_of_sign(math.tanh(v / veps), v, fc_pos, fc_neg, fs, vs, fv)
-
-
-@njit(cache=True, inline="always", error_model="numpy")
-def friction_of_sign(
-    sg: float, v: float, fc_pos: float, fc_neg: float, fs: float, vs: float, fv: float
-) -> float:
-    """:func:`friction_force` given its smoothed sign sg = tanh(v/veps) (shared with the
-    load rig's friction, which uses the same smoothing)."""
+    sg = math.tanh(v / veps)
     coulomb = 0.5 * (fc_pos + fc_neg) * sg + 0.5 * (fc_pos - fc_neg) * sg * sg
-    if fs == 0.0:
-        return coulomb + fv * v
     stribeck = fs * math.exp(-(v / vs) * (v / vs)) * sg
     return coulomb + stribeck + fv * v
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, inline="always")
 def motor_loss(torque: float, speed: float, k_copper: float, k_speed: float, idle: float) -> float:
     """Motor and inverter loss [W] while enabled: copper k*T^2 + k*|w| + a constant idle loss.
 
@@ -145,7 +128,7 @@ def motor_loss(torque: float, speed: float, k_copper: float, k_speed: float, idl
     return k_copper * torque * torque + k_speed * abs(speed) + idle
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True)
 def liquid_pressure(
     oil: float,
     volume: float,
@@ -195,14 +178,14 @@ def liquid_pressure(
     return p
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def liquid_energy(oil: float, volume: float, p: float, bulk: float, p_ref: float) -> float:
     """Compression energy stored in a liquid volume [J] (small-strain estimate)."""
     dp = p - p_ref
     return volume * dp * dp / (2.0 * bulk)
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True)
 def gas_pressure(
     oil: float,
     gas_volume: float,
@@ -229,7 +212,7 @@ def gas_pressure(
     return liquid_pressure(filled, line_volume, bulk, p0, 0.0, 1.4, p_cav, p_vap)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def gas_energy(oil: float, gas_volume: float, p0: float, n: float) -> float:
     """Energy stored in the gas [J] relative to the precharged state: int p dV."""
     if oil <= 0.0:

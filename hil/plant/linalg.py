@@ -1,9 +1,7 @@
 """Small dense linear algebra for the Newton iteration: LU with partial pivoting.
 
 The matrices are the plant's Newton matrices (NY x NY, a dozen rows), factored and
-solved in place without allocation. Their size is a compile-time constant, so the
-compiler unrolls the loops; the factor keeps the reciprocals of U's diagonal, so that a
-solve (once every Newton iteration) multiplies instead of dividing.
+solved in place without allocation.
 """
 
 from __future__ import annotations
@@ -11,16 +9,11 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from firmware_model import slots as L
 
-N = L.NY  # the matrices' size
-
-
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def lu_factor(a: np.ndarray, piv: np.ndarray) -> bool:
-    """In-place LU with partial pivoting of an N x N matrix (U's diagonal stored as
-    reciprocals, the pivot rows in ``piv``, a float array); False if singular."""
-    n = N
+    """In-place LU with partial pivoting; False if singular."""
+    n = a.shape[0]
     for k in range(n):
         m = k
         big = abs(a[k, k])
@@ -43,25 +36,26 @@ def lu_factor(a: np.ndarray, piv: np.ndarray) -> bool:
             if f != 0.0:
                 for j in range(k + 1, n):
                     a[i, j] -= f * a[k, j]
-        a[k, k] = inv
     return True
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def lu_solve(a: np.ndarray, piv: np.ndarray, b: np.ndarray) -> None:
     """Solve in place a x = b with the factors from :func:`lu_factor`."""
-    n = N
+    n = a.shape[0]
     for k in range(n):
-        m = int(piv[k])
-        t = b[k]
-        b[k] = b[m]
-        b[m] = t
-    for j in range(n):
-        bj = b[j]
-        for i in range(j + 1, n):
-            b[i] -= a[i, j] * bj
-    for j in range(n - 1, -1, -1):
-        bj = b[j] * a[j, j]
-        b[j] = bj
-        for i in range(j):
-            b[i] -= a[i, j] * bj
+        m = piv[k]
+        if m != k:
+            t = b[k]
+            b[k] = b[m]
+            b[m] = t
+    for i in range(n):
+        s = b[i]
+        for j in range(i):
+            s -= a[i, j] * b[j]
+        b[i] = s
+    for i in range(n - 1, -1, -1):
+        s = b[i]
+        for j in range(i + 1, n):
+            s -= a[i, j] * b[j]
+        b[i] = s / a[i, i]

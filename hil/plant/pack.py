@@ -23,7 +23,7 @@ B AIR NAIR PREF PVAP PCAV DPLAM
 MRIG ALP ALA LSTROKE VL0 FCL FVL PS PT KSV WSV ZSV KSVL
 FKP FKI FKD FTAU FFF
 SPR SPN SPQ SXR SXN SXQ SFR SFN SFQ SWQ STQ
-NSUB NSLOT NTOL NMAX MODE JREUSE NSTEP
+NSUB NSLOT NTOL NMAX MODE JREUSE
 F0 HC1 HC2 VDEAD WLAG COMP
 """.split()
 
@@ -130,13 +130,12 @@ K_NTOL = 93
 K_NMAX = 94
 K_MODE = 95
 K_JREUSE = 96
-K_NSTEP = 97
-K_F0 = 98
-K_HC1 = 99
-K_HC2 = 100
-K_VDEAD = 101
-K_WLAG = 102
-K_COMP = 103
+K_F0 = 97
+K_HC1 = 98
+K_HC2 = 99
+K_VDEAD = 100
+K_WLAG = 101
+K_COMP = 102
 
 assert all(globals()[f"K_{n}"] == i for n, i in IDX.items())
 
@@ -288,7 +287,7 @@ def _sensors(rig: RigParams) -> dict[str, float]:
 
 
 def _solver(rig: RigParams, mode: float) -> dict[str, float]:
-    """Implicit steps a period, device slots, Newton settings and the plant's mode."""
+    """Substeps, device slots, Newton settings and the plant's mode."""
     so = rig.solver
     return {
         "NSUB": float(so.substeps),
@@ -297,7 +296,6 @@ def _solver(rig: RigParams, mode: float) -> dict[str, float]:
         "NMAX": float(so.newton_max_iter),
         "MODE": float(mode),
         "JREUSE": so.jacobian_reuse,
-        "NSTEP": float(so.steps_per_period or so.device_slots * so.substeps),
     }
 
 

@@ -249,26 +249,15 @@ class Sensors:
 @dataclass(frozen=True)
 class Solver:
     device_slots: int = param("-", 1, 64, doc="drive and rig controller updates per control period")
-    substeps: int = param(
-        "-", 1, 64,
-        doc="implicit SDIRK2 steps per device slot, used only with steps_per_period = 0",
-    )
+    substeps: int = param("-", 1, 64, doc="implicit SDIRK2 steps per device slot")
     newton_tol: float = param(
-        "-", 1e-6, 1e3,
-        doc="Newton error left in a stage, in units of the state scales (10 Pa per volume): "
-        "the correction's norm times theta/(1 - theta), theta its contraction rate",
+        "-", 1e-6, 1e3, doc="Newton step norm, in units of the state scales (10 Pa per volume)"
     )
     newton_max_iter: int = param("-", 2, 50)
     jacobian_reuse: float = param(
         "-", 0.0, 100.0,
-        doc="keep the Newton matrix while the last step used at most this many "
-        "iterations (two stages; 0: a fresh Jacobian every step)",
-    )
-    steps_per_period: int = param(
-        "-", 0, 256, default=0,
-        doc="implicit SDIRK2 steps per control period, independent of the device slots "
-        "(firmware within a step samples the state predicted from the step's start); "
-        "0: device_slots*substeps steps, each within one slot",
+        doc="keep the Newton matrix while the last period used at most this many "
+        "iterations per substep (0: a fresh Jacobian every period)",
     )
 
 

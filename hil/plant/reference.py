@@ -16,9 +16,9 @@ from scipy.integrate import solve_ivp
 from eha_ctrl.errors import SimulationError
 from firmware_model import slots as L
 from hil.plant import InitialConditions, initial_state
-from hil.plant.devices import D_FSET, D_WREF, ND, begin_period, devices, period_inputs
+from hil.plant.devices import D_FSET, D_WREF, ND, begin_period, devices
 from hil.plant.inputs import NU
-from hil.plant.jacobian import jacobian
+from hil.plant.integrator import jacobian
 from hil.plant.pack import K_NSLOT, SCALE0, pack
 from hil.plant.params import RigParams
 from hil.plant.rhs import rhs
@@ -34,14 +34,11 @@ def reference_run(
     rtol: float = 1e-9,
     atol_factor: float = 1e-2,
     mode: float = 0.0,
-    method: str = "Radau",
 ) -> tuple[np.ndarray, np.ndarray]:
     """(y, alg) at the end of every period, integrated with Radau at ``rtol``.
 
     ``atol`` per state is ``atol_factor`` times the state's Newton scale
-    (10 Pa of pressure per volume, 10 nm, 0.1 um/s, 1e-4 rad/s). ``method``: another
-    implicit method of ``scipy.integrate.solve_ivp`` (e.g. ``"BDF"``) on the same
-    right-hand side and analytic Jacobian, for speed comparisons.
+    (10 Pa of pressure per volume, 10 nm, 0.1 um/s, 1e-4 rad/s).
     """
     p = pack(rig, mode)
     y, aux = initial_state(rig, initial)
@@ -59,37 +56,28 @@ def reference_run(
     pw = np.zeros(L.NPOW)
     jac = np.zeros((L.NY, L.NY))
 
-    slot = [0]
-
-    def th_of(t: float) -> float:
-        # the fraction of the period inside slot ``slot[0]`` (never its left end, which the
-        # table's left-continuous lookup gives to the slot before)
-        return (slot[0] + min(max(t / hs, 1e-9), 1.0)) / nslot
-
     def fun(t: float, z: np.ndarray) -> np.ndarray:
         out = np.empty(L.NY)
-        rhs(z, th_of(t), ub, p, out, pw, alg)
+        rhs(z, t / hs, ub, p, out, pw, alg)
         return out
 
     def jacf(t: float, z: np.ndarray) -> np.ndarray:
-        jacobian(np.ascontiguousarray(z), th_of(t), ub, p, jac)
+        jacobian(np.ascontiguousarray(z), t / hs, ub, p, jac)
         return jac.copy()
 
     for k in range(n):
         begin_period(aux, cmds[k], y, p, period, dev)
-        period_inputs(aux, dev, p, period, ub)
         pressures(y, p, alg)
-        for j in range(nslot):
-            slot[0] = j
-            devices(aux, dev, p, hs, j, y[L.OMEGA], aux[L.F_LC], alg[L.A_P_L1], ub)
-            sol = solve_ivp(fun, (0.0, hs), y, method=method, rtol=rtol, atol=atol, jac=jacf,
+        for _ in range(nslot):
+            devices(aux, y, dev, p, hs, alg, ub)
+            sol = solve_ivp(fun, (0.0, hs), y, method="Radau", rtol=rtol, atol=atol, jac=jacf,
                             first_step=hs / 64)
             if not sol.success:
                 raise SimulationError(f"reference integrator failed in period {k}: {sol.message}")
             y = np.ascontiguousarray(sol.y[:, -1])
-            rhs(y, (j + 1) / nslot, ub, p, f, pw, alg)
+            rhs(y, 1.0, ub, p, f, pw, alg)
             aux[L.F_LC] = alg[L.A_F_LC]
-        aux[L.TIME] += period
+            aux[L.TIME] += hs
         aux[L.REPLAY_W_PREV] = dev[D_WREF]
         aux[L.REPLAY_F_PREV] = dev[D_FSET]
         pressures(y, p, alg)

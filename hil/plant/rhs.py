@@ -20,12 +20,13 @@ from numba import njit
 
 from firmware_model import slots as L
 from hil.plant import inputs as U
-from hil.plant.inputs import lerp, opening, slot_at
+from hil.plant.inputs import lerp
 from hil.plant.laws import (
     check_valve,
-    friction_of_sign,
+    friction_force,
     motor_loss,
     orifice,
+    reg_sqrt,
     relief,
     valve_block_flow,
 )
@@ -89,7 +90,7 @@ from hil.plant.state import pressures
 TAU_REPLAY = 2e-4
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, inline="always")
 def _port_valves(
     p_port: float, p_chamber: float, p_acc: float, s_lh: float, s_diff: float, p: np.ndarray
 ) -> tuple[float, float, float, float]:
@@ -103,19 +104,14 @@ def _port_valves(
     lam, c1, c2 = p[K_DPLAM], p[K_HC1], p[K_HC2]
     k_lh, lh_leak, k_cv, cv_crack, cv_full = p[K_KLH], p[K_LHLEAK], p[K_KCV], p[K_CVCR], p[K_CVFULL]
     k_d, d_leak, k_in, in_crack, in_full = p[K_KD], p[K_DLEAK], p[K_KPCV], p[K_PCVCR], p[K_PCVFULL]
-    if c1 == 0.0 and c2 == 0.0:  # no hose loss: the valves see the whole drop
-        dpc = p_port - p_chamber
-        q_lh = orifice(k_lh, s_lh, dpc, lam) + lh_leak * dpc
-        q_cv = check_valve(k_cv, cv_crack, cv_full, dpc, lam)
-    else:
-        q_lh, q_cv = valve_block_flow(k_lh, s_lh, lh_leak, k_cv, cv_crack, cv_full,
-                                      p_port - p_chamber, lam, c1, c2)
+    q_lh, q_cv = valve_block_flow(k_lh, s_lh, lh_leak, k_cv, cv_crack, cv_full,
+                                  p_port - p_chamber, lam, c1, c2)
     q_diff = orifice(k_d, s_diff, p_port - p_acc, lam) + d_leak * (p_port - p_acc)
     q_inlet = check_valve(k_in, in_crack, in_full, p_acc - p_port, lam)
     return q_lh, q_cv, q_diff, q_inlet
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, inline="always")
 def _eha_circuit(
     alg: np.ndarray, w: float, ub: np.ndarray, p: np.ndarray,
     port_a: tuple[float, float, float, float], port_b: tuple[float, float, float, float],
@@ -162,27 +158,27 @@ def _eha_circuit(
     return q_pump, q_acc
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, inline="always")
 def _servovalve(
-    y: np.ndarray, u: float, alg: np.ndarray, p: np.ndarray, force_given: bool,
+    y: np.ndarray, ub: np.ndarray, alg: np.ndarray, p: np.ndarray, force_given: bool,
     dy: np.ndarray, pw: np.ndarray,
 ) -> None:
     """The rig servovalve (critically lapped 4/3, centre leakage) feeding the load cylinders.
 
-    The spool (XSV, VSV) follows the command ``u`` [-] as a second-order lag. Writes
+    The spool (XSV, VSV) follows the command ``ub[U.USV]`` as a second-order lag. Writes
     dy of OIL_L1, OIL_L2 [m^3/s], XSV, VSV and the valve's loss and the supply's power
     [W]. With the load-cell force given the load rig stands still.
     """
     p1, p2 = alg[L.A_P_L1], alg[L.A_P_L2]
-    xs, vs = y[L.XSV], y[L.VSV]
+    xs, vs, u = y[L.XSV], y[L.VSV], ub[U.USV]
     lam, ps, pt, ksv, kl = p[K_DPLAM], p[K_PS], p[K_PT], p[K_KSV], p[K_KSVL]
     wsv, zsv = p[K_WSV], p[K_ZSV]
     xp = xs if xs > 0.0 else 0.0
     xn = -xs if xs < 0.0 else 0.0
-    qs1 = orifice(ksv, xp, ps - p1, lam) + kl * (ps - p1)
-    qt1 = orifice(ksv, xn, p1 - pt, lam) + kl * (p1 - pt)
-    qs2 = orifice(ksv, xn, ps - p2, lam) + kl * (ps - p2)
-    qt2 = orifice(ksv, xp, p2 - pt, lam) + kl * (p2 - pt)
+    qs1 = ksv * xp * reg_sqrt(ps - p1, lam) + kl * (ps - p1)
+    qt1 = ksv * xn * reg_sqrt(p1 - pt, lam) + kl * (p1 - pt)
+    qs2 = ksv * xn * reg_sqrt(ps - p2, lam) + kl * (ps - p2)
+    qt2 = ksv * xp * reg_sqrt(p2 - pt, lam) + kl * (p2 - pt)
     d1, d2 = qs1 - qt1, qs2 - qt2
     dxs, dvs = vs, wsv * wsv * (u - xs) - 2.0 * zsv * wsv * vs
     if force_given:
@@ -196,7 +192,7 @@ def _servovalve(
     pw[L.P_SUPPLY] = ps * (qs1 + qs2) - pt * (qt1 + qt2)
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, inline="always")
 def _end_stop(x: float, v: float, stroke: float, k: float, c: float) -> tuple[float, float]:
     """(force [N], power [W] dissipated) of the end-stop contact (stiffness k [N/m],
     damping c [N*s/m]) at rod position x [m] and velocity v [m/s]."""
@@ -207,13 +203,12 @@ def _end_stop(x: float, v: float, stroke: float, k: float, c: float) -> tuple[fl
     return 0.0, 0.0
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, inline="always")
 def _mechanics(
     y: np.ndarray, th: float, ub: np.ndarray, alg: np.ndarray, p: np.ndarray,
     force_given: bool,
 ) -> tuple[float, float, float, float, float, float]:
-    """EHA rod and crossbeam moving as one body, the load cell between them (``th``: the
-    fraction of the period).
+    """EHA rod and crossbeam moving as one body, the load cell between them.
 
     Returns (acceleration [m/s^2], f_lc, f_fric, f_fric_l, f_cyl [N], end-stop power
     [W]): the load-cell, seal friction, load-rig friction and cylinder forces. With the
@@ -225,10 +220,9 @@ def _mechanics(
     f0, f1 = ub[U.F0], ub[U.F1]  # read in every mode, used only with the force given
     m_pist, m_rig = p[K_MPIST], p[K_MRIG]
     f_cyl = alg[L.A_P_PIST] * p[K_AP] - alg[L.A_P_ROD] * p[K_AA] - p[K_F0]
-    sg = math.tanh(v / p[K_VEPS])
-    f_fric = friction_of_sign(sg, v, p[K_FCP], p[K_FCN], p[K_FS], p[K_VS], p[K_FV])
+    f_fric = friction_force(v, p[K_FCP], p[K_FCN], p[K_FS], p[K_VS], p[K_FV], p[K_VEPS])
     f_l = alg[L.A_P_L1] * p[K_ALP] - alg[L.A_P_L2] * p[K_ALA]
-    f_fric_l = p[K_FCL] * sg + p[K_FVL] * v
+    f_fric_l = p[K_FCL] * math.tanh(v / p[K_VEPS]) + p[K_FVL] * v
     f_stop, p_stop = _end_stop(x, v, p[K_STROKE], p[K_KSTOP], p[K_CSTOP])
     if force_given:
         f_lc = lerp(f0, f1, th)
@@ -241,32 +235,24 @@ def _mechanics(
     return acc, f_lc, f_fric, f_fric_l, f_cyl, p_stop
 
 
-@njit(cache=True, inline="always", error_model="numpy")
-def pump_torque(w: float, dpp: float, p: np.ndarray) -> tuple[float, float]:
-    """(load torque, friction torque) [N*m] of the pump at speed w [rad/s] and port
-    pressure difference dpp = p_A - p_B [Pa]: pressure + friction, friction alone."""
-    sgw = math.tanh(w / 1.0)
-    t_fric = p[K_TC] * sgw + p[K_TV] * w + p[K_TP] * math.sqrt(dpp * dpp + 1e8) * sgw
-    return p[K_DISP] * dpp + t_fric, t_fric
-
-
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, inline="always")
 def _shaft(
-    y: np.ndarray, th: float, tm_in: float, ub: np.ndarray, alg: np.ndarray, p: np.ndarray,
+    y: np.ndarray, th: float, ub: np.ndarray, alg: np.ndarray, p: np.ndarray,
     speed_given: bool, dy: np.ndarray, pw: np.ndarray,
 ) -> float:
     """Motor and pump shaft: writes dy of OMEGA and the shaft, friction, motor-loss and
-    electric powers [W]; returns the pump's torque [N*m] (pressure + friction). ``tm_in``:
-    the motor torque of the slot [N*m].
+    electric powers [W]; returns the pump's torque [N*m] (pressure + friction).
 
     With the speed given (interpolated from ``ub``, its slope fed forward so that a ramp
     is tracked without lag) the motor torque is the one the follower implies.
     """
     w = y[L.OMEGA]
     dpp = alg[L.A_P_A] - alg[L.A_P_B]
-    w0, w1, dw, enabled = ub[U.W0], ub[U.W1], ub[U.DW], ub[U.EN] > 0.5
+    w0, w1, dw, tm_in, enabled = ub[U.W0], ub[U.W1], ub[U.DW], ub[U.TM], ub[U.EN] > 0.5
     inertia, lcu, lw, lidle = p[K_J], p[K_LCU], p[K_LW], p[K_LIDLE]
-    t_pump, t_fric = pump_torque(w, dpp, p)
+    sgw = math.tanh(w / 1.0)
+    t_fric = p[K_TC] * sgw + p[K_TV] * w + p[K_TP] * math.sqrt(dpp * dpp + 1e8) * sgw
+    t_pump = p[K_DISP] * dpp + t_fric
     if speed_given:
         w_in = lerp(w0, w1, th)
         dw_dt = (w_in - w) / TAU_REPLAY + dw
@@ -283,7 +269,7 @@ def _shaft(
     return t_pump
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def rhs(
     y: np.ndarray,
     th: float,
@@ -293,24 +279,22 @@ def rhs(
     pw: np.ndarray,
     alg: np.ndarray,
 ) -> None:
-    """dy/dt of the implicit state, the powers [W] and algebraic outputs at the fraction th
-    of the control period.
+    """dy/dt of the implicit state, the powers [W] and algebraic outputs at substep fraction th.
 
-    ``ub`` is the period's input table (:mod:`hil.plant.inputs`); ``alg`` gets the
+    ``ub`` is the substep input vector (:mod:`hil.plant.inputs`); ``alg`` gets the
     pressures [Pa] and the load-cell force, acceleration, accumulator flow, pump torque
     and flow, friction and cylinder forces.
     """
     pressures(y, p, alg)
     force_given = p[K_MODE] > 0.5  # replay or drives mode
     speed_given = force_given and p[K_MODE] < 1.5  # replay mode
-    j, frac = slot_at(ub, th)
     pl = alg[L.A_P_LP]
-    port_a = _port_valves(alg[L.A_P_A], alg[L.A_P_PIST], pl, opening(ub, U.LHP, j, frac),
-                          opening(ub, U.DP, j, frac), p)
-    port_b = _port_valves(alg[L.A_P_B], alg[L.A_P_ROD], pl, opening(ub, U.LHR, j, frac),
-                          opening(ub, U.DR, j, frac), p)
+    port_a = _port_valves(alg[L.A_P_A], alg[L.A_P_PIST], pl, lerp(ub[U.LHP0], ub[U.LHP1], th),
+                          lerp(ub[U.DP0], ub[U.DP1], th), p)
+    port_b = _port_valves(alg[L.A_P_B], alg[L.A_P_ROD], pl, lerp(ub[U.LHR0], ub[U.LHR1], th),
+                          lerp(ub[U.DR0], ub[U.DR1], th), p)
     q_pump, q_acc = _eha_circuit(alg, y[L.OMEGA], ub, p, port_a, port_b, dy, pw)
-    _servovalve(y, ub[U.USV0 + j], alg, p, force_given, dy, pw)
+    _servovalve(y, ub, alg, p, force_given, dy, pw)
     acc, f_lc, f_fric, f_fric_l, f_cyl, p_stop = _mechanics(y, th, ub, alg, p, force_given)
     v = y[L.V]
     dy[L.X] = v
@@ -319,7 +303,7 @@ def rhs(
     pw[L.P_STOP] = p_stop
     pw[L.P_RIG_FRICTION] = f_fric_l * v
     pw[L.P_LOAD] = f_lc * v
-    t_pump = _shaft(y, th, ub[U.TM0 + j], ub, alg, p, speed_given, dy, pw)
+    t_pump = _shaft(y, th, ub, alg, p, speed_given, dy, pw)
     pw[L.P_ACC] = pl * q_acc
     alg[L.A_F_LC] = f_lc
     alg[L.A_ACC] = acc

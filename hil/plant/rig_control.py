@@ -30,18 +30,17 @@ from hil.plant.pack import (
 )
 
 
-@njit(cache=True, inline="always", error_model="numpy")
-def rig_force_control(aux: np.ndarray, f_set: float, f_lc: float, p1: float, w: float,
+@njit(cache=True)
+def rig_force_control(aux: np.ndarray, f_set: float, alg: np.ndarray, y: np.ndarray,
                       p: np.ndarray, h: float) -> float:
     """HiL force controller: PID on the load-cell force + feed-forward of the servovalve
     opening from the EHA velocity PREDICTED from pump speed and valve states.
 
-    One step of length h [s] towards the set-point f_set [N], sampling the load-cell force
-    f_lc [N], the load cylinder's pressure p1 [Pa] and the motor speed w [rad/s]; returns
-    the servovalve command [-], limited to [-1, 1].
+    One step of length h [s] towards the set-point f_set [N]; returns the servovalve
+    command [-], limited to [-1, 1].
     """
     # predicted EHA velocity: pump flow over the area the pump flow acts on
-    q = p[K_DISP] * w
+    q = p[K_DISP] * y[L.OMEGA]
     # The prediction scales with the more open LH valve: closed valves mean valve control
     # (standstill). It ignores that a throttled outflow valve still passes the pump flow, a
     # known imperfection of the rig's predictor (as on the real rig: paper 002, Sec. 3.1).
@@ -56,12 +55,13 @@ def rig_force_control(aux: np.ndarray, f_set: float, f_lc: float, p1: float, w: 
     inv_area = (s_r / p[K_AP] + s_p / p[K_AA] + shut * 2.0 / (p[K_AP] + p[K_AA])) \
         / max(1.0, s_r + s_p)
     v_pred = q * inv_area * min(1.0, lh_open / 0.2)
+    p1 = alg[L.A_P_L1]
     if v_pred >= 0.0:
         dpl = max(p[K_PS] - p1, 1e5)
     else:
         dpl = max(p1 - p[K_PT], 1e5)
     u_ff = p[K_FFF] * p[K_ALP] * v_pred / (p[K_KSV] * math.sqrt(dpl))
-    e = f_set - f_lc
+    e = f_set - aux[L.F_LC]
     a = h / (p[K_FTAU] + h)
     aux[L.FC_DF] += a * ((e - aux[L.FC_EPREV]) / h - aux[L.FC_DF])
     aux[L.FC_EPREV] = e

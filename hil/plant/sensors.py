@@ -38,7 +38,7 @@ from hil.plant.pack import (
 )
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True)
 def _splitmix(rng: np.ndarray) -> float:
     """The next uniform number in (0, 1) of the splitmix64 generator whose state is rng[0]."""
     z = rng[0] + np.uint64(0x9E3779B97F4A7C15)
@@ -49,7 +49,7 @@ def _splitmix(rng: np.ndarray) -> float:
     return ((z >> np.uint64(11)) + 0.5) * (1.0 / 9007199254740992.0)
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True)
 def _gauss(rng: np.ndarray) -> float:
     """A standard normal number (Box-Muller on two uniform ones)."""
     u1 = _splitmix(rng)
@@ -57,7 +57,7 @@ def _gauss(rng: np.ndarray) -> float:
     return math.sqrt(-2.0 * math.log(u1)) * math.cos(2.0 * math.pi * u2)
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True)
 def _sense(value: float, noise: float, res: float, lo: float, hi: float, rng: np.ndarray) -> float:
     """value + noise (standard deviation), rounded to a multiple of res, clipped to [lo, hi]."""
     v = value
@@ -68,7 +68,7 @@ def _sense(value: float, noise: float, res: float, lo: float, hi: float, rng: np
     return min(hi, max(lo, v))
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True)
 def measure(y: np.ndarray, aux: np.ndarray, alg: np.ndarray, p: np.ndarray, rng: np.ndarray,
             meas: np.ndarray) -> None:
     """Sensor nodes and drive feedback: range, noise, quantisation (sampled once a period)."""
