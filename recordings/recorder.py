@@ -20,7 +20,6 @@ from __future__ import annotations
 import io
 import os
 import threading
-import time
 from pathlib import Path
 from typing import Any
 
@@ -179,12 +178,17 @@ class Recorder(can.Listener):
         self._fsync = fsync
         self.count = 0
         self._mf4_interval = mf4_snapshot_interval
-        self._last_snapshot = time.monotonic()
         if self._mf4:
             recover_mf4(self.path)  # a valid (empty) MF4 exists from the start
-        self._thread = threading.Thread(target=self._flusher, args=(flush_interval,),
-                                        name="recorder-flush", daemon=True)
-        self._thread.start()
+        self._threads = [threading.Thread(target=self._flusher, args=(flush_interval,),
+                                          name="recorder-flush", daemon=True)]
+        if self._mf4:
+            # its own thread: a snapshot of a long journal takes far longer than a flush
+            # period, and the journal must go on being flushed meanwhile
+            self._threads.append(threading.Thread(target=self._snapshotter,
+                                                  name="recorder-mf4", daemon=True))
+        for thread in self._threads:
+            thread.start()
 
     @staticmethod
     def journal_path(path: Path) -> Path:
@@ -204,16 +208,21 @@ class Recorder(can.Listener):
     def _flusher(self, interval: float) -> None:
         while not self._stop.wait(interval):
             self._flush_now()
-            if self._mf4 and time.monotonic() - self._last_snapshot >= self._mf4_interval:
-                self._last_snapshot = time.monotonic()
-                recover_mf4(self.path)
+
+    def _snapshotter(self) -> None:
+        while not self._stop.wait(self._mf4_interval):
+            with self._lock:  # the journal's size between two flushes: whole lines only
+                self._sink.flush()
+                size = os.fstat(self._sink._fd).st_size
+            _write_mf4(self.path, _journal_frames(self.journal_path(self.path), size))
 
     def stop(self) -> None:
         """Finish the file (headers, trailers) and close it."""
         if self._stop.is_set():
             return
         self._stop.set()
-        self._thread.join()
+        for thread in self._threads:
+            thread.join()
         with self._lock:
             self._writer.stop()
             self._sink.close()
@@ -235,12 +244,28 @@ def recover_mf4(path: str | os.PathLike[str]) -> int:
     if not journal.exists():
         raise RecordingError(f"{p}: no journal {journal.name} to recover from")
     msgs = list(read_log(journal))
-    tmp = p.with_name(p.name + ".tmp")
+    _write_mf4(p, msgs)
+    return len(msgs)
+
+
+def _journal_frames(journal: Path, size: int) -> list[can.Message]:
+    """The frames of the first ``size`` bytes of a candump journal."""
+    with open(journal, "rb") as f:
+        text = f.read(size).decode("utf-8")
+    try:
+        return list(can.CanutilsLogReader(io.StringIO(text)))
+    except Exception as exc:  # python-can's reader raises a variety of parse errors
+        raise RecordingError(f"{journal}: malformed journal: {type(exc).__name__}: {exc}"
+                             ) from None
+
+
+def _write_mf4(path: Path, msgs: list[can.Message]) -> None:
+    """``path`` written atomically (a temporary file, then a rename) with ``msgs``."""
+    tmp = path.with_name(path.name + ".tmp")
     with can.MF4Writer(tmp) as w:
         for m in msgs:
             w.on_message_received(m)
-    os.replace(tmp, p)
-    return len(msgs)
+    os.replace(tmp, path)
 
 
 def read_log(path: str | os.PathLike[str]) -> list[can.Message]:
