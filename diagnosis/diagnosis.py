@@ -57,6 +57,9 @@ class Diagnosis:
     before: Located
     after: Located
     updated: Model
+    #: where the residual with the chosen effects stays above the noise
+    #: (:func:`diagnosis.locate.unexplained`); empty when the library explains the recording
+    unexplained: tuple[dict[str, Any], ...] = ()
 
     @property
     def unused_channels(self) -> list[dict[str, str]]:
@@ -109,7 +112,8 @@ def diagnose(model: Model, rec: Recording, *, holdout: float = HOLDOUT_FRACTION,
     vec = compose(model, [REGISTRY.get(i) for i in ids], values, base)
     after = locate(model, vec, rec, prob.heldout, regimes)
     updated = model.with_effects(values) if ids else model
-    return Diagnosis(model, rec, prob, sel, before, after, updated)
+    left = tuple(loc.unexplained(after.residual, rec, regimes))
+    return Diagnosis(model, rec, prob, sel, before, after, updated, left)
 
 
 class Diagnoser:

@@ -16,6 +16,25 @@ from recordings import Recording
 WINDOW_FRACTION = 0.02
 #: |correlation| above which an unused channel is reported as lining up [-]
 CORRELATION_FLAG = 0.3
+#: the lags over which an unused channel is correlated with a residual: +-this [s]
+MAX_LAG_S = 0.5
+#: an event of an unused channel (an edge or a step) is a sample-to-sample change larger
+#: than this many robust standard deviations of its changes [-]
+EVENT_SIGMAS = 8.0
+#: the residual energy locked to an event is counted over +-this around it [s]
+EVENT_HALF_WIDTH_S = 0.1
+#: residual energy share over time share around an unused channel's events above which
+#: the channel is reported as lining up (when the events cover at most half the time) [-]
+EVENT_FLAG = 3.0
+
+#: the residual is smoothed by a moving mean over this duration before the noise test [s]
+SMOOTH_S = 0.02
+#: a window is left unexplained where the smoothed residual's rms is above this many
+#: times what white noise at the channel's noise floor leaves after the same smoothing
+NOISE_FACTOR = 5.0
+#: ... and above this share of the channel's standard deviation (a residual smaller than
+#: that is of no consequence for the model's use, whatever the sensor's resolution) [%]
+MATERIAL_PCT = 1.0
 
 
 @dataclass(frozen=True)
@@ -100,23 +119,158 @@ def regime_table(res: Mapping[str, np.ndarray], rec: Recording,
     return rows
 
 
+def _sample_time(rec: Recording) -> float:
+    dt = float(np.median(np.diff(rec.t))) if rec.n > 1 else 1.0
+    return dt if dt > 0 else 1.0
+
+
+def lagged_correlation(x: np.ndarray, r: np.ndarray, max_lag: int) -> tuple[float, int]:
+    """The largest |Pearson correlation| of ``x`` shifted by -max_lag..max_lag samples
+    with ``r``: (correlation, lag). A positive lag means ``r`` follows ``x``."""
+    n = min(x.size, r.size)
+    a = (x[:n] - x[:n].mean()) / (x[:n].std() or 1.0)
+    b = (r[:n] - r[:n].mean()) / (r[:n].std() or 1.0)
+    max_lag = int(min(max_lag, n - 2))
+    size = 1 << int(np.ceil(np.log2(2 * n)))
+    cc = np.fft.irfft(np.conj(np.fft.rfft(a, size)) * np.fft.rfft(b, size), size)
+    lags = np.arange(-max_lag, max_lag + 1)
+    vals = cc[lags % size] / (n - np.abs(lags))  # the overlap's mean product
+    k = int(np.argmax(np.abs(vals)))
+    return float(np.clip(vals[k], -1.0, 1.0)), int(lags[k])
+
+
+def events(x: np.ndarray) -> np.ndarray:
+    """Indices of the edges and steps of a channel: changes above ``EVENT_SIGMAS`` robust
+    standard deviations of its sample-to-sample changes (the median absolute deviation;
+    for a piecewise-constant channel, whose changes are mostly zero, every change)."""
+    d = np.diff(x)
+    scale = 1.4826 * float(np.median(np.abs(d - np.median(d))))
+    if scale == 0.0:
+        return np.flatnonzero(d != 0.0) + 1
+    return np.flatnonzero(np.abs(d) > EVENT_SIGMAS * scale) + 1
+
+
+def event_locked_energy(r: np.ndarray, idx: np.ndarray, half: int) -> tuple[float, float]:
+    """(energy share [%], time share [%]) of ``r`` within +-``half`` samples of ``idx``."""
+    n = r.size
+    if idx.size == 0:
+        return 0.0, 0.0
+    mark = np.zeros(n + 1, dtype=int)
+    np.add.at(mark, np.clip(idx - half, 0, n), 1)
+    np.add.at(mark, np.clip(idx + half + 1, 0, n), -1)
+    mask = np.cumsum(mark[:n]) > 0
+    e = r.astype(float) ** 2
+    return (100.0 * float(e[mask].sum()) / (float(e.sum()) or 1.0),
+            100.0 * float(mask.mean()))
+
+
 def unused_channel_check(res: Mapping[str, np.ndarray], rec: Recording,
                          used: set[str]) -> list[dict[str, float | str | bool]]:
-    """Correlation of each residual with the level and the edges (|d/dt|) of unused channels."""
+    """How each residual lines up with every channel the model does not use.
+
+    Per (unused channel, residual): the correlation with the channel's level at zero lag
+    (``corr_level``) and the largest over +-``MAX_LAG_S`` (``corr_lag`` at ``lag_s``;
+    positive: the residual follows the channel), the correlation of the channel's edges
+    (|change|) with the residual's magnitude (``corr_edges``), and the residual energy
+    within +-``EVENT_HALF_WIDTH_S`` of the channel's events (``event_energy_pct`` over
+    ``event_time_pct`` of the time, ``n_events``). ``flag``: a correlation of at least
+    ``CORRELATION_FLAG``, or an event-locked energy ``EVENT_FLAG`` times its time share.
+    """
+    dt = _sample_time(rec)
+    max_lag = max(1, int(round(MAX_LAG_S / dt)))
+    half = max(1, int(round(EVENT_HALF_WIDTH_S / dt)))
     out: list[dict[str, float | str | bool]] = []
     for name in rec.names:
         if name in used:
             continue
-        x = rec[name]
-        if float(np.std(x)) == 0.0:
+        x = np.asarray(rec[name], dtype=float)
+        if x.size != rec.n or not np.all(np.isfinite(x)) or float(np.std(x)) == 0.0:
             continue
         edge = np.abs(np.gradient(x))
+        idx = events(x)
         for c, r in res.items():
             if float(np.std(r)) == 0.0:
                 continue
             lvl = float(np.corrcoef(x, r)[0, 1])
+            lag_corr, lag = lagged_correlation(x, r, max_lag)
             edg = float(np.corrcoef(edge, np.abs(r))[0, 1]) if np.std(edge) > 0 else 0.0
-            out.append({"channel": name, "residual": c, "corr_level": lvl, "corr_edges": edg,
-                        "flag": bool(max(abs(lvl), abs(edg)) >= CORRELATION_FLAG)})
-    out.sort(key=lambda d: -max(abs(float(d["corr_level"])), abs(float(d["corr_edges"]))))
+            e_pct, t_pct = event_locked_energy(r, idx, half)
+            locked = 0.0 < t_pct <= 50.0 and e_pct >= EVENT_FLAG * t_pct
+            out.append({"channel": name, "residual": c, "corr_level": lvl,
+                        "corr_lag": lag_corr, "lag_s": lag * dt, "corr_edges": edg,
+                        "n_events": int(idx.size), "event_energy_pct": e_pct,
+                        "event_time_pct": t_pct,
+                        "flag": bool(max(abs(lvl), abs(lag_corr), abs(edg)) >= CORRELATION_FLAG
+                                     or locked)})
+    out.sort(key=lambda d: -max(abs(float(d["corr_lag"])), abs(float(d["corr_edges"]))))
+    return out
+
+
+def noise_floor(x: np.ndarray) -> float:
+    """The standard deviation of a channel's white measurement noise, estimated from its
+    second differences (robustly: the median absolute deviation), so that a smooth
+    signal and its rare fast transients do not count as noise."""
+    d2 = np.diff(np.asarray(x, dtype=float), 2)
+    if d2.size == 0:
+        return 0.0
+    return 1.4826 * float(np.median(np.abs(d2 - np.median(d2)))) / np.sqrt(6.0)
+
+
+def unexplained(res: Mapping[str, np.ndarray], rec: Recording,
+                regimes: Mapping[str, np.ndarray] | None = None) -> list[dict[str, object]]:
+    """Where a residual stays above the noise: per channel, the windows (``WINDOW_FRACTION``
+    of the duration) in which the residual smoothed over ``SMOOTH_S`` has an rms above
+    ``NOISE_FACTOR`` times the rms white noise at the channel's :func:`noise_floor` would
+    leave after that smoothing, and above ``MATERIAL_PCT`` % of the channel's standard
+    deviation. One entry per channel with such windows: {channel, windows [[start_s,
+    end_s], ...] (adjacent ones merged), share_pct (of the channel's residual energy),
+    noise_floor, rms_ratio (the windows' smoothed rms over the noise test's bound), why}.
+    """
+    dt = _sample_time(rec)
+    n = rec.n
+    k = max(1, int(round(SMOOTH_S / dt)))
+    w = max(10, int(round(WINDOW_FRACTION * n)))
+    edges = np.arange(0, n, w)
+    t = rec.t
+    out: list[dict[str, object]] = []
+    for c, r in res.items():
+        r = np.asarray(r, dtype=float)
+        sigma = noise_floor(rec[c])
+        std = float(np.std(rec[c])) or 1.0
+        bound = max(NOISE_FACTOR * sigma / np.sqrt(k), MATERIAL_PCT / 100.0 * std)
+        smooth = np.convolve(r, np.ones(k) / k, mode="same")
+        ms = np.add.reduceat(smooth**2, edges) / np.diff(np.append(edges, n))
+        hot = np.sqrt(ms) > bound
+        if not hot.any():
+            continue
+        e = r**2
+        sums = np.add.reduceat(e, edges)
+        share = 100.0 * float(sums[hot].sum()) / (float(e.sum()) or 1.0)
+        spans: list[list[float]] = []
+        for i in np.flatnonzero(hot):
+            a, b = float(t[edges[i]]), float(t[min(edges[i] + w, n) - 1])
+            if spans and edges[i] - w == edges[i - 1] and hot[i - 1]:
+                spans[-1][1] = b
+            else:
+                spans.append([a, b])
+        mask = np.zeros(n, dtype=bool)
+        for i in np.flatnonzero(hot):
+            mask[edges[i]:edges[i] + w] = True
+        ratio = float(np.sqrt(np.mean(smooth[mask] ** 2)) / bound)
+        unit = rec.units.get(c, "")
+        why = (f"after the chosen effects the residual is {ratio:.1f} times the bound of "
+               f"the noise test (noise floor {sigma:.3g} {unit}, {MATERIAL_PCT:g} % of the "
+               f"channel's spread {std:.3g} {unit}) in {len(spans)} window(s) holding "
+               f"{share:.0f} % of its residual energy")
+        if regimes:  # where the residual gathers: energy share over sample share
+            total = float(e.sum()) or 1.0
+            conc = {name: (float(e[m].sum()) / total) / float(m.mean())
+                    for name, m in regimes.items() if m.mean() >= 0.01}
+            if conc:
+                top = max(conc, key=conc.__getitem__)
+                if conc[top] >= 1.5:
+                    why += f", gathered in regime {top} ({conc[top]:.1f} times its time share)"
+        out.append({"channel": c, "windows": spans, "share_pct": share,
+                    "noise_floor": sigma, "rms_ratio": ratio, "why": why})
+    out.sort(key=lambda d: -float(d["share_pct"]))  # type: ignore[arg-type]
     return out

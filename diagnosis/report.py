@@ -39,6 +39,18 @@ def _located(loc: Located) -> dict[str, Any]:
     }
 
 
+def _unused_line(u: Mapping[str, Any]) -> str:
+    corr = max(abs(float(u["corr_level"])), abs(float(u["corr_lag"])), abs(float(u["corr_edges"])))
+    text = f"{u['channel']} (|corr| with the {u['residual']} residual {corr:.2f}"
+    if abs(float(u["corr_lag"])) > abs(float(u["corr_level"])) and float(u["lag_s"]) != 0.0:
+        text += f", at a lag of {float(u['lag_s']):+.3f} s"
+    if float(u["event_time_pct"]) > 0:
+        text += (f"; {float(u['event_energy_pct']):.0f} % of the residual energy within "
+                 f"{float(u['event_time_pct']):.0f} % of the time, around its "
+                 f"{int(u['n_events'])} events")
+    return text + ")"
+
+
 def summary(d: Diagnosis) -> dict[str, Any]:
     """The JSON-ready summary: mismatch, effects, fit before/after, all candidates."""
     sel = d.selection
@@ -55,6 +67,7 @@ def summary(d: Diagnosis) -> dict[str, Any]:
         "mismatch": _located(d.before),
         "effects": d.effects,
         "nothing_missing": sel.nothing_missing,
+        "unexplained": [dict(u) for u in d.unexplained],
         "alternatives": [list(a.ids) for a in sel.alternatives],
         "fit": {
             "before": dict(d.before.errors),
@@ -155,9 +168,8 @@ def markdown(d: Diagnosis, s: dict[str, Any]) -> str:
                    f"{_fmt(ra.nrmse_pct)} | {rb.energy_pct:.1f} | {rb.concentration:.2f} |")
     flagged = [u for u in d.before.unused if u["flag"]]
     out += ["", "Recorded channels the model does not use: "
-            + (", ".join(f"{u['channel']} (|corr| with {u['residual']} residual "
-                         f"{max(abs(float(u['corr_level'])), abs(float(u['corr_edges']))):.2f})"
-                         for u in flagged) if flagged else "none lines up with the residual"
+            + ("; ".join(_unused_line(u) for u in flagged) if flagged
+               else "none lines up with the residual"
                if d.before.unused else "none recorded"), ""]
     unused = d.unused_channels
     out += [f"Recorded channels the model does not use ({len(unused)}): "
@@ -182,7 +194,15 @@ def markdown(d: Diagnosis, s: dict[str, Any]) -> str:
     for c in sorted(s["candidates"], key=lambda c: -c["heldout_gain_pct"]):
         out.append(f"| {'+'.join(c['ids'])} | {c['n_params']} | {c['heldout_gain_pct']:.2f} | "
                    f"{c['bic']:.0f} |")
-    out += ["", "## 4. Fit before and after", "", "| channel | before [%] | after [%] | "
+    out += ["", "Not explained by the library: " + ("none: with the chosen effects no "
+            "located residual stays above the noise." if not d.unexplained else ""), ""]
+    for u in d.unexplained:
+        spans = ", ".join(f"{a:.2f}-{b:.2f} s" for a, b in u["windows"][:6])
+        more = f" and {len(u['windows']) - 6} more" if len(u["windows"]) > 6 else ""
+        out.append(f"* **{u['channel']}**: {u['why']} ({spans}{more}).")
+    if d.unexplained:
+        out.append("")
+    out += ["## 4. Fit before and after", "", "| channel | before [%] | after [%] | "
             "held-out before [%] | held-out after [%] |", "|---|---|---|---|---|"]
     for c in d.before.errors:
         out.append(f"| {c} | {_fmt(d.before.errors[c])} | {_fmt(d.after.errors[c])} | "

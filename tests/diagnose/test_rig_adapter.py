@@ -94,3 +94,25 @@ def test_hidden_valve_lag_is_found_when_the_valves_switch() -> None:
     assert d.selection.chosen.ids == ("valve_lag",)
     assert d.selection.chosen.values["valve_lag"]["tau"] == pytest.approx(0.02, rel=0.15)
     assert d.after.errors["p_pist"] < 0.5 * d.before.errors["p_pist"]
+
+
+@pytest.mark.slow
+def test_the_noise_test_passes_a_clean_recording_and_not_a_truth_outside_the_model() -> None:
+    """The noise test of :func:`diagnosis.locate.unexplained` on the nominal model's
+    residual: a clean recording (truth = model, sensor noise and quantisation) leaves
+    nothing above the noise; load-holding valves with 30 % less flow than the data sheet
+    leave a residual far above it."""
+    from diagnosis import locate as loc
+
+    model = load_rig_model()
+
+    def left(rec):  # noqa: ANN001, ANN202
+        sim = model.simulate(full_vector(model), rec)
+        res = loc.residuals(sim, rec, [c for c in model.outputs if c in rec.channels])
+        return loc.unexplained(res, rec, model.regimes(rec))
+
+    assert left(synthesise_rig({}, duration=3.0, seed=11)) == []
+    flow = model.rig.lh_valve.rated_flow
+    got = left(synthesise_rig({"lh_valve.rated_flow": 0.7 * flow}, duration=3.0, seed=13))
+    assert "x" in [u["channel"] for u in got]
+    assert max(u["rms_ratio"] for u in got) > 3.0
