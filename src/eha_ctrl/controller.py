@@ -128,7 +128,7 @@ def _step(
         elif v < -v_pow:
             v = -v_pow
     quad_st, requested, ev_q = quadrant.step(
-        state.quad, quadrant.QuadrantInputs(v, s.p_pist, s.p_rod, t), params, dt)
+        state.quad, quadrant.QuadrantInputs(v, s.p_pist, s.p_rod, t, live), params, dt)
     sync_st, so, ev_s = sequencer.step(
         state.sync, sequencer.SyncInputs(requested, v, s, sup.hold, t), params, dt)
     p_load = quad_st.p_load

@@ -117,6 +117,11 @@ class QuadrantParams:
         "m/s", 0.0, 1.0, doc="below this |v_req| no load-driven switch (stopping)")
     switch_force_margin: float = param(
         "Pa", 0.0, 1e7, doc="... unless p_load is this far beyond the edge")
+    switch_settle_time: float = param(
+        "s", 0.0, 2.0, doc="after a quadrant went live: a load-driven switch needs "
+        "switch_settle_margin this long (and while a force switch is under way)")
+    switch_settle_margin: float = param(
+        "Pa", 0.0, 1e7, doc="p_load beyond the edge for a switch while settling")
 
     def validate(self) -> None:
         if not self.ext_enter_q2 < self.ext_return_q1:

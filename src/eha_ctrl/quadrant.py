@@ -21,6 +21,14 @@ Below ``switch_min_velocity`` (stopping, starting) a load-driven switch waits un
 is ``switch_force_margin`` beyond its edge: the pump-mode quadrant's throttle holds the load
 that far, and a valve change at almost zero speed gains nothing.
 
+The same margin guards a load-driven switch against its own pressure transient: while one
+is under way (requested, not yet live) and for ``switch_settle_time`` after it went live,
+the way back needs p_load ``switch_force_margin`` beyond the return edge. A Diff swap moves
+p_load by a few bar for about a tenth of a second (the speed step J*d(w^2)/(2P), the valve
+switching time, the load's response); without the guard a load that sits inside the band
+is thrown across both edges in turn and the quadrants chatter. With it the transient must
+exceed the band plus the margin (4 + 4 bar) to re-trigger.
+
 The block only *requests* a quadrant; the synchroniser decides when it is live.
 Every change of the request is reported as an event with its cause.
 
@@ -50,6 +58,8 @@ class QuadrantState(NamedTuple):
     p_load: float = 0.0  # filtered load pressure [Pa]
     t_dead: float = 0.0  # time in the dead band [s]
     primed: bool = False  # filter initialised
+    live: Quadrant = Q_NONE  # the live quadrant of the last period
+    settle: float = 0.0  # time left of the guard after a load-driven switch [s]
 
 
 class QuadrantInputs(NamedTuple):
@@ -57,6 +67,7 @@ class QuadrantInputs(NamedTuple):
     p_pist: float  # [Pa]
     p_rod: float  # [Pa]
     t: float  # [s] for event stamps
+    live: Quadrant = Q_NONE  # the quadrant the synchroniser has live
 
 
 # Guard(direction, p_load_filtered, params) -> bool, ordered per current request.
@@ -82,9 +93,8 @@ TRANSITIONS: tuple[tuple[frozenset[Quadrant], Guard, Callable[..., Quadrant], st
 )
 
 
-def _far_beyond(cur: Quadrant, p: float, qp: QuadrantParams) -> bool:
-    """p_load beyond the edge that leaves ``cur`` by at least switch_force_margin."""
-    m = qp.switch_force_margin
+def _far_beyond(cur: Quadrant, p: float, qp: QuadrantParams, m: float) -> bool:
+    """p_load beyond the edge that leaves ``cur`` by at least ``m`` [Pa]."""
     if cur == Q_Q1:
         return p < qp.ext_enter_q2 - m
     if cur == Q_Q2:
@@ -92,6 +102,15 @@ def _far_beyond(cur: Quadrant, p: float, qp: QuadrantParams) -> bool:
     if cur == Q_Q3:
         return p > qp.ret_enter_q4 + m
     return p < qp.ret_return_q3 - m
+
+
+_EXT = (Q_Q1, Q_Q2)
+_RET = (Q_Q3, Q_Q4)
+
+
+def _load_driven(a: Quadrant, b: Quadrant) -> bool:
+    """a -> b is a force switch (same direction, other mode)."""
+    return a != b and ((a in _EXT and b in _EXT) or (a in _RET and b in _RET))
 
 
 def p_load_of(p_pist: float, p_rod: float, alpha: float) -> float:
@@ -125,7 +144,18 @@ def step(
     cur = state.requested
     new = cur
     cause = ""
-    slow = abs(v) < qp.switch_min_velocity
+    live = inp.live
+    settle = state.settle - dt if state.settle > 0.0 else 0.0
+    if live != state.live and live != Q_NONE:
+        settle = qp.switch_settle_time  # a quadrant just went live: its transient
+    # a force switch under way or a quadrant settling: p_load is no load measurement, a
+    # load-driven switch needs it switch_settle_margin beyond its edge; stopping or
+    # starting: switch_force_margin
+    margin = 0.0
+    if settle > 0.0 or _load_driven(live, cur):
+        margin = qp.switch_settle_margin
+    if abs(v) < qp.switch_min_velocity and qp.switch_force_margin > margin:
+        margin = qp.switch_force_margin
     if d == 0:
         new, cause = Q_NONE, "standstill"
     else:
@@ -146,8 +176,8 @@ def step(
                 if why == "v_req":
                     if (d > 0 and cur in (Q_Q1, Q_Q2)) or (d < 0 and cur in (Q_Q3, Q_Q4)):
                         continue
-                elif slow and not _far_beyond(cur, pl, qp):
-                    continue  # stopping or starting: a load-driven switch is not worth it
+                elif margin > 0.0 and not _far_beyond(cur, pl, qp, margin):
+                    continue  # not worth it (stopping) or a transient (settling)
                 new, cause = to(d, pl, qp), why
                 break
     events = NO_EVENTS
@@ -165,4 +195,4 @@ def step(
             op = "<" if cause.startswith("p_load <") else ">"
             detail += f"p_load {pl / 1e5:+.2f} bar {op} {edge / 1e5:+.2f} bar"
         events = (Event(inp.t, "quadrant_request", detail),)
-    return QuadrantState(new, d, pl, t_dead, True), new, events
+    return QuadrantState(new, d, pl, t_dead, True, live, settle), new, events
