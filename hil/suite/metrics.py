@@ -14,11 +14,17 @@ from typing import Any
 
 import numpy as np
 
-from eha_ctrl.types import Phase
+from eha_ctrl.boundaries import v_max_power
+from eha_ctrl.types import Q_Q1, Q_Q4, Phase
 from firmware_model import slots as L
 from hil.cycles.energy import eha_loss, rig_loss
-from hil.harness.closed_loop import Result
+from hil.harness.closed_loop import Result, actuator_from_rig
+from hil.plant.params import RigParams
 from hil.suite.cases import Case
+
+#: a run the rig's drive cannot power must deliver at least this share of the velocity
+#: the rig's parameters allow [%] (the controller keeps a power margin of its own)
+FEASIBLE_SHARE_PCT = 90.0
 
 
 def sequence_of(live: np.ndarray) -> list[str]:
@@ -106,6 +112,33 @@ def _power_limit(res: Result, w: _Windows) -> tuple[bool, float, float]:
     return limited, late_feasible, shortfall
 
 
+def _feasible(res: Result, w: _Windows, rig: RigParams | None) -> tuple[bool, float, float]:
+    """(the request exceeds what the rig can deliver, the feasible |v| [m/s] and the share of
+    it delivered [%]), over the late window, from the rig's parameters and pressures alone.
+
+    The feasible velocity is the drive's full shaft power (its power, torque and speed
+    limits, the pump's friction torques) at the pump pressure difference the rig had, less
+    the pump's leakage and the oil's compression, on the chamber area the pump serves in
+    the live quadrant (piston side in Q1 and Q4); nothing the controller reports enters.
+    """
+    late = w.late
+    if not late.any():
+        return False, math.nan, math.nan
+    act = actuator_from_rig(rig).actuator
+    dp = res.alg[late, L.A_P_A] - res.alg[late, L.A_P_B]
+    live = res.status_of("live")[late]
+    v_case = res.v_case[late]
+    piston = (live == int(Q_Q1)) | (live == int(Q_Q4)) | ((live == 0) & (v_case >= 0.0))
+    area = np.where(piston, act.area_piston, act.area_annulus)
+    v_phys = np.array([v_max_power(act, float(a), float(p), 1.0, 1 if v >= 0.0 else -1)
+                       for a, p, v in zip(area, dp, v_case, strict=True)])
+    target = np.minimum(np.abs(v_case), v_phys)
+    limited = bool(np.any(np.abs(v_case) > v_phys + 1e-3))
+    share = (100.0 * float(np.mean(np.abs(res.v[late]))) / float(np.mean(target))
+             if float(np.mean(target)) > 0.0 else math.nan)
+    return limited, float(np.mean(v_phys)), share
+
+
 def _energies(e: dict[str, float]) -> dict[str, float | None]:
     """Boundary energies of the EHA [J] (electric input, into the accumulator, load work on
     the rod), its own losses, and apart from them the load rig's: its supply's energy and
@@ -144,14 +177,19 @@ def _checks(case: Case, res: Result, w: _Windows, tr: dict[str, float], seq: lis
     return {k: bool(v) for k, v in checks.items()}
 
 
-def evaluate(case: Case, res: Result) -> dict[str, Any]:
-    """Metrics and verdict of one run (a JSON-ready mapping)."""
+def evaluate(case: Case, res: Result, rig: RigParams | None = None) -> dict[str, Any]:
+    """Metrics and verdict of one run on ``rig`` (default: the reference rig), a JSON-ready
+    mapping."""
     w = _windows(case, res)
     tr = _tracking(case, res, w)
     limited, late_feasible, shortfall = _power_limit(res, w)
+    phys_limited, v_phys, delivered = _feasible(res, w, rig)
     seq = sequence_of(res.status_of("live"))
     exp = list(case.expected)
     checks = _checks(case, res, w, tr, seq, limited, late_feasible)
+    if phys_limited:
+        checks["feasible_velocity"] = bool(math.isfinite(delivered)
+                                           and delivered >= FEASIBLE_SHARE_PCT)
     reasons = [k for k, ok in checks.items() if not ok]
     if limited and not checks["settled"]:
         reasons.append("power_limited_request")
@@ -181,6 +219,11 @@ def evaluate(case: Case, res: Result) -> dict[str, Any]:
         "power_limited": limited,
         "power_shortfall_mm_s": _f(shortfall * 1e3),
         "late_deviation_from_limited_mm_s": _f(late_feasible * 1e3),
+        #: from the rig's parameters, independent of the controller: the request exceeds
+        #: what the drive can deliver; the feasible |v| and the share of it delivered
+        "beyond_drive": phys_limited,
+        "feasible_velocity_mm_s": _f(v_phys * 1e3),
+        "feasible_delivered_pct": _f(delivered),
         **_energies(res.energy),
         "events": len(res.events),
         #: the first HOLD's event text (its cause), None without one

@@ -50,6 +50,7 @@ COLUMNS = (
     ("late_velocity_deviation_mm_s", "dev after 0.3 s [mm/s]"),
     ("settling_time_s", "settling [s]"), ("rest_s", "rest [s]"),
     ("min_abs_pressure_bar", "min port p [bar]"), ("peak_pressure_bar", "peak p [bar]"),
+    ("feasible_delivered_pct", "of feasible v [%]"),
     ("energy_electric_J", "EHA E_el [J]"), ("energy_accumulator_J", "EHA E_acc [J]"),
     ("energy_load_J", "EHA E_load [J]"), ("energy_loss_J", "EHA E_loss [J]"),
     ("energy_rig_supply_J", "rig E_supply [J]"), ("passed", "pass"),

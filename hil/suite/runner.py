@@ -38,7 +38,7 @@ def summarise(case: Case, res: Any, rig: Any = None, base: Any = None,
     """(metrics, decimated plot traces) of one finished run (in-process or from a bus) on
     ``rig`` (default: the reference rig); a case's variant over ``base`` is named in the
     metrics (``rig_variant``)."""
-    met = evaluate(case, res)
+    met = evaluate(case, res, rig)
     if case.variant:
         from hil.suite.spread import variant_label
 

@@ -86,3 +86,28 @@ def test_report_energy_headings() -> None:
     heads = dict(COLUMNS)
     assert heads["energy_loss_J"] == "EHA E_loss [J]"
     assert heads["energy_rig_supply_J"] == "rig E_supply [J]"
+
+
+def test_a_request_beyond_the_drive_is_judged_against_the_rig_s_feasible_velocity() -> None:
+    """The feasible velocity comes from the rig's parameters and pressures alone: a hand-made
+    run at 150 mm/s that the pump pressure of 200 bar makes impossible is beyond the drive,
+    and delivering less than FEASIBLE_SHARE_PCT of the feasible velocity fails; the same
+    run at a pressure the drive can power is not judged on it."""
+    from hil.suite.metrics import FEASIBLE_SHARE_PCT
+
+    c = load_suite().case("vr_F+45kN_v+150")
+
+    def live(t: float) -> int:
+        return 2 if c.velocity(t) > 0 else (3 if c.velocity(t) < 0 else 0)
+
+    def run(dp: float, share: float) -> dict:
+        res = _result(c, lambda t, vc: share * vc, live)
+        res.alg[:, L.A_P_A] = 1e5 + max(dp, 0.0)
+        res.alg[:, L.A_P_B] = 1e5 + max(-dp, 0.0)
+        return evaluate(c, res)
+
+    m = run(200e5, 0.5)
+    assert m["beyond_drive"] and m["feasible_velocity_mm_s"] < 150.0
+    assert not m["checks"]["feasible_velocity"]
+    assert m["feasible_delivered_pct"] < FEASIBLE_SHARE_PCT
+    assert "feasible_velocity" not in run(2e5, 1.0)["checks"]
