@@ -22,9 +22,10 @@ from hil.harness.closed_loop import Result, actuator_from_rig
 from hil.plant.params import RigParams
 from hil.suite.cases import Case
 
-#: a run the rig's drive cannot power must deliver at least this share of the velocity
-#: the rig's parameters allow [%] (the controller keeps a power margin of its own)
-FEASIBLE_SHARE_PCT = 90.0
+#: a run the rig's drive cannot power must deliver at least the velocity the rig's
+#: parameters allow at this share of the drive's power [-] (the controller keeps a power
+#: margin of its own)
+FEASIBLE_POWER_SHARE = 0.9
 
 
 def sequence_of(live: np.ndarray) -> list[str]:
@@ -112,9 +113,11 @@ def _power_limit(res: Result, w: _Windows) -> tuple[bool, float, float]:
     return limited, late_feasible, shortfall
 
 
-def _feasible(res: Result, w: _Windows, rig: RigParams | None) -> tuple[bool, float, float]:
-    """(the request exceeds what the rig can deliver, the feasible |v| [m/s] and the share of
-    it delivered [%]), over the late window, from the rig's parameters and pressures alone.
+def _feasible(res: Result, w: _Windows, rig: RigParams | None
+              ) -> tuple[bool, float, float, bool]:
+    """(the request exceeds what the rig can deliver, the feasible |v| [m/s], the share of
+    it delivered [%], at least the velocity at ``FEASIBLE_POWER_SHARE`` of the power
+    delivered), over the late window, from the rig's parameters and pressures alone.
 
     The feasible velocity is the drive's full shaft power (its power, torque and speed
     limits, the pump's friction torques) at the pump pressure difference the rig had, less
@@ -123,20 +126,26 @@ def _feasible(res: Result, w: _Windows, rig: RigParams | None) -> tuple[bool, fl
     """
     late = w.late
     if not late.any():
-        return False, math.nan, math.nan
+        return False, math.nan, math.nan, False
     act = actuator_from_rig(rig).actuator
     dp = res.alg[late, L.A_P_A] - res.alg[late, L.A_P_B]
     live = res.status_of("live")[late]
     v_case = res.v_case[late]
     piston = (live == int(Q_Q1)) | (live == int(Q_Q4)) | ((live == 0) & (v_case >= 0.0))
     area = np.where(piston, act.area_piston, act.area_annulus)
-    v_phys = np.array([v_max_power(act, float(a), float(p), 1.0, 1 if v >= 0.0 else -1)
-                       for a, p, v in zip(area, dp, v_case, strict=True)])
+    def feasible(power: float) -> np.ndarray:
+        return np.array([v_max_power(act, float(a), float(p), power, 1 if v >= 0.0 else -1)
+                         for a, p, v in zip(area, dp, v_case, strict=True)])
+
+    v_phys = feasible(1.0)
     target = np.minimum(np.abs(v_case), v_phys)
     limited = bool(np.any(np.abs(v_case) > v_phys + 1e-3))
-    share = (100.0 * float(np.mean(np.abs(res.v[late]))) / float(np.mean(target))
+    delivered = float(np.mean(np.abs(res.v[late])))
+    share = (100.0 * delivered / float(np.mean(target))
              if float(np.mean(target)) > 0.0 else math.nan)
-    return limited, float(np.mean(v_phys)), share
+    enough = delivered >= float(np.mean(np.minimum(np.abs(v_case),
+                                                   feasible(FEASIBLE_POWER_SHARE))))
+    return limited, float(np.mean(v_phys)), share, enough
 
 
 def _energies(e: dict[str, float]) -> dict[str, float | None]:
@@ -183,13 +192,12 @@ def evaluate(case: Case, res: Result, rig: RigParams | None = None) -> dict[str,
     w = _windows(case, res)
     tr = _tracking(case, res, w)
     limited, late_feasible, shortfall = _power_limit(res, w)
-    phys_limited, v_phys, delivered = _feasible(res, w, rig)
+    phys_limited, v_phys, delivered, enough = _feasible(res, w, rig)
     seq = sequence_of(res.status_of("live"))
     exp = list(case.expected)
     checks = _checks(case, res, w, tr, seq, limited, late_feasible)
     if phys_limited:
-        checks["feasible_velocity"] = bool(math.isfinite(delivered)
-                                           and delivered >= FEASIBLE_SHARE_PCT)
+        checks["feasible_velocity"] = enough
     reasons = [k for k, ok in checks.items() if not ok]
     if limited and not checks["settled"]:
         reasons.append("power_limited_request")

@@ -130,7 +130,7 @@ def compression(a: Actuator, dp: float) -> float:
 
 
 def v_max_power(a: Actuator, area: float, dp_pump: float, margin: float,
-                direction: int = 1, w: float = -1.0) -> float:
+                direction: int = 1, w: float = -1.0, leakage: float = -1.0) -> float:
     """Largest |v| [m/s] the drive's power and speed limits allow at pump dp [Pa] when the
     pump carries the flow of chamber area ``area`` [m^2], moving in ``direction`` (+1
     extending, -1 retracting).
@@ -140,10 +140,11 @@ def v_max_power(a: Actuator, area: float, dp_pump: float, margin: float,
     lost on the way to the chamber, in motor mode the leakage passes the unit besides its
     displacement (volumetric efficiency: divide in pump mode, multiply in motor mode).
     ``w``: speed_max_power(a, dp_pump, margin) if the caller has it (negative: computed).
+    ``leakage``: the leakage coefficient [m^3/(s*Pa)] (negative: ``a.pump_leakage``).
     """
     if w < 0.0:
         w = speed_max_power(a, dp_pump, margin)
-    leak = a.pump_leakage * abs(dp_pump)
+    leak = (leakage if leakage >= 0.0 else a.pump_leakage) * abs(dp_pump)
     if (dp_pump > 0.0) == (direction > 0) and dp_pump != 0.0:  # pump mode
         q = (a.disp_rad * w - leak) * compression(a, dp_pump)
     else:

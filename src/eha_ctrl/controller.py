@@ -122,7 +122,7 @@ def _step(
     w_pow = speed_max_power(a, dp_pump, params.speed.power_margin)
     if v != 0.0:
         v_pow = v_max_power(a, area, dp_pump, params.speed.power_margin,
-                            1 if v > 0.0 else -1, w_pow)
+                            1 if v > 0.0 else -1, w_pow, speed_sync.leakage_of(state.spd, params))
         if v > v_pow:
             v = v_pow
         elif v < -v_pow:
@@ -167,7 +167,8 @@ def _step(
     spd_st, sp, _ = speed_sync.step(
         state.spd,
         speed_sync.SpeedInputs(so.motor, int(so.motor_quadrant), so.v_motor, s.p_a, s.p_b,
-                               p_load, so.p_target, so.prepress_port_a, w_pow),
+                               p_load, so.p_target, so.prepress_port_a, w_pow,
+                               s.speed, sup_st.v_est),
         params, dt)
     speed = 0.0 if so.phase == P_HOLD else sp.speed  # HOLD: motor to zero speed
     cmd = Command(speed, True, sp.torque_limit, i_p, i_r, so.diff_pist, so.diff_rod)

@@ -24,7 +24,7 @@ from typing import Any, NamedTuple, Protocol
 from eha_ctrl.boundaries import p_bound_acc, p_bound_fric, p_bound_motor, speed_max_power
 from eha_ctrl.controller import ControllerState
 from eha_ctrl.params import ControllerParams
-from eha_ctrl.speed_sync import LIMIT_POWER, LIMIT_SPEED
+from eha_ctrl.speed_sync import LIMIT_POWER, LIMIT_SPEED, leakage_of
 from eha_ctrl.stepper import ControllerStep
 from eha_ctrl.types import Command, Phase, Request, Sensors, Status
 
@@ -60,6 +60,7 @@ SIGNALS: dict[str, tuple[str, str]] = {
     "position_integ": ("m/s", "outer position loop integrator"),
     "prepress_integ": ("rad/s", "pre-pressurisation loop integrator"),
     "speed_v_cmd": ("m/s", "rate-limited velocity of the speed synchronisation"),
+    "leakage": ("m^3/(s*Pa)", "leakage coefficient in use (online estimate)"),
     "p_bound_fric": ("bar", "zero-load boundary (friction only) at v_loop"),
     "p_bound_acc": ("bar", "accumulator boundary at v_loop and p_acc"),
     "p_bound_motor": ("bar", "motor-mode boundary at v_loop and p_acc"),
@@ -173,6 +174,7 @@ def sample_of(obs: Observation, drops: int = 0) -> dict[str, float | int | str |
         "throttle_integ": st.thr.integ, "throttle_engaged": int(status.throttle_engaged),
         "throttle_p_load": st.thr.p_load / BAR, "position_integ": st.pos.integ,
         "prepress_integ": st.spd.pp_integ, "speed_v_cmd": st.spd.v_cmd,
+        "leakage": leakage_of(st.spd, p),
         "p_bound_fric": p_bound_fric(a, v) / BAR,
         "p_bound_acc": p_bound_acc(a, v, p_acc) / BAR,
         "p_bound_motor": p_bound_motor(a, v, p_acc) / BAR,

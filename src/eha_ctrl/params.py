@@ -216,6 +216,16 @@ class SpeedParams:
     accel_limit: float = param("m/s^2", 0.01, 100.0, doc="velocity command rate (catch-up)")
     lead_time: float = param("s", 0.0, 0.5, doc="drive-lag lead on the speed command (0: off)")
     lead_filter: float = param("s", 1e-4, 0.5, doc="its filter time constant")
+    leak_adapt_time: float = param(
+        "s", 0.0, 100.0, doc="time constant of the online leakage estimate (0: nominal)")
+    leak_prepress_time: float = param(
+        "s", 1e-3, 100.0, doc="... its time constant in a pre-pressurisation")
+    leak_min_dp: float = param("Pa", 0.0, 1e8, doc="the estimate learns at |pump dp| above")
+    leak_min_velocity: float = param("m/s", 0.0, 1.0, doc="... and |rod velocity| above")
+    leak_settle_time: float = param("s", 0.0, 10.0, doc="... this long into a steady quadrant")
+    leak_range: tuple[float, float] = param(
+        "-", 0.0, 100.0, doc="the estimate stays within these multiples of "
+        "actuator.pump_leakage")
 
 
 @dataclass(frozen=True)

@@ -15,6 +15,24 @@ measured dp (pump friction torques included), and a torque limit from the measur
 (overload protection: the motor gets only the torque the present pressure needs plus a
 reserve, never more than the torque at ``p_max``).
 
+The leakage coefficient k_leak is estimated online (``leak_adapt_time`` > 0): oil
+temperature and wear move it by a factor of several (hot oil thins, worn gaps widen), and
+every period's flow rests on it. Where the flow balance is observable — a quadrant live
+and steady for ``leak_settle_time``, |dp| >= ``leak_min_dp``, |v| >= ``leak_min_velocity``
+— the measured motor speed and rod velocity (both low-passed alike, ``supervisor.v_filter``)
+give the leakage that closes it,
+
+    k_inst = (D*omega_meas - A_high*v_meas [/(1 - |dp|/B) in pump mode]) / (p_A - p_B),
+
+and so does a pre-pressurisation at |dp| >= ``leak_min_dp`` with the LH valves closed
+(v = 0: the pump's flow is the leakage; time constant ``leak_prepress_time``: no rod
+velocity enters, the observation is clean, and the phase has its timeout),
+
+and the estimate follows it with the time constant ``leak_adapt_time``, bounded to
+``leak_range`` times the data-sheet value (``actuator.pump_leakage``, its start). It stands
+for the pump's and the cylinder's cross-port leakage together, which the balance cannot
+tell apart and which the flow must make up alike. The power limit uses it too.
+
 >>> from eha_ctrl.params import load_params
 >>> P = load_params()
 >>> s0 = SpeedState(v_cmd=0.1)                # already following 0.1 m/s
@@ -25,6 +43,7 @@ reserve, never more than the torque at ``p_max``).
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 from eha_ctrl.boundaries import compression, pump_torque, speed_max_power
@@ -42,6 +61,10 @@ class SpeedState(NamedTuple):
     pp_integ: float = 0.0  # pre-pressurisation integrator [rad/s]
     v_cmd: float = 0.0  # rate-limited velocity of the last FOLLOW period [m/s]
     w_lp: float = 0.0  # low-passed speed command of the drive-lag lead [rad/s]
+    k_leak: float = -1.0  # leakage estimate [m^3/(s*Pa)] (< 0: not started, nominal)
+    w_meas: float = 0.0  # low-passed measured motor speed [rad/s]
+    t_steady: float = 0.0  # time in FOLLOW with the same quadrant [s]
+    quadrant: int = 0  # the last period's quadrant
 
 
 class SpeedInputs(NamedTuple):
@@ -54,6 +77,8 @@ class SpeedInputs(NamedTuple):
     p_target: float  # PREPRESS: chamber pressure the port is brought to [Pa]
     port_a: bool = True  # PREPRESS: True = pressurise port A, False = port B
     w_pow: float = -1.0  # speed_max_power at p_a - p_b if the caller has it [rad/s] (< 0: none)
+    speed_meas: float = math.nan  # measured motor speed [rad/s] (NaN: none, no learning)
+    v_meas: float = math.nan  # measured rod velocity, low-passed [m/s] (NaN: none)
 
 
 class SpeedOutputs(NamedTuple):
@@ -79,7 +104,8 @@ def step(
         p_lp = state.p_lp + dt / (sp.feedback_time + dt) * (inp.p_load - state.p_lp)
     else:
         p_lp = inp.p_load
-    leak = a.pump_leakage * dp
+    k, w_meas, t_steady = _leakage(state, inp, params, dt)
+    leak = k * dp
     pp_integ = 0.0
     v_cmd = 0.0
     if inp.mode == M_FOLLOW:
@@ -135,4 +161,42 @@ def step(
         t_lim = sp.torque_min
     if t_lim > t_cap:
         t_lim = t_cap
-    return SpeedState(p_lp, True, pp_integ, v_cmd, w_lp), SpeedOutputs(w, t_lim, limits), ()
+    return (SpeedState(p_lp, True, pp_integ, v_cmd, w_lp, k, w_meas, t_steady, inp.quadrant),
+            SpeedOutputs(w, t_lim, limits), ())
+
+
+def leakage_of(state: SpeedState, params: ControllerParams) -> float:
+    """The leakage coefficient in use [m^3/(s*Pa)]: the estimate, or the data sheet's."""
+    return state.k_leak if state.k_leak >= 0.0 else params.actuator.pump_leakage
+
+
+def _leakage(state: SpeedState, inp: SpeedInputs, params: ControllerParams, dt: float
+             ) -> tuple[float, float, float]:
+    """(leakage estimate, low-passed measured speed, steady time) after this period."""
+    a, sp = params.actuator, params.speed
+    k = leakage_of(state, params)
+    w_meas = state.w_meas
+    sm = inp.speed_meas
+    if sm == sm:  # not NaN
+        w_meas += dt / (params.supervisor.v_filter + dt) * (sm - w_meas)
+    steady = inp.mode == M_FOLLOW and inp.quadrant == state.quadrant
+    t_steady = state.t_steady + dt if steady else 0.0
+    dp = inp.p_a - inp.p_b
+    if sp.leak_adapt_time <= 0.0 or sm != sm or abs(dp) < sp.leak_min_dp:
+        return k, w_meas, t_steady
+    tau = sp.leak_adapt_time
+    if inp.mode == M_PREPRESS:
+        q = 0.0  # LH valves closed: the pump's flow goes into leakage (and the port's
+        # small capacitance, a few % of it while the pressure rises)
+        tau = sp.leak_prepress_time
+    else:
+        v = inp.v_meas
+        if t_steady < sp.leak_settle_time or not (v == v and abs(v) >= sp.leak_min_velocity):
+            return k, w_meas, t_steady
+        q = high_area(params, inp.quadrant) * v
+        if q * dp > 0.0:
+            q /= compression(a, dp)
+    k += dt / (tau + dt) * ((a.disp_rad * w_meas - q) / dp - k)
+    lo, hi = sp.leak_range
+    k0 = a.pump_leakage
+    return min(hi * k0, max(lo * k0, k)), w_meas, t_steady

@@ -123,3 +123,44 @@ def test_prepress_turns_the_pump_towards_the_port(port_a: bool) -> None:
 def test_zero_mode_only_makes_up_leakage() -> None:
     out = _w(0, 0.0, 100 * BAR, 3 * BAR, Motor.ZERO)
     assert out.speed == pytest.approx(A.pump_leakage * 97 * BAR / D)
+
+
+def _learn(k_true: float, mode: Motor, v: float, pa: float, pb: float, seconds: float,
+           st: SpeedState | None = None) -> SpeedState:
+    """Periods in which the drive turns the pump as a unit of leakage ``k_true`` needs:
+    the measured speed closes the flow balance with the measured rod velocity ``v``."""
+    st = st if st is not None else SpeedState()
+    dp = pa - pb
+    q = ss.high_area(P, 1) * v
+    if q * dp > 0.0:
+        q /= 1.0 - abs(dp) / A.bulk_modulus
+    w = (q + k_true * dp) / D
+    for _ in range(int(round(seconds / DT))):
+        st, _, _ = ss.step(st, SpeedInputs(mode, 1, v, pa, pb, 0.0, pa, speed_meas=w,
+                                           v_meas=v), P, DT)
+    return st
+
+
+def test_leakage_estimate_follows_the_unit_in_follow_and_in_prepress() -> None:
+    sp = P.speed
+    for factor in (0.5, 2.0, 3.0):
+        k_true = factor * A.pump_leakage
+        st = _learn(k_true, Motor.FOLLOW, 0.08, 150 * BAR, 3 * BAR, 3.0)
+        assert ss.leakage_of(st, P) == pytest.approx(k_true, rel=0.02), factor
+        st = _learn(k_true, Motor.PREPRESS, 0.0, 150 * BAR, 3 * BAR, 1.0)
+        assert ss.leakage_of(st, P) == pytest.approx(k_true, rel=0.02), factor
+    # where the balance is not observable the estimate stays put
+    k0 = ss.leakage_of(SpeedState(), P)
+    assert k0 == A.pump_leakage
+    quiet = _learn(3 * k0, Motor.FOLLOW, 0.08, 0.5 * sp.leak_min_dp + 3 * BAR, 3 * BAR, 2.0)
+    assert ss.leakage_of(quiet, P) == k0  # |dp| too small
+    slow = _learn(3 * k0, Motor.FOLLOW, 0.5 * sp.leak_min_velocity, 150 * BAR, 3 * BAR, 2.0)
+    assert ss.leakage_of(slow, P) == k0  # |v| too small
+    lo, hi = sp.leak_range
+    assert ss.leakage_of(_learn(20 * k0, Motor.PREPRESS, 0.0, 150 * BAR, 3 * BAR, 2.0),
+                         P) == pytest.approx(hi * k0)
+    # the flow made up follows the estimate: 3x the leakage at 150 bar, 3x the make-up speed
+    st = _learn(3 * k0, Motor.FOLLOW, 0.08, 150 * BAR, 3 * BAR, 3.0)
+    _, out, _ = ss.step(st._replace(v_cmd=0.0), SpeedInputs(Motor.ZERO, 1, 0.0, 150 * BAR,
+                                                           3 * BAR, 0.0, 0.0), P, DT)
+    assert out.speed == pytest.approx(3 * k0 * 147 * BAR / D, rel=0.03)

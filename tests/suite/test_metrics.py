@@ -91,9 +91,8 @@ def test_report_energy_headings() -> None:
 def test_a_request_beyond_the_drive_is_judged_against_the_rig_s_feasible_velocity() -> None:
     """The feasible velocity comes from the rig's parameters and pressures alone: a hand-made
     run at 150 mm/s that the pump pressure of 200 bar makes impossible is beyond the drive,
-    and delivering less than FEASIBLE_SHARE_PCT of the feasible velocity fails; the same
-    run at a pressure the drive can power is not judged on it."""
-    from hil.suite.metrics import FEASIBLE_SHARE_PCT
+    and delivering less than the velocity at FEASIBLE_POWER_SHARE of the power fails; the
+    same run at a pressure the drive can power is not judged on it."""
 
     c = load_suite().case("vr_F+45kN_v+150")
 
@@ -109,5 +108,6 @@ def test_a_request_beyond_the_drive_is_judged_against_the_rig_s_feasible_velocit
     m = run(200e5, 0.5)
     assert m["beyond_drive"] and m["feasible_velocity_mm_s"] < 150.0
     assert not m["checks"]["feasible_velocity"]
-    assert m["feasible_delivered_pct"] < FEASIBLE_SHARE_PCT
+    assert m["feasible_delivered_pct"] < 90.0
+    assert run(200e5, 0.99)["checks"]["feasible_velocity"]
     assert "feasible_velocity" not in run(2e5, 1.0)["checks"]
