@@ -174,7 +174,7 @@ BENCHES: dict[str, Bench] = {
         "case (`--rig-spread`: leakage x0.5-3, bulk modulus 0.6-1.5 GPa, friction and mass "
         "x0.5-2, valve time constants x0.7-1.5, precharge ±25 %, speed-loop gains x0.7-1.3); "
         "the controller at its nominal parameters.",
-        args=("--n", "100", "--seeds", "1001"),
+        args=("--n", "200", "--seeds", "1001,1002,1003"),
         goal="3 evaluation seeds x 200 cases: ≥ 99 % pass on the nominal rig, ≥ 97 % with the "
         "spread, 0 cases with extra switches, every HOLD named with its cause",
         rows=(("random_pass_pct", "cases passed, nominal rig [%]"),

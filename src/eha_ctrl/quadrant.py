@@ -21,13 +21,14 @@ Below ``switch_min_velocity`` (stopping, starting) a load-driven switch waits un
 is ``switch_force_margin`` beyond its edge: the pump-mode quadrant's throttle holds the load
 that far, and a valve change at almost zero speed gains nothing.
 
-The same margin guards a load-driven switch against its own pressure transient: while one
-is under way (requested, not yet live) and for ``switch_settle_time`` after it went live,
-the way back needs p_load ``switch_force_margin`` beyond the return edge. A Diff swap moves
-p_load by a few bar for about a tenth of a second (the speed step J*d(w^2)/(2P), the valve
-switching time, the load's response); without the guard a load that sits inside the band
-is thrown across both edges in turn and the quadrants chatter. With it the transient must
-exceed the band plus the margin (4 + 4 bar) to re-trigger.
+A quadrant change excites the load: the pressures ring at about 10 Hz for a few tenths of
+a second, and p_load swings by up to +-9 bar, more than twice the band. So while a force
+switch is under way (requested, not yet live) and for ``switch_settle_time`` after any
+quadrant went live, a load-driven switch needs p_load ``switch_settle_margin`` beyond its
+edge (a real load step passes that at once); without the guard a load that sits inside the
+band is thrown across both edges in turn and the quadrants chatter. A quadrant's own
+transient then re-triggers the way back only if it exceeds the band plus that margin
+(docs/control.md, "No chattering").
 
 The block only *requests* a quadrant; the synchroniser decides when it is live.
 Every change of the request is reported as an event with its cause.
