@@ -153,10 +153,7 @@ class BlackBox:
     def close(self) -> dict[str, Any]:
         """Write what is queued, finish the file and rename it to the target; the totals
         (``file``, ``frames``, ``dropped``, ``error``) for the statistics. Idempotent."""
-        if not self._closed:
-            self._closed = True
-            self._stop.set()
-            self._thread.join()
+        if self._halt():
             try:
                 self._writer.stop()
                 if self.error is None and self.journal != self.tmp:
@@ -191,14 +188,20 @@ class BlackBox:
 
     def abort(self) -> None:
         """Stop without keeping a file (nothing was recorded worth keeping)."""
-        if not self._closed:
-            self._closed = True
-            self._stop.set()
-            self._thread.join()
+        if self._halt():
             try:
                 self._writer.stop()
             finally:
                 _remove(self.journal)
+
+    def _halt(self) -> bool:
+        """Stop the writer thread once; True the first time (the caller then finishes)."""
+        if self._closed:
+            return False
+        self._closed = True
+        self._stop.set()
+        self._thread.join()
+        return True
 
 
 class RecordingBus(can.BusABC):
