@@ -9,6 +9,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.signal import correlate, correlation_lags
+from scipy.stats import median_abs_deviation
 
 from recordings import Recording
 
@@ -85,11 +87,16 @@ def errors(res: Mapping[str, np.ndarray], rec: Recording, mask: np.ndarray | Non
     return out
 
 
+def _window_edges(n: int) -> tuple[int, np.ndarray]:
+    """(window length, first sample of every window) for ``n`` samples."""
+    w = max(10, int(round(WINDOW_FRACTION * n)))
+    return w, np.arange(0, n, w)
+
+
 def windows(res: Mapping[str, np.ndarray], rec: Recording, top: int = 10) -> list[Window]:
     """The windows holding most residual energy, largest share first (all channels)."""
     n = rec.n
-    w = max(10, int(round(WINDOW_FRACTION * n)))
-    edges = np.arange(0, n, w)
+    w, edges = _window_edges(n)
     t = rec.t
     out = []
     for c, r in res.items():
@@ -119,22 +126,16 @@ def regime_table(res: Mapping[str, np.ndarray], rec: Recording,
     return rows
 
 
-def _sample_time(rec: Recording) -> float:
-    dt = float(np.median(np.diff(rec.t))) if rec.n > 1 else 1.0
-    return dt if dt > 0 else 1.0
-
-
 def lagged_correlation(x: np.ndarray, r: np.ndarray, max_lag: int) -> tuple[float, int]:
     """The largest |Pearson correlation| of ``x`` shifted by -max_lag..max_lag samples
     with ``r``: (correlation, lag). A positive lag means ``r`` follows ``x``."""
     n = min(x.size, r.size)
     a = (x[:n] - x[:n].mean()) / (x[:n].std() or 1.0)
     b = (r[:n] - r[:n].mean()) / (r[:n].std() or 1.0)
-    max_lag = int(min(max_lag, n - 2))
-    size = 1 << int(np.ceil(np.log2(2 * n)))
-    cc = np.fft.irfft(np.conj(np.fft.rfft(a, size)) * np.fft.rfft(b, size), size)
-    lags = np.arange(-max_lag, max_lag + 1)
-    vals = cc[lags % size] / (n - np.abs(lags))  # the overlap's mean product
+    lags = correlation_lags(n, n)
+    keep = np.abs(lags) <= min(max_lag, n - 2)
+    lags = lags[keep]
+    vals = correlate(b, a, method="fft")[keep] / (n - np.abs(lags))  # the overlap's mean
     k = int(np.argmax(np.abs(vals)))
     return float(np.clip(vals[k], -1.0, 1.0)), int(lags[k])
 
@@ -144,7 +145,7 @@ def events(x: np.ndarray) -> np.ndarray:
     standard deviations of its sample-to-sample changes (the median absolute deviation;
     for a piecewise-constant channel, whose changes are mostly zero, every change)."""
     d = np.diff(x)
-    scale = 1.4826 * float(np.median(np.abs(d - np.median(d))))
+    scale = float(median_abs_deviation(d, scale="normal"))
     if scale == 0.0:
         return np.flatnonzero(d != 0.0) + 1
     return np.flatnonzero(np.abs(d) > EVENT_SIGMAS * scale) + 1
@@ -176,7 +177,7 @@ def unused_channel_check(res: Mapping[str, np.ndarray], rec: Recording,
     ``event_time_pct`` of the time, ``n_events``). ``flag``: a correlation of at least
     ``CORRELATION_FLAG``, or an event-locked energy ``EVENT_FLAG`` times its time share.
     """
-    dt = _sample_time(rec)
+    dt = rec.dt
     max_lag = max(1, int(round(MAX_LAG_S / dt)))
     half = max(1, int(round(EVENT_HALF_WIDTH_S / dt)))
     out: list[dict[str, float | str | bool]] = []
@@ -213,7 +214,7 @@ def noise_floor(x: np.ndarray) -> float:
     d2 = np.diff(np.asarray(x, dtype=float), 2)
     if d2.size == 0:
         return 0.0
-    return 1.4826 * float(np.median(np.abs(d2 - np.median(d2)))) / np.sqrt(6.0)
+    return float(median_abs_deviation(d2, scale="normal")) / np.sqrt(6.0)
 
 
 def unexplained(res: Mapping[str, np.ndarray], rec: Recording,
@@ -226,11 +227,9 @@ def unexplained(res: Mapping[str, np.ndarray], rec: Recording,
     end_s], ...] (adjacent ones merged), share_pct (of the channel's residual energy),
     noise_floor, rms_ratio (the windows' smoothed rms over the noise test's bound), why}.
     """
-    dt = _sample_time(rec)
     n = rec.n
-    k = max(1, int(round(SMOOTH_S / dt)))
-    w = max(10, int(round(WINDOW_FRACTION * n)))
-    edges = np.arange(0, n, w)
+    k = max(1, int(round(SMOOTH_S / rec.dt)))
+    w, edges = _window_edges(n)
     t = rec.t
     out: list[dict[str, object]] = []
     for c, r in res.items():
@@ -247,14 +246,13 @@ def unexplained(res: Mapping[str, np.ndarray], rec: Recording,
         sums = np.add.reduceat(e, edges)
         share = 100.0 * float(sums[hot].sum()) / (float(e.sum()) or 1.0)
         spans: list[list[float]] = []
+        mask = np.zeros(n, dtype=bool)
         for i in np.flatnonzero(hot):
             a, b = float(t[edges[i]]), float(t[min(edges[i] + w, n) - 1])
-            if spans and edges[i] - w == edges[i - 1] and hot[i - 1]:
+            if spans and hot[i - 1]:  # adjacent to the last hot window: one span
                 spans[-1][1] = b
             else:
                 spans.append([a, b])
-        mask = np.zeros(n, dtype=bool)
-        for i in np.flatnonzero(hot):
             mask[edges[i]:edges[i] + w] = True
         ratio = float(np.sqrt(np.mean(smooth[mask] ** 2)) / bound)
         unit = rec.units.get(c, "")
@@ -262,14 +260,13 @@ def unexplained(res: Mapping[str, np.ndarray], rec: Recording,
                f"the noise test (noise floor {sigma:.3g} {unit}, {MATERIAL_PCT:g} % of the "
                f"channel's spread {std:.3g} {unit}) in {len(spans)} window(s) holding "
                f"{share:.0f} % of its residual energy")
-        if regimes:  # where the residual gathers: energy share over sample share
-            total = float(e.sum()) or 1.0
-            conc = {name: (float(e[m].sum()) / total) / float(m.mean())
-                    for name, m in regimes.items() if m.mean() >= 0.01}
-            if conc:
-                top = max(conc, key=conc.__getitem__)
-                if conc[top] >= 1.5:
-                    why += f", gathered in regime {top} ({conc[top]:.1f} times its time share)"
+        rows = [row for row in regime_table({c: r}, rec, regimes or {})
+                if row.samples_pct >= 1.0]
+        if rows:  # where the residual gathers: energy share over sample share
+            top = max(rows, key=lambda row: row.concentration)
+            if top.concentration >= 1.5:
+                why += (f", gathered in regime {top.regime} ({top.concentration:.1f} times "
+                        "its time share)")
         out.append({"channel": c, "windows": spans, "share_pct": share,
                     "noise_floor": sigma, "rms_ratio": ratio, "why": why})
     out.sort(key=lambda d: -float(d["share_pct"]))  # type: ignore[arg-type]

@@ -117,7 +117,8 @@ def _feasible(res: Result, w: _Windows, rig: RigParams | None
               ) -> tuple[bool, float, float, bool]:
     """(the request exceeds what the rig can deliver, the feasible |v| [m/s], the share of
     it delivered [%], at least the velocity at ``FEASIBLE_POWER_SHARE`` of the power
-    delivered), over the late window, from the rig's parameters and pressures alone.
+    delivered (judged only beyond the drive, else False)), over the late window, from the
+    rig's parameters and pressures alone.
 
     The feasible velocity is the drive's full shaft power (its power, torque and speed
     limits, the pump's friction torques) at the pump pressure difference the rig had, less
@@ -133,18 +134,19 @@ def _feasible(res: Result, w: _Windows, rig: RigParams | None
     v_case = res.v_case[late]
     piston = (live == int(Q_Q1)) | (live == int(Q_Q4)) | ((live == 0) & (v_case >= 0.0))
     area = np.where(piston, act.area_piston, act.area_annulus)
+    speed = np.abs(v_case)
+
     def feasible(power: float) -> np.ndarray:
         return np.array([v_max_power(act, float(a), float(p), power, 1 if v >= 0.0 else -1)
                          for a, p, v in zip(area, dp, v_case, strict=True)])
 
     v_phys = feasible(1.0)
-    target = np.minimum(np.abs(v_case), v_phys)
-    limited = bool(np.any(np.abs(v_case) > v_phys + 1e-3))
+    limited = bool(np.any(speed > v_phys + 1e-3))
+    target = float(np.mean(np.minimum(speed, v_phys)))
     delivered = float(np.mean(np.abs(res.v[late])))
-    share = (100.0 * delivered / float(np.mean(target))
-             if float(np.mean(target)) > 0.0 else math.nan)
-    enough = delivered >= float(np.mean(np.minimum(np.abs(v_case),
-                                                   feasible(FEASIBLE_POWER_SHARE))))
+    share = 100.0 * delivered / target if target > 0.0 else math.nan
+    enough = limited and delivered >= float(np.mean(np.minimum(speed,
+                                                                feasible(FEASIBLE_POWER_SHARE))))
     return limited, float(np.mean(v_phys)), share, enough
 
 

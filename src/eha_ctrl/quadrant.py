@@ -49,6 +49,7 @@ from typing import NamedTuple
 
 from eha_ctrl.params import ControllerParams, QuadrantParams
 from eha_ctrl.types import NO_EVENTS, Q_NONE, Q_Q1, Q_Q2, Q_Q3, Q_Q4, Event, Quadrant
+from eha_ctrl.valve_table import direction
 
 Q = Quadrant
 
@@ -60,7 +61,7 @@ class QuadrantState(NamedTuple):
     t_dead: float = 0.0  # time in the dead band [s]
     primed: bool = False  # filter initialised
     live: Quadrant = Q_NONE  # the live quadrant of the last period
-    settle: float = 0.0  # time left of the guard after a load-driven switch [s]
+    settle: float = 0.0  # time left of the guard after a quadrant went live [s]
 
 
 class QuadrantInputs(NamedTuple):
@@ -105,13 +106,9 @@ def _far_beyond(cur: Quadrant, p: float, qp: QuadrantParams, m: float) -> bool:
     return p < qp.ret_return_q3 - m
 
 
-_EXT = (Q_Q1, Q_Q2)
-_RET = (Q_Q3, Q_Q4)
-
-
 def _load_driven(a: Quadrant, b: Quadrant) -> bool:
     """a -> b is a force switch (same direction, other mode)."""
-    return a != b and ((a in _EXT and b in _EXT) or (a in _RET and b in _RET))
+    return a != b and a != Q_NONE and direction(a) == direction(b)
 
 
 def p_load_of(p_pist: float, p_rod: float, alpha: float) -> float:

@@ -24,12 +24,11 @@ give the leakage that closes it,
 
     k_inst = (D*omega_meas - A_high*v_meas [/(1 - |dp|/B) in pump mode]) / (p_A - p_B),
 
-and so does a pre-pressurisation at |dp| >= ``leak_min_dp`` with the LH valves closed
-(v = 0: the pump's flow is the leakage; time constant ``leak_prepress_time``: no rod
-velocity enters, the observation is clean, and the phase has its timeout),
-
-and the estimate follows it with the time constant ``leak_adapt_time``, bounded to
-``leak_range`` times the data-sheet value (``actuator.pump_leakage``, its start). It stands
+which the estimate follows with the time constant ``leak_adapt_time``. A
+pre-pressurisation at |dp| >= ``leak_min_dp`` with the LH valves closed gives it too (v = 0:
+the pump's flow is the leakage), with the shorter ``leak_prepress_time`` (no rod velocity
+enters, and the phase has its timeout). The estimate is bounded to ``leak_range`` times the
+data-sheet value (``actuator.pump_leakage``, its start). It stands
 for the pump's and the cylinder's cross-port leakage together, which the balance cannot
 tell apart and which the flow must make up alike. The power limit uses it too.
 
@@ -112,11 +111,9 @@ def step(
         # after a rest the request is caught up with a bounded acceleration
         dv = sp.accel_limit * dt
         v_cmd = min(state.v_cmd + dv, max(state.v_cmd - dv, inp.v))
-        q = (a.area_piston if inp.quadrant in (1, 4) else a.area_annulus) * v_cmd
+        q = high_area(params, inp.quadrant) * v_cmd
         q -= sp.pressure_feedback * (inp.p_load - p_lp)
-        if q * dp > 0.0:  # pump mode: the delivered oil is compressed by dp on its way
-            q /= compression(a, dp)
-        w = (q + leak) / d
+        w = (_displaced(params, q, dp) + leak) / d
     elif inp.mode == M_PREPRESS:  # PI on the port pressure, leakage made up
         sy = params.sync
         e = inp.p_target - inp.p_a if inp.port_a else -(inp.p_target - inp.p_b)
@@ -165,6 +162,12 @@ def step(
             SpeedOutputs(w, t_lim, limits), ())
 
 
+def _displaced(params: ControllerParams, q: float, dp: float) -> float:
+    """The flow [m^3/s] the pump displaces for chamber flow ``q`` at pump dp [Pa]: in pump
+    mode (q in the direction of dp) the delivered oil is compressed by dp on its way."""
+    return q / compression(params.actuator, dp) if q * dp > 0.0 else q
+
+
 def leakage_of(state: SpeedState, params: ControllerParams) -> float:
     """The leakage coefficient in use [m^3/(s*Pa)]: the estimate, or the data sheet's."""
     return state.k_leak if state.k_leak >= 0.0 else params.actuator.pump_leakage
@@ -193,9 +196,7 @@ def _leakage(state: SpeedState, inp: SpeedInputs, params: ControllerParams, dt: 
         v = inp.v_meas
         if t_steady < sp.leak_settle_time or not (v == v and abs(v) >= sp.leak_min_velocity):
             return k, w_meas, t_steady
-        q = high_area(params, inp.quadrant) * v
-        if q * dp > 0.0:
-            q /= compression(a, dp)
+        q = _displaced(params, high_area(params, inp.quadrant) * v, dp)
     k += dt / (tau + dt) * ((a.disp_rad * w_meas - q) / dp - k)
     lo, hi = sp.leak_range
     k0 = a.pump_leakage
