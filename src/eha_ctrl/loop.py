@@ -122,6 +122,10 @@ class BusIO:
         if guard is None and bus_echoes:
             self.echo_ids = {m.frame_id for m in self.codec.db.messages if "CTRL" in m.senders}
         self.overruns = 0
+        #: CTRL_Status with every signal 0 but the E2E ones (set by the transmitter)
+        self._status_zero: dict[str, float | int] = {
+            s.name: 0 for s in self.codec.message("CTRL_Status").signals
+            if not s.name.endswith(("_Crc", "_Counter"))}
         self.inverter: DriveBackend[DriveFeedback] = (inverter or OwnInverter)(self)
         self.valves: DriveBackend[ValveFeedback] = (valves or OwnValves)(self)
 
@@ -200,8 +204,7 @@ class BusIO:
 
     def send_status(self, status: Status) -> None:
         drops = self.rx.drops
-        sig: dict[str, float | int] = {s.name: 0 for s in self.codec.message("CTRL_Status").signals
-                                       if not s.name.endswith(("_Crc", "_Counter"))}
+        sig = dict(self._status_zero)
         sig["CtrlSt_Quadrant"] = int(status.live)
         sig["CtrlSt_Hold"] = int(status.hold)
         sig["CtrlSt_SyncPhase"] = int(status.phase) & 0xF
@@ -273,7 +276,8 @@ class ControlLoop:
         #: before each step, e.g. a pending parameter reload (eha_ctrl.reload)
         self.between_steps: Callable[[], None] | None = None
 
-    def _do_step(self, now: float, t_sim: float) -> None:
+    def _do_step(self, now: float, t_sim: float) -> float:
+        """One step at ``now`` [s, loop clock]; returns when its commands were sent [s]."""
         t0 = time.perf_counter()
         if self.between_steps is not None:
             self.between_steps()
@@ -282,9 +286,10 @@ class ControlLoop:
         request = self.io.request(now)
         cmd, status = self.step(sensors, request, t_sim)
         self.io.send_command(cmd, now)
+        sent = self.clock()
         if self._keep and math.isfinite(sensors.age_pressure):
             # sensor frame received -> command frame sent [s]
-            self.stats.reaction_s.append(self.clock() - (now - sensors.age_pressure))
+            self.stats.reaction_s.append(sent - (now - sensors.age_pressure))
         if self.status_every_step or self.stats.steps % 10 == 0:
             self.io.send_status(status)
         self.last_status = status
@@ -296,6 +301,7 @@ class ControlLoop:
             self.stats.step_time_s.append(time.perf_counter() - t0)
         if self.watchdog is not None and self.stats.steps % 100 == 0:
             self.watchdog()
+        return sent
 
     def run_realtime(self, duration: float | None = None) -> LoopStats:
         """Real time until stopped or ``duration`` [s]: on the clock tick, or with

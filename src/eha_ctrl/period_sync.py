@@ -108,7 +108,7 @@ class SyncLoop(Protocol):
     @property
     def stats(self) -> _Stats: ...
 
-    def _do_step(self, now: float, t_sim: float) -> None: ...
+    def _do_step(self, now: float, t_sim: float) -> float: ...
 
 
 def check_deadline(deadline: float) -> float:
@@ -210,11 +210,11 @@ def _run(loop: SyncLoop, frames: Sequence[str], deadline: float,
         else:
             inputs.complete += 1
         reactions = len(stats.reaction_s)
-        loop._do_step(now, due - t0)
+        sent = loop._do_step(now, due - t0)
         if len(stats.reaction_s) > reactions:  # the step's reaction, by the kind of step
             (inputs.reaction_at_deadline_s if pending else inputs.reaction_on_set_s).append(
                 stats.reaction_s[-1])
-        if loop.clock() > due + period:
+        if sent > due + period:  # the commands went out after the next tick was due
             stats.overruns += 1
             inputs.late_steps += 1
             loop.io.overruns = stats.overruns

@@ -213,3 +213,33 @@ def test_a_held_up_loop_skips_the_missed_ticks() -> None:
     assert np.allclose(gaps, [1.0] * 5 + [3.6, 0.4] + [1.0] * (len(gaps) - 7))
     assert loop.stats.overruns == 3  # the held-up period and the two ticks skipped
     assert max(s.age_pressure for _, s, _ in seen) < 0.2 * PERIOD  # every step on its set
+
+
+def test_an_overrun_is_a_late_command_not_the_work_after_it() -> None:
+    loop, bus, seen = _loop(lambda k, name: 100e-6)
+    send = bus.send
+
+    def slow_status(msg: can.Message, timeout: float | None = None) -> None:
+        send(msg, timeout)
+        if msg.arbitration_id == CODEC.message("CTRL_Status").frame_id:
+            bus.clock.t += 1.2 * PERIOD  # the status frame's work runs past the next tick
+
+    bus.send = slow_status  # type: ignore[method-assign]
+    loop.run_realtime(duration=30 * PERIOD)
+    status = [t for t, m in bus.sent if m.arbitration_id == CODEC.message("CTRL_Status").frame_id]
+    assert len(status) >= 3
+    assert loop.stats.overruns == 0  # every period's commands went out before the next tick
+
+    loop, bus, seen = _loop(lambda k, name: 100e-6)
+    step = loop.step
+    clock = loop.clock
+
+    def slow(s: Sensors, r: Request, t: float) -> tuple[Command, Status]:
+        if len(seen) == 5:
+            clock.t += 1.2 * PERIOD  # type: ignore[attr-defined]  # this step's commands late
+        return step(s, r, t)
+
+    loop.step = slow
+    loop.run_realtime(duration=30 * PERIOD)
+    assert loop.stats.overruns == 1 and loop.stats.inputs is not None
+    assert loop.stats.inputs.late_steps == 1

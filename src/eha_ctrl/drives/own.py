@@ -64,6 +64,10 @@ class OwnValves(DriveBackend[ValveFeedback]):
 
     def __init__(self, io: DriveIO) -> None:
         self.io = io
+        # coil faults only (open/short circuit): the driver's E2E and timeout bits describe
+        # the command link, which the supervisor already watches through the stream ages
+        self._coil_faults = [n for n in io.fault_signals("VALVE_Status")
+                             if n.endswith(("Open", "Short"))]
 
     def feed(self, msg: can.Message, now: float) -> bool:
         """Never the backend's: VALVE_Status goes through the shared receive store."""
@@ -80,10 +84,7 @@ class OwnValves(DriveBackend[ValveFeedback]):
         def g(n: str) -> float:
             return float(st.get(n, now, math.inf) or 0.0)
 
-        # coil faults only (open/short circuit): the driver's E2E and timeout bits describe
-        # the command link, which the supervisor already watches through the stream ages
-        fault = any(g(n) > 0.5 for n in self.io.fault_signals("VALVE_Status")
-                    if n.endswith(("Open", "Short")))
+        fault = any(g(n) > 0.5 for n in self._coil_faults)
         return ValveFeedback(diff_pist=g("ValveSt_DiffPistFb") > 0.5,
                              diff_rod=g("ValveSt_DiffRodFb") > 0.5,
                              i_lh_pist=g("ValveSt_LhPistCurrent"),
