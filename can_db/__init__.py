@@ -11,6 +11,8 @@ scaling, ranges and cycle times from the database returned here.
 
 from __future__ import annotations
 
+import eha_ctrl.canimport  # noqa: F401  (first: python-can without its MF4 start-up import)
+
 from importlib import resources
 
 import cantools

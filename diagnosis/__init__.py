@@ -10,3 +10,5 @@
 * :mod:`diagnosis.report` — plots, Markdown, TOML and JSON outputs;
 * :mod:`diagnosis.cli` — ``diagnose RECORDING [--model ...]``.
 """
+
+import eha_ctrl.canimport  # noqa: F401  (first: python-can without its MF4 start-up import)

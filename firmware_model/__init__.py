@@ -13,3 +13,5 @@
 
 The plant (:mod:`hil.plant`) imports these models; they never import the plant.
 """
+
+import eha_ctrl.canimport  # noqa: F401  (first: python-can without its MF4 start-up import)

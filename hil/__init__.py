@@ -12,3 +12,5 @@
 The device firmware models live in :mod:`firmware_model`, recordings in :mod:`recordings`,
 the plant-agnostic diagnosis in :mod:`diagnosis`.
 """
+
+import eha_ctrl.canimport  # noqa: F401  (first: python-can without its MF4 start-up import)

@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from eha_ctrl.canimport import mf4_ready
 from eha_ctrl.errors import RecordingError
 from recordings.core import Recording
 
@@ -43,6 +44,8 @@ def iter_log(path: str | os.PathLike[str]) -> Iterator[can.Message]:
     import can
 
     p = Path(path)
+    if p.suffix.lower() == ".mf4":
+        mf4_ready()
     try:
         reader = can.LogReader(p)
     except Exception as exc:  # the readers' header parsers raise struct.error, BLFParseError...

@@ -25,6 +25,7 @@ from typing import Any
 
 import can
 
+from eha_ctrl.canimport import mf4_ready
 from eha_ctrl.errors import RecordingError
 from recordings.can import iter_log
 
@@ -262,6 +263,7 @@ def _journal_frames(journal: Path, size: int) -> list[can.Message]:
 def _write_mf4(path: Path, msgs: list[can.Message]) -> None:
     """``path`` written atomically (a temporary file, then a rename) with ``msgs``."""
     tmp = path.with_name(path.name + ".tmp")
+    mf4_ready()
     with can.MF4Writer(tmp) as w:
         for m in msgs:
             w.on_message_received(m)

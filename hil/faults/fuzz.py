@@ -28,6 +28,7 @@ from typing import Any
 import can
 from hypothesis import strategies as st
 
+from eha_ctrl.canimport import mf4_ready
 from eha_ctrl.errors import EhaError, ParamError, ProtocolError, RecordingError
 from eha_ctrl.io.codec import Codec
 from eha_ctrl.io.e2e import COUNTER_MODULO, E2E, Verdict
@@ -247,6 +248,8 @@ def _valid_log(suffix: str) -> bytes:
         m.timestamp = 1000.0 + k * 5e-4
         m.channel = "vcan0"
     p = _scratch() / f"valid{suffix}"
+    if suffix == ".mf4":
+        mf4_ready()
     with can.Logger(str(p)) as w:
         for m in frames:
             w.on_message_received(m)

@@ -37,6 +37,7 @@ from typing import Any
 
 import can
 
+from eha_ctrl.canimport import mf4_ready
 from eha_ctrl.errors import ParamError
 
 log = logging.getLogger("eha_ctrl.blackbox")
@@ -176,6 +177,7 @@ class BlackBox:
     def _convert(self) -> None:
         """The BLF journal into the temporary MF4 (python-can's reader and MF4Writer)."""
         t0 = time.monotonic()
+        mf4_ready()
         reader = can.LogReader(str(self.journal))
         try:
             with can.Logger(str(self.tmp)) as writer:
