@@ -318,12 +318,12 @@ class ControlLoop:
                 if msg is not None:
                     self.io.feed(msg, self.clock())
                 now = self.clock()
-            late = now - due
-            if late > self.period:
+            self.stats.max_lateness_s = max(self.stats.max_lateness_s, now - due)
+            # an overrun: this tick's commands went out after the next tick was due (as
+            # with period_sync; the work after the commands does not count)
+            if self._do_step(now, due - t0) - due > self.period:
                 self.stats.overruns += 1
                 self.io.overruns = self.stats.overruns
-            self.stats.max_lateness_s = max(self.stats.max_lateness_s, late)
-            self._do_step(now, due - t0)
             due += self.period
             if duration is not None and due - t0 > duration:
                 break

@@ -91,9 +91,8 @@ class Sensors_:
                 self.bus.due.append((t + d, f))
 
 
-def _loop(delay: Callable[[int, str], float | None]) -> tuple[ControlLoop, ScriptedBus,
-                                                               list[tuple[float, Sensors,
-                                                                          Status]]]:
+def _loop(delay: Callable[[int, str], float | None], sync: float | None = 0.6
+          ) -> tuple[ControlLoop, ScriptedBus, list[tuple[float, Sensors, Status]]]:
     clock = Clock()
     bus = ScriptedBus(clock)
     Sensors_(bus, delay)
@@ -106,7 +105,7 @@ def _loop(delay: Callable[[int, str], float | None]) -> tuple[ControlLoop, Scrip
         seen.append((clock(), s, status))
         return cmd, status
 
-    loop = ControlLoop(io, step, period=PERIOD, clock=clock, period_sync=0.6)
+    loop = ControlLoop(io, step, period=PERIOD, clock=clock, period_sync=sync)
     return loop, bus, seen
 
 
@@ -243,3 +242,20 @@ def test_an_overrun_is_a_late_command_not_the_work_after_it() -> None:
     loop.run_realtime(duration=30 * PERIOD)
     assert loop.stats.overruns == 1 and loop.stats.inputs is not None
     assert loop.stats.inputs.late_steps == 1
+
+
+def test_on_the_clock_tick_an_overrun_is_a_late_command_too() -> None:
+    """``period_sync = false`` (steps on the loop's own tick): the same rule."""
+    loop, bus, seen = _loop(lambda k, name: 100e-6, sync=None)
+    step = loop.step
+    clock = loop.clock
+
+    def slow(s: Sensors, r: Request, t: float) -> tuple[Command, Status]:
+        if len(seen) == 5:
+            clock.t += 1.2 * PERIOD  # type: ignore[attr-defined]  # this step's commands late
+        return step(s, r, t)
+
+    loop.step = slow
+    loop.run_realtime(duration=30 * PERIOD)
+    assert len(seen) >= 29
+    assert loop.stats.overruns == 1  # the late one; the next step starts 0.2 periods late
