@@ -20,6 +20,11 @@ import pytest
 
 from hil.suite.cases import SYNTHETIC
 
+#: suite cases over vcan take tens of minutes in the emulated guest: EHA_VCAN_LONG=1 runs
+#: them (the same runs go over udp_multicast on the host in every test run)
+LONG = pytest.mark.skipif(os.environ.get("EHA_VCAN_LONG") != "1",
+                          reason="tens of minutes under emulation: EHA_VCAN_LONG=1 runs it")
+
 CASE = "vr_F-30kN_v+100"
 SHORT_TIMING = {"vr_rest": "0.1", "vr_ramp": "0.15", "vr_hold": "0.25", "vr_reversal": "0.3"}
 
@@ -95,6 +100,7 @@ def test_replay_over_udp_multicast_matches_in_process(in_process: tuple[Path, di
 
 
 @pytest.mark.vcan
+@LONG
 @pytest.mark.skipif(not os.path.exists("/sys/class/net/vcan0"),
                     reason="no vcan0 here: run scripts/test-vcan")
 def test_replay_over_vcan_matches_in_process(in_process: tuple[Path, dict],
@@ -131,6 +137,7 @@ def test_power_limited_run_is_judged_alike_from_its_recording(tmp_path: Path) ->
 
 
 @pytest.mark.vcan
+@LONG
 @pytest.mark.skipif(not os.path.exists("/sys/class/net/vcan0"),
                     reason="no vcan0 here: run scripts/test-vcan")
 def test_replay_over_vcan_with_the_plant_fmu_matches_in_process(

@@ -8,8 +8,11 @@ bus gives, decoded like a recording): the same quadrant sequences and verdicts, 
 within what the drive protocols' resolution and timing explain (DC link values every
 10th SYNC in TPDO2, 0.1 rpm, 1 mA).
 
-Runs in the vcan VM (scripts/test-vcan tests/bus): two cases with shortened phases, Q1->Q4
-and Q3->Q2 (all four quadrants, two rests), side by side, the second on vcan3..vcan5.
+Runs in the vcan VM (scripts/test-vcan tests/bus). Every run: the rig and the daemon as
+processes over vcan0..vcan2 for a short motion in lockstep, every stream equal to the
+one-hub direct run's. With ``EHA_VCAN_LONG=1`` (tens of minutes under emulation) also two
+suite cases with shortened phases through ``hil replay``, Q1->Q4 and Q3->Q2 (all four
+quadrants, two rests), side by side, the second on vcan3..vcan5.
 """
 
 from __future__ import annotations
@@ -20,6 +23,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from hil.suite.cases import SYNTHETIC
@@ -89,6 +93,59 @@ def compare(own: dict, drv: dict) -> list[str]:
     return bad
 
 
+N = 150  # periods of the lockstep run
+
+
+def test_drive_processes_on_their_vcan_buses_give_the_direct_frames(tmp_path: Path) -> None:
+    """CiA 402 inverter on vcan1, mapped valve driver on vcan2, the project's frames on
+    vcan0; the daemon first (its CiA 402 start-up waits for the drive's boot-up)."""
+    from eha_ctrl.cli import make_step
+    from eha_ctrl.io.bus import open_bus
+    from eha_ctrl.io.codec import Codec
+    from hil.harness.bus_runner import BusRunner, HostProfile
+    from hil.harness.direct import DriveSetup, daemon_toml, run_direct
+    from hil.harness.processes import rig_and_daemon
+    from hil.plant import Plant
+    from recordings.recorder import Recorder, read_log
+
+    drives = DriveSetup(inverter="cia402", valves="mapped")
+    t = np.arange(N) * 1e-3
+    prof = HostProfile(v=np.where(t > 0.05, 0.03, 0.0), x=np.full(N, np.nan),
+                       force=np.full(N, -20e3))
+    ref = run_direct(prof, Plant(x0=0.1, force0=-20e3), make_step(), drives=drives)
+    cfg = tmp_path / "daemon.toml"
+    cfg.write_text(daemon_toml({
+        "interface": "socketcan", "channel": "vcan0", "lockstep": True, "period": 1e-3,
+        "startup_timeout": 600.0, **drives.daemon_settings(),
+        "drive_interface": "socketcan", "drive_channel": "vcan1",
+        "valve_interface": "socketcan", "valve_channel": "vcan2"}))
+    ctl = ["-m", "eha_ctrl.cli", "run", "--config", str(cfg), "--max-steps", str(N)]
+    rig = ["-m", "hil", "rig", "--interface", "socketcan", "--channel", "vcan0",
+           "--drive-interface", "socketcan", "--drive-channel", "vcan1",
+           "--valve-interface", "socketcan", "--valve-channel", "vcan2", "--lockstep",
+           "--x0", "0.1", "--force0", "-20000", "--max-periods", str(N), *drives.rig_args()]
+    with rig_and_daemon(rig, ctl, daemon_first=True):
+        buses = [open_bus("socketcan", f"vcan{i}", fd=True) for i in range(3)]
+        rec = Recorder(tmp_path / "run.blf")
+        try:
+            assert BusRunner(buses[0], listeners=[rec], answer_timeout=120.0,
+                             drive_bus=buses[1], valve_bus=buses[2],
+                             answer=drives.answer(Codec())).run(prof) == N
+        finally:
+            rec.stop()
+            for b in buses:
+                b.shutdown()
+    got: dict[int, list[bytes]] = {}
+    want: dict[int, list[bytes]] = {}
+    for msgs, out in ((read_log(tmp_path / "run.blf"), got), (ref, want)):
+        for m in msgs:
+            out.setdefault(m.arbitration_id, []).append(bytes(m.data))
+    for fid in (0x185, 0x285, 0x205, 0x300, 0x230, 0x0CEF8027, 0x0CFF2080):
+        assert got.get(fid) == want[fid], hex(fid)
+
+
+@pytest.mark.skipif(os.environ.get("EHA_VCAN_LONG") != "1",
+                    reason="tens of minutes under emulation: EHA_VCAN_LONG=1 runs it")
 def test_drives_on_their_buses_give_the_own_protocols_sequences_and_metrics(
         tmp_path: Path) -> None:
     from hil.suite.cases import load_suite

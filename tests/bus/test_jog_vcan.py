@@ -54,8 +54,6 @@ class _Host:
 
 
 @pytest.mark.vcan
-@pytest.mark.skipif(os.environ.get("EHA_VCAN_LONG") != "1",
-                    reason="several minutes under emulation: EHA_VCAN_LONG=1 runs it")
 @pytest.mark.skipif(not os.path.exists("/sys/class/net/vcan0"),
                     reason="no vcan0 here: run scripts/test-vcan")
 def test_jog_extends_the_rod_over_vcan() -> None:

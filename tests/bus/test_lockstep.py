@@ -3,14 +3,14 @@
 On the host these run on python-can's ``virtual`` bus (one process, three threads:
 nothing real can carry frames between processes on a kernel without CAN). The
 separate-process variant over a real SocketCAN vcan0 is marked ``vcan`` and runs in
-the vcan VM (scripts/test-vcan).
+the vcan VM (scripts/test-vcan), with the daemon's live view on; the same run checks the
+live stream against the status frames.
 """
 
 from __future__ import annotations
 
+import json
 import os
-import subprocess
-import sys
 import threading
 from pathlib import Path
 
@@ -22,6 +22,7 @@ from eha_ctrl.cli import make_step
 from eha_ctrl.loop import BusIO, ControlLoop
 from hil.harness.bus_runner import BusRunner, HostProfile
 from hil.harness.direct import run_direct
+from hil.harness.processes import rig_and_daemon
 from hil.harness.rig_process import RigProcess
 from hil.plant import Plant
 from recordings.recorder import Recorder, read_log
@@ -89,34 +90,58 @@ def _vcan_available() -> bool:
     return os.path.exists("/sys/class/net/vcan0")
 
 
-@pytest.mark.vcan
-@pytest.mark.skipif(not _vcan_available(), reason="no vcan0 here: run scripts/test-vcan")
-def test_separate_processes_over_vcan_bit_identical(direct_frames: list[tuple[int, bytes]],
-                                                     tmp_path: Path) -> None:
-    env = dict(os.environ)
-    rig = subprocess.Popen([sys.executable, "-m", "hil", "rig", "--interface", "socketcan",
-                            "--channel", "vcan0", "--lockstep", "--x0", "0.1", "--force0",
-                            "-20000", "--max-periods", str(N)], stdout=subprocess.PIPE,
-                           text=True, env=env)
-    ctl = subprocess.Popen([sys.executable, "-m", "eha_ctrl.cli", "run", "--interface",
-                            "socketcan", "--channel", "vcan0", "--lockstep", "--max-steps", str(N)],
-                           stdout=subprocess.PIPE, text=True, env=env)
-    try:
-        assert rig.stdout is not None and ctl.stdout is not None
-        assert rig.stdout.readline().strip() == "rig ready"  # after its imports and compile
-        assert ctl.stdout.readline().strip() == "controller ready"
+@pytest.fixture(scope="module")
+def over_vcan(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    """Rig and daemon as processes over vcan0 in lockstep, the daemon with ``--live`` (the
+    stream written to an MCAP file too): the bus recording and the MCAP file."""
+    tmp = tmp_path_factory.mktemp("vcan")
+    mcap = tmp / "live.mcap"
+    rig = ["-m", "hil", "rig", "--interface", "socketcan", "--channel", "vcan0", "--lockstep",
+           "--x0", "0.1", "--force0", "-20000", "--max-periods", str(N)]
+    ctl = ["-m", "eha_ctrl.cli", "run", "--interface", "socketcan", "--channel", "vcan0",
+           "--lockstep", "--max-steps", str(N), "--live", "--live-port", "0",
+           "--live-mcap", str(mcap)]
+    with rig_and_daemon(rig, ctl):  # both started in parallel, ready after their imports
         bus = can.Bus(interface="socketcan", channel="vcan0", fd=True)
-        rec = Recorder(tmp_path / "run.blf")
+        rec = Recorder(tmp / "run.blf")
         try:
             BusRunner(bus, listeners=[rec], answer_timeout=120.0).run(profile())
         finally:
             rec.stop()
             bus.shutdown()
-        assert rig.wait(timeout=60) == 0
-        assert ctl.wait(timeout=60) == 0
-    finally:
-        for p in (rig, ctl):
-            if p.poll() is None:
-                p.kill()
-    got = frames_of(read_log(tmp_path / "run.blf"))
+    return tmp / "run.blf", mcap
+
+
+@pytest.mark.vcan
+@pytest.mark.skipif(not _vcan_available(), reason="no vcan0 here: run scripts/test-vcan")
+def test_separate_processes_over_vcan_bit_identical(direct_frames: list[tuple[int, bytes]],
+                                                     over_vcan: tuple[Path, Path]) -> None:
+    """With the live view on, too: the stream is off the loop's path."""
+    got = frames_of(read_log(over_vcan[0]))
     assert got == direct_frames
+
+
+@pytest.mark.vcan
+@pytest.mark.skipif(not _vcan_available(), reason="no vcan0 here: run scripts/test-vcan")
+def test_live_stream_over_vcan_matches_the_status_frames(over_vcan: tuple[Path, Path]) -> None:
+    """``eha-ctrl run --live`` against the simulated rig on vcan0: every step of the
+    stream (here its MCAP copy) carries what that step's CTRL_Status frame says."""
+    pytest.importorskip("foxglove")
+    from mcap.reader import make_reader
+
+    from eha_ctrl.io.codec import Codec
+
+    blf, mcap = over_vcan
+    codec = Codec()
+    sid = codec.message("CTRL_Status").frame_id
+    status = [codec.decode(sid, m.data)[1] for m in read_log(blf) if m.arbitration_id == sid]
+    with open(mcap, "rb") as f:
+        samples = [json.loads(m.data) for _, _, m in make_reader(f).iter_messages()]
+    assert len(samples) == len(status) == N
+    res = codec.message("CTRL_Status").get_signal_by_name("CtrlSt_VelocityCmd").scale
+    for k, (s, f) in enumerate(zip(samples, status, strict=True)):
+        assert s["step"] == k
+        assert (s["quadrant"], s["hold"], s["phase"], s["overruns"]) == (
+            f["CtrlSt_Quadrant"], f["CtrlSt_Hold"], f["CtrlSt_SyncPhase"], f["CtrlSt_Overruns"])
+        assert abs(s["v_loop"] - f["CtrlSt_VelocityCmd"]) <= res
+    assert 1 in {s["quadrant"] for s in samples}
