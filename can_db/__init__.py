@@ -11,8 +11,10 @@ scaling, ranges and cycle times from the database returned here.
 
 from __future__ import annotations
 
-import eha_ctrl.canimport  # noqa: F401  (first: python-can without its MF4 start-up import)
+# first, before cantools imports python-can: python-can without its MF4 start-up import
+from can_db import canimport  # noqa: F401
 
+# isort: split
 from importlib import resources
 
 import cantools

@@ -11,4 +11,4 @@
 * :mod:`diagnosis.cli` — ``diagnose RECORDING [--model ...]``.
 """
 
-import eha_ctrl.canimport  # noqa: F401  (first: python-can without its MF4 start-up import)
+import can_db.canimport  # noqa: F401  (first: python-can without its MF4 start-up import)

@@ -14,4 +14,4 @@
 The plant (:mod:`hil.plant`) imports these models; they never import the plant.
 """
 
-import eha_ctrl.canimport  # noqa: F401  (first: python-can without its MF4 start-up import)
+import can_db.canimport  # noqa: F401  (first: python-can without its MF4 start-up import)

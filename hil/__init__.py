@@ -13,4 +13,4 @@ The device firmware models live in :mod:`firmware_model`, recordings in :mod:`re
 the plant-agnostic diagnosis in :mod:`diagnosis`.
 """
 
-import eha_ctrl.canimport  # noqa: F401  (first: python-can without its MF4 start-up import)
+import can_db.canimport  # noqa: F401  (first: python-can without its MF4 start-up import)

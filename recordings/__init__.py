@@ -19,8 +19,7 @@ field (MAT, MF4) or the frame (CAN log). Loaders never write anything.
 (3, 0.001, 'm')
 """
 
-import eha_ctrl.canimport  # noqa: F401  (first: python-can without its MF4 start-up import)
-
+import can_db.canimport  # noqa: F401  (first: python-can without its MF4 start-up import)
 from recordings.can import from_can_log
 from recordings.core import Recording
 from recordings.csvfile import from_csv, to_csv_text

@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from eha_ctrl.canimport import mf4_ready
+from can_db.canimport import mf4_ready
 from eha_ctrl.errors import RecordingError
 from recordings.core import Recording
 

@@ -25,7 +25,7 @@ from typing import Any
 
 import can
 
-from eha_ctrl.canimport import mf4_ready
+from can_db.canimport import mf4_ready
 from eha_ctrl.errors import RecordingError
 from recordings.can import iter_log
 

@@ -28,7 +28,7 @@ from typing import Any
 import can
 from hypothesis import strategies as st
 
-from eha_ctrl.canimport import mf4_ready
+from can_db.canimport import mf4_ready
 from eha_ctrl.errors import EhaError, ParamError, ProtocolError, RecordingError
 from eha_ctrl.io.codec import Codec
 from eha_ctrl.io.e2e import COUNTER_MODULO, E2E, Verdict

@@ -7,4 +7,4 @@ simulated rig (:mod:`hil`) or the device models (:mod:`firmware_model`).
 __version__ = "0.1.0"
 
 # first: ``import can`` without python-can's MF4 start-up import (see the module)
-from eha_ctrl import canimport as _canimport  # noqa: E402, F401
+from can_db import canimport as _canimport  # noqa: E402, F401

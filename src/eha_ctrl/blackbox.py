@@ -37,7 +37,7 @@ from typing import Any
 
 import can
 
-from eha_ctrl.canimport import mf4_ready
+from can_db.canimport import mf4_ready
 from eha_ctrl.errors import ParamError
 
 log = logging.getLogger("eha_ctrl.blackbox")

@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 import scipy.io
 
-from eha_ctrl.canimport import mf4_ready
+from can_db.canimport import mf4_ready
 from eha_ctrl.errors import RecordingError
 from hil.rigmodel.cli import diagnose_main
 from hil.rigmodel.make_recording import make_recording
@@ -180,7 +180,7 @@ def test_gaps_and_sync_periods(tmp_path: Path) -> None:
 
 
 def _write_frames(path: Path, msgs: list[can.Message]) -> None:
-    mf4_ready()  # python-can writes .mf4 logs too (see eha_ctrl.canimport)
+    mf4_ready()  # python-can writes .mf4 logs too (see can_db.canimport)
     with can.Logger(str(path)) as log:
         for m in msgs:
             log.on_message_received(m)

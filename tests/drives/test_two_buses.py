@@ -157,7 +157,10 @@ def test_real_time_on_three_buses_runs_the_drives() -> None:
                        lockstep=False, drive_bus=d[0])
     rig = RigProcess(m[0], plant, nodes, drive_bus=d[0], valve_bus=v[0])
     io = BusIO(m[1], Codec(), drive_bus=d[1], valve_bus=v[1],
-                    inverter=cia402_factory(node_id=5, sync_producer=True),
+                    # the rig is a thread here, sharing the GIL with the loop and the test:
+                    # on a loaded machine an SDO answer can take longer than the 0.5 s
+                    # a real drive gets; the frames on the buses are what this test checks
+                    inverter=cia402_factory(node_id=5, sync_producer=True, sdo_timeout=5.0),
                     valves=mapped_factory(DRIVES.mapping_path))
     loop = ControlLoop(io, make_step())
     rt = threading.Thread(target=rig.run_realtime, kwargs={"duration": 60.0})

@@ -1,4 +1,4 @@
-"""python-can without its MF4 start-up import (:mod:`eha_ctrl.canimport`).
+"""python-can without its MF4 start-up import (:mod:`can_db.canimport`).
 
 Each check runs in a fresh interpreter: in this one ``can`` and asammdf are long imported.
 """
@@ -29,7 +29,7 @@ def test_an_mf4_log_is_written_and_read_after_mf4_ready(tmp_path: Path) -> None:
     out = _python(f"""
 import eha_ctrl
 import can
-from eha_ctrl.canimport import mf4_ready
+from can_db.canimport import mf4_ready
 try:
     can.Logger({str(path)!r})
 except NotImplementedError:
@@ -49,6 +49,6 @@ def test_a_direct_asammdf_import_needs_no_call() -> None:
 
 
 def test_nothing_is_held_back_when_can_came_first() -> None:
-    out = _python("import can, sys, eha_ctrl\nfrom eha_ctrl.canimport import mf4_ready\n"
+    out = _python("import can, sys, eha_ctrl\nfrom can_db.canimport import mf4_ready\n"
                   "print('asammdf' in sys.modules, mf4_ready())")
     assert out == "True True"

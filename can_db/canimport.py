@@ -5,12 +5,13 @@ it pandas and canmatrix, whenever asammdf is installed: about 500 modules, half 
 daemon or rig process loads, and 0.6 s of its start on a desktop PC (minutes in an emulated
 test machine). Only a process that reads or writes an ``.mf4`` CAN log needs them.
 
-Every package of the project imports this module first (``eha_ctrl`` does, and the others
-import ``eha_ctrl``). It imports ``can`` with asammdf held back, so python-can's MF4 module
-loads as if asammdf were not installed; :func:`mf4_ready` re-runs that module once asammdf
-is wanted. Code that hands an ``.mf4`` path to ``can.Logger`` / ``can.LogReader`` or uses
-``can.MF4Writer`` / ``can.MF4Reader`` calls it first. Importing asammdf directly
-(``from asammdf import MDF``) works at any time and needs no call.
+Every package of the project imports this module first: ``can_db`` before cantools (which
+imports python-can), the others at the top of their ``__init__``. It imports ``can`` with
+asammdf held back, so python-can's MF4 module loads as if asammdf were not installed;
+:func:`mf4_ready` re-runs that module once asammdf is wanted. Code that hands an ``.mf4``
+path to ``can.Logger`` / ``can.LogReader`` or uses ``can.MF4Writer`` / ``can.MF4Reader``
+calls it first. Importing asammdf directly (``from asammdf import MDF``) works at any time
+and needs no call.
 
 When ``can`` was imported before this module (by a user's script, say), nothing is held
 back and :func:`mf4_ready` has nothing to do.
