@@ -214,6 +214,19 @@ def test_a_held_up_loop_skips_the_missed_ticks() -> None:
     assert max(s.age_pressure for _, s, _ in seen) < 0.2 * PERIOD  # every step on its set
 
 
+def _make_step_5_late(loop: ControlLoop, seen: list[tuple[float, Sensors, Status]]) -> None:
+    """The sixth step's commands go out 1.2 periods after it began."""
+    step = loop.step
+    clock = loop.clock
+
+    def slow(s: Sensors, r: Request, t: float) -> tuple[Command, Status]:
+        if len(seen) == 5:
+            clock.t += 1.2 * PERIOD  # type: ignore[attr-defined]  # this step's commands late
+        return step(s, r, t)
+
+    loop.step = slow
+
+
 def test_an_overrun_is_a_late_command_not_the_work_after_it() -> None:
     loop, bus, seen = _loop(lambda k, name: 100e-6)
     send = bus.send
@@ -230,15 +243,7 @@ def test_an_overrun_is_a_late_command_not_the_work_after_it() -> None:
     assert loop.stats.overruns == 0  # every period's commands went out before the next tick
 
     loop, bus, seen = _loop(lambda k, name: 100e-6)
-    step = loop.step
-    clock = loop.clock
-
-    def slow(s: Sensors, r: Request, t: float) -> tuple[Command, Status]:
-        if len(seen) == 5:
-            clock.t += 1.2 * PERIOD  # type: ignore[attr-defined]  # this step's commands late
-        return step(s, r, t)
-
-    loop.step = slow
+    _make_step_5_late(loop, seen)
     loop.run_realtime(duration=30 * PERIOD)
     assert loop.stats.overruns == 1 and loop.stats.inputs is not None
     assert loop.stats.inputs.late_steps == 1
@@ -247,15 +252,7 @@ def test_an_overrun_is_a_late_command_not_the_work_after_it() -> None:
 def test_on_the_clock_tick_an_overrun_is_a_late_command_too() -> None:
     """``period_sync = false`` (steps on the loop's own tick): the same rule."""
     loop, bus, seen = _loop(lambda k, name: 100e-6, sync=None)
-    step = loop.step
-    clock = loop.clock
-
-    def slow(s: Sensors, r: Request, t: float) -> tuple[Command, Status]:
-        if len(seen) == 5:
-            clock.t += 1.2 * PERIOD  # type: ignore[attr-defined]  # this step's commands late
-        return step(s, r, t)
-
-    loop.step = slow
+    _make_step_5_late(loop, seen)
     loop.run_realtime(duration=30 * PERIOD)
     assert len(seen) >= 29
     assert loop.stats.overruns == 1  # the late one; the next step starts 0.2 periods late
