@@ -11,6 +11,7 @@ import numpy as np
 from diagnosis import locate as loc
 from diagnosis.effects import REGISTRY
 from diagnosis.fit import HOLDOUT_FRACTION, NOMINAL, Problem, make_problem
+from diagnosis.inputs import with_inputs
 from diagnosis.model import Model, compose, full_vector
 from diagnosis.selection import Selection, marginal_gain, select
 from recordings import Recording
@@ -98,6 +99,7 @@ def diagnose(model: Model, rec: Recording, *, holdout: float = HOLDOUT_FRACTION,
     the nominal model and again together with every candidate (see
     :func:`diagnosis.fit.make_problem`); "before" is then the nominal model at its best.
     """
+    model = with_inputs(model)
     prob = make_problem(model, rec, holdout, free_nominal=calibrate)
     regimes = model.regimes(rec)
     before = locate(model, prob.base, rec, prob.heldout, regimes)

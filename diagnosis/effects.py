@@ -12,6 +12,9 @@ hydraulics (EHA rig): ``valve_tau`` [s], ``valve_dead_time`` [s], ``motor_tau`` 
 ``pump_leak`` / ``cyl_leak`` [m^3/(s*Pa)], ``air_fraction`` [-], ``check_crack`` [Pa],
 ``pipe_c1`` [Pa/(m^3/s)^1.75], ``pipe_c2`` [Pa/(m^3/s)^2], ``acc_precharge`` [Pa],
 ``acc_polytropic`` [-], ``rig_compliance`` [m/N].
+data-sheet values (EHA rig), each a relative error [-] of the model's nominal value
+(value*(1 + slot)): ``lh_rated_flow``, ``diff_rated_flow`` (at the valve's rated pressure
+drop), ``pump_displacement``, ``dead_volume`` (per chamber, incl. hose), ``bulk_modulus``.
 
 To add an effect: build an :class:`~diagnosis.model.Effect` and call
 ``REGISTRY.register(effect)``; every model with its slots then offers it as a candidate.
@@ -166,3 +169,33 @@ _simple("rig_compliance", "compliance between rig and rod", "rig_compliance", "c
         0.0, 1e-5, "rod and crossbeam joined by a spring of 1/c (quasi-static): the position "
         "sensed on the crossbeam is c*F further out", "high load force, force transients",
         "F (dF/dt in the velocity)", doc="coupling compliance", scale=1e-8)
+# data-sheet values: a nominal parameter of one component is the suspect (EHA rig). Each is
+# a relative error of the model's own value (value*(1 + error)), so the bounds hold for any
+# rig file; they allow what a catalogue value, a hose length, air or the oil's temperature
+# plausibly hide.
+_simple("lh_valve_rated_flow", "load-holding valves' rated flow (data sheet)",
+        "lh_rated_flow", "flow_error", "-", -0.6, 0.6,
+        "rated flow Qn*(1 + flow_error) of both load-holding valves at their rated pressure "
+        "drop: q = Qn*(1 + flow_error)*opening*sqrt(dp/dp_n)",
+        "high flow through an open LH valve", "(p_A - p_pist)/q^2",
+        doc="relative error of the rated flow", scale=0.01)
+_simple("diff_valve_rated_flow", "Diff valves' rated flow (data sheet)", "diff_rated_flow",
+        "flow_error", "-", -0.6, 0.6,
+        "rated flow Qn*(1 + flow_error) of both Diff valves at their rated pressure drop",
+        "differential flow through an open Diff valve", "(p_acc - p_chamber)/q^2",
+        doc="relative error of the rated flow", scale=0.01)
+_simple("pump_displacement", "pump displacement (data sheet)", "pump_displacement",
+        "displacement_error", "-", -0.2, 0.2,
+        "pump flow D*(1 + displacement_error)*n, torque D*(1 + displacement_error)*dp/(2 pi)",
+        "moving at speed", "motor speed (rod velocity per speed)",
+        doc="relative error of the displacement", scale=0.01)
+_simple("dead_volume", "chamber dead volume (data sheet and hose)", "dead_volume",
+        "volume_error", "-", -0.6, 3.0,
+        "chamber volume V0*(1 + volume_error) + A*x on both sides: hydraulic capacitance "
+        "(V0*(1 + volume_error) + A*x)/beta", "pressure transients, the more so the emptier "
+        "the chamber", "(dp/dt)*V0/(V0 + A*x)",
+        doc="relative error of the dead volume per chamber (incl. hose)", scale=0.01)
+_simple("bulk_modulus", "oil bulk modulus (data sheet)", "bulk_modulus", "modulus_error", "-",
+        -0.6, 0.5, "effective bulk modulus beta*(1 + modulus_error) at every pressure",
+        "pressure transients, at every pressure level", "dp/dt",
+        doc="relative error of the effective bulk modulus", scale=0.01)

@@ -41,6 +41,7 @@ from tqdm import tqdm
 
 from diagnosis.effects import REGISTRY
 from diagnosis.fit import SCREEN_GAIN_PCT, CandidateFit, Problem, fit_candidate, nominal_fit, screen
+from diagnosis.inputs import recorded
 
 MIN_GAIN_PCT = 2.0
 MIN_BIC_DROP = 10.0
@@ -144,7 +145,8 @@ def select(prob: Problem, *, candidates: Sequence[str] | None = None, max_effect
     """Run the selection rule of the module docstring."""
     workers = workers if workers is not None else min(2, os.cpu_count() or 1)
     ids = list(candidates) if candidates is not None else [
-        e.id for e in REGISTRY.for_model(prob.model)]
+        e.id for e in REGISTRY.for_model(prob.model)
+        if recorded(e, prob.recording, prob.model)]
     if prob.free_nominal:
         dup = set(getattr(prob.model, "nominal_slots", ()))
         ids = [i for i in ids if not REGISTRY.get(i).slots <= dup]

@@ -22,7 +22,8 @@ by whole periods).
 
 Effects enter as changes of rig parameters (``SLOT_KEYS``: slot -> dotted key of
 ``hil/data/rig.toml``; the slot value is added to the rig's value, except
-``stribeck_vs`` which replaces the Stribeck velocity when non-zero) or, for the position
+``stribeck_vs`` which replaces the Stribeck velocity when non-zero and the data-sheet
+slots of ``RELATIVE_SLOTS``, relative errors that scale their key by 1 + value) or, for the position
 sensor, as a correction of the predicted ``x`` (offset, gain error, first-order lag).
 ``rig_compliance`` (``rig.compliance``) is the coupling between the EHA rod and the
 crossbeam, where the position is sensed: the prediction of ``x`` gains compliance times
@@ -43,6 +44,7 @@ import numpy as np
 from scipy.ndimage import binary_dilation
 from scipy.signal import lfilter
 
+from diagnosis.inputs import InputSuspect
 from diagnosis.model import Param, check_vector
 from diagnosis.regimes import MotionThresholds, motion_regimes
 from eha_ctrl import paramfile
@@ -70,7 +72,16 @@ SLOT_KEYS: dict[str, str] = {
     "acc_precharge": "accumulator.precharge",
     "acc_polytropic": "accumulator.polytropic",
     "rig_compliance": "rig.compliance",
+    # data-sheet values: relative errors, the key becomes value*(1 + slot)
+    "lh_rated_flow": "lh_valve.rated_flow",
+    "diff_rated_flow": "diff_valve.rated_flow",
+    "pump_displacement": "pump.displacement",
+    "dead_volume": "cylinder.dead_volume",
+    "bulk_modulus": "oil.bulk_modulus",
 }
+#: slots that scale their key (a relative error of a data-sheet value) instead of adding
+RELATIVE_SLOTS = frozenset({"lh_rated_flow", "diff_rated_flow", "pump_displacement",
+                            "dead_volume", "bulk_modulus"})
 #: slots only the commanded replay has (the drive dynamics it simulates)
 DRIVE_SLOT_KEYS: dict[str, str] = {
     "valve_dead_time": "lh_valve.dead_time",
@@ -83,6 +94,14 @@ COMMANDED_INPUTS = {"cmd_speed": "rad/s", "cmd_i_lh_pist": "A", "cmd_i_lh_rod": 
                     "cmd_diff_pist": "-", "cmd_diff_rod": "-", "f_lc": "N"}
 OUTPUTS = {"p_pist": "Pa", "p_rod": "Pa", "p_A": "Pa", "p_B": "Pa", "p_acc": "Pa", "x": "m"}
 DRIVES = ("measured", "commanded")
+# the recorded inputs as suspects (diagnosis.inputs): a gain error, an offset (bound in the
+# channel's unit) and a delay of each analogue input, a delay of each on/off valve state
+_ANALOGUE = {"speed": 20.0, "i_lh_pist": 0.1, "i_lh_rod": 0.1, "f_lc": 2000.0}
+_ON_OFF = ("diff_pist", "diff_rod")
+INPUT_SUSPECTS = {**{c: InputSuspect(offset=o) for c, o in _ANALOGUE.items()},
+                  **{c: InputSuspect(gain=False) for c in _ON_OFF}}
+COMMANDED_SUSPECTS = {("f_lc" if c == "f_lc" else f"cmd_{c}"): s
+                      for c, s in INPUT_SUSPECTS.items()}
 # the prediction is the sensors' expected reading: no noise and no quantisation (a
 # quantised prediction is a staircase in the effect parameters, which the fit cannot use)
 _NOISELESS = {"sensors.pressure_noise": 0.0, "sensors.position_noise": 0.0,
@@ -172,6 +191,11 @@ class RigModel:
         return {**OUTPUTS, "speed": "rad/s"} if self.commanded else dict(OUTPUTS)
 
     @property
+    def input_suspects(self) -> dict[str, InputSuspect]:
+        """What may be wrong with each recorded input (see :mod:`diagnosis.inputs`)."""
+        return dict(COMMANDED_SUSPECTS if self.commanded else INPUT_SUSPECTS)
+
+    @property
     def params(self) -> tuple[Param, ...]:
         return ()
 
@@ -190,7 +214,12 @@ class RigModel:
         for slot, key in self.slot_keys.items():
             d = float(vec[slot])
             if d != 0.0:
-                changes[key] = d if slot == "stribeck_vs" else flat[key] + d
+                if slot == "stribeck_vs":
+                    changes[key] = d
+                elif slot in RELATIVE_SLOTS:
+                    changes[key] = flat[key] * (1.0 + d)
+                else:
+                    changes[key] = flat[key] + d
         return paramfile.replace(self.rig, changes, source="<rig effects>")
 
     def simulate(self, params: Mapping[str, float], recording: Recording) -> dict[str, np.ndarray]:
