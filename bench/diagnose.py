@@ -9,6 +9,12 @@ model (replay of the simulated rig, every supported effect, up to pairs) of a 20
 (``--rig-seconds``) synthetic rig recording in which the Coulomb friction is 300 N higher
 than the model's.
 ``--no-rig`` skips the rig part (``rig_wall_s`` is then omitted, as said on stderr).
+
+The evaluation set (:mod:`hil.rigmodel.evalset`: clean recordings, single effects, pairs
+and truths outside the library, seeds no test uses) is diagnosed with the whole library,
+up to pairs; ``eval_right_set_pct``, ``eval_param_within_15_pct``, ``eval_clean_claims``,
+``eval_unexplained_reported_pct`` and ``eval_wall_s`` report it, each recording's verdict
+goes to stderr. ``--no-evaluation`` skips it; ``--evaluation-only`` runs nothing else.
 """
 
 from __future__ import annotations
@@ -30,7 +36,11 @@ DEFAULT = Path("/work/shared/data/emps/DATA_EMPS.mat")
 
 def main(argv: list[str]) -> int:
     with_rig = "--no-rig" not in argv
-    argv = [a for a in argv if a != "--no-rig"]
+    with_eval = "--no-evaluation" not in argv
+    if "--evaluation-only" in argv:
+        print(json.dumps(_evaluation()))
+        return 0
+    argv = [a for a in argv if a not in ("--no-rig", "--no-evaluation")]
     rig_seconds = 20.0
     if "--rig-seconds" in argv:
         i = argv.index("--rig-seconds")
@@ -62,6 +72,10 @@ def main(argv: list[str]) -> int:
         out.update(_rig(rig_seconds))
     else:
         print("rig_wall_s omitted: --no-rig", file=sys.stderr)
+    if with_eval:
+        out.update(_evaluation())
+    else:
+        print("evaluation set omitted: --no-evaluation", file=sys.stderr)
     print(json.dumps(out))
     return 0
 
@@ -83,6 +97,22 @@ def _rig(seconds: float) -> dict[str, object]:
             "rig_Fc_N": found.get("coulomb_friction", {}).get("Fc"),
             "rig_p_pist_nrmse_before_pct": d.before.errors["p_pist"],
             "rig_p_pist_nrmse_after_pct": d.after.errors["p_pist"]}
+
+
+def _evaluation() -> dict[str, object]:
+    from hil.rigmodel.evalset import EVALUATION, rates, run
+    from hil.rigmodel.model import load_rig_model
+
+    model = load_rig_model()
+    results = []
+    for entry in EVALUATION:
+        r = run(entry, model)
+        results.append(r)
+        print(f"eval: {r['kind']:7s} {r['name']} (seed {r['seed']}): expected "
+              f"{r['expected']}, named {r['named']}, alternatives {r['alternatives']}, "
+              f"params {r['params']}, unexplained {r['unexplained']}, {r['wall_s']} s",
+              file=sys.stderr, flush=True)
+    return {f"eval_{k}": v for k, v in rates(results).items()}
 
 
 if __name__ == "__main__":

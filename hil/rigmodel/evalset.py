@@ -1,0 +1,167 @@
+"""The evaluation set of the rig diagnosis: concealed-effect recordings no test and no
+threshold of the selection rule was chosen on.
+
+The selection rule's margins were set looking at the test recordings (seeds 3, 4, 11-13,
+21 and the profiles of ``tests/diagnose``): that is the *tuning* set. The recordings here
+use other seeds (101 and up), other sizes of every effect and pairs no test has, and the
+diagnosis runs with the whole library (every supported effect, up to pairs): that is the
+*evaluation* set, run by ``bench/diagnose.py`` and reported as measured, never tuned on.
+
+The truth is the rig plant in full rig mode (:func:`hil.rigmodel.model.synthesise_rig`:
+drives, load rig and its force control, sensor noise and quantisation), replayed by the
+diagnosis in ``measured`` mode; it is the same plant code and integrator as the model.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+from diagnosis.diagnosis import diagnose
+from diagnosis.effects import REGISTRY
+from diagnosis.inputs import shifted
+from eha_ctrl import paramfile
+from hil.rigmodel.model import RigModel, RigProfile, synthesise_rig
+
+#: Diff_rod open under a pushing force: the differential flow passes the accumulator
+DIFF_ROD = RigProfile(diff_rod=True, speed=450.0, speed_frequency=0.2, force=-6000.0,
+                      force_amplitude=3000.0, x0=0.05, p_acc0=5e5)
+#: as DIFF_ROD with the load swinging from -11.5 to -1.5 kN
+LOAD_SWING = RigProfile(diff_rod=True, speed=450.0, speed_frequency=0.2, force=-6500.0,
+                        force_amplitude=5000.0, x0=0.05, p_acc0=5e5)
+#: both LH valves closed for the second half of every second
+SWITCHING = RigProfile(valve_period=1.0)
+KINDS = ("clean", "single", "pair", "outside")
+
+
+@dataclass(frozen=True)
+class Concealed:
+    """One recording: the truth's rig keys scaled (``factors``) or added to (``adds``),
+    its position sensor (offset, gain error, lag), a recorded input corrupted after the
+    run (channel -> (gain error, offset, delay) as :func:`diagnosis.inputs.shifted`
+    undoes it), and what the diagnosis must find (effect id -> its main parameter)."""
+
+    name: str
+    kind: str
+    expect: Mapping[str, float] = field(default_factory=dict)
+    factors: Mapping[str, float] = field(default_factory=dict)
+    adds: Mapping[str, float] = field(default_factory=dict)
+    sensor: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    corrupt: Mapping[str, tuple[float, float, float]] = field(default_factory=dict)
+    profile: RigProfile = field(default_factory=RigProfile)
+    duration: float = 3.0
+    seed: int = 101
+
+    def recording(self, model: RigModel) -> Any:
+        flat = paramfile.flatten(model.rig)
+        changes = {k: flat[k] * f for k, f in self.factors.items()}
+        changes.update({k: flat[k] + a for k, a in self.adds.items()})
+        rec = synthesise_rig(changes, duration=self.duration, seed=self.seed,
+                             profile=self.profile, sensor=self.sensor)
+        for ch, (g, o, d) in self.corrupt.items():
+            # the recording holds what, corrected by (g, o, d), gives the true input
+            early = shifted(rec, ch, 0.0, 0.0, -d)  # u_true(t + d)
+            rec = rec.with_channels({ch: (early - o) / (1.0 + g)}, {ch: rec.units[ch]})
+        return rec
+
+
+def _c(name: str, kind: str, **kw: Any) -> Concealed:
+    return Concealed(name, kind, **kw)
+
+
+EVALUATION: tuple[Concealed, ...] = (
+    # clean: nothing to find
+    _c("clean, sine", "clean", seed=101),
+    _c("clean, sine", "clean", seed=102),
+    _c("clean, Diff_rod", "clean", profile=DIFF_ROD, duration=5.0, seed=103),
+    _c("clean, load swing", "clean", profile=LOAD_SWING, duration=5.0, seed=104),
+    _c("clean, valves switching", "clean", profile=SWITCHING, seed=105),
+    _c("clean, fast sine", "clean", profile=RigProfile(speed=300.0, speed_frequency=0.8),
+       seed=106),
+    # one effect each
+    _c("Coulomb +200 N", "single", expect={"coulomb_friction": 200.0},
+       adds={"friction.coulomb_pos": 200.0, "friction.coulomb_neg": 200.0}, seed=111),
+    _c("force offset 150 N", "single", expect={"force_offset": 150.0},
+       adds={"cylinder.force_offset": 150.0}, seed=112),
+    _c("viscous +1500", "single", expect={"viscous_friction": 1500.0},
+       adds={"friction.viscous": 1500.0}, seed=113),
+    _c("pump leakage +2.5e-12", "single", expect={"pump_leakage": 2.5e-12},
+       adds={"pump.leakage": 2.5e-12}, seed=114),
+    _c("air 0.3 %", "single", expect={"entrained_air": 0.003},
+       adds={"oil.air_fraction": 0.003}, seed=115),
+    _c("valve lag +15 ms", "single", expect={"valve_lag": 0.015},
+       adds={"lh_valve.time_constant": 0.015}, profile=SWITCHING, seed=116),
+    _c("precharge +0.4 bar", "single", expect={"accumulator_precharge": 0.4e5},
+       adds={"accumulator.precharge": 0.4e5}, profile=DIFF_ROD, duration=5.0, seed=117),
+    _c("compliance 25 N/um", "single", expect={"rig_compliance": 4e-8},
+       adds={"rig.compliance": 4e-8}, profile=LOAD_SWING, duration=5.0, seed=118),
+    _c("LH rated flow x0.8", "single", expect={"lh_valve_rated_flow": -0.2},
+       factors={"lh_valve.rated_flow": 0.8}, seed=119),
+    _c("displacement x1.04", "single", expect={"pump_displacement": 0.04},
+       factors={"pump.displacement": 1.04}, seed=120),
+    _c("bulk modulus x0.8", "single", expect={"bulk_modulus": -0.2},
+       factors={"oil.bulk_modulus": 0.8}, seed=121),
+    _c("load cell 4 % low", "single", expect={"input_gain:f_lc": 0.04},
+       corrupt={"f_lc": (0.04, 0.0, 0.0)}, seed=122),
+    _c("position sensor lag 4 ms", "single", expect={"sensor_lag": 0.004},
+       sensor=(0.0, 0.0, 0.004), seed=123),
+    # two effects
+    _c("Coulomb +200 N and pump leakage", "pair",
+       expect={"coulomb_friction": 200.0, "pump_leakage": 2.5e-12},
+       adds={"friction.coulomb_pos": 200.0, "friction.coulomb_neg": 200.0,
+             "pump.leakage": 2.5e-12}, seed=131),
+    _c("air and LH rated flow", "pair",
+       expect={"entrained_air": 0.003, "lh_valve_rated_flow": -0.2},
+       adds={"oil.air_fraction": 0.003}, factors={"lh_valve.rated_flow": 0.8}, seed=132),
+    # outside the library
+    _c("LH cracking current 0.3 -> 0.6 A", "outside",
+       adds={"lh_valve.current_crack": 0.3}, profile=SWITCHING, seed=141),
+    _c("pump external leakage 3e-13", "outside", adds={"pump.leakage_external": 3e-13},
+       seed=142),
+)
+
+
+def run(entry: Concealed, model: RigModel, workers: int | None = None) -> dict[str, Any]:
+    """Diagnose one recording with the whole library (up to pairs); the verdict."""
+    rec = entry.recording(model)
+    t0 = time.perf_counter()
+    d = diagnose(model, rec, max_effects=2, workers=workers)
+    wall = time.perf_counter() - t0
+    chosen = d.selection.chosen
+    named = set(chosen.ids)
+    params = {}
+    for eid, truth in entry.expect.items():
+        if eid in named:
+            got = chosen.values[eid][REGISTRY.get(eid).main]
+            params[eid] = {"truth": truth, "found": got,
+                           "within_15_pct": abs(got - truth) <= 0.15 * abs(truth)}
+    return {
+        "name": entry.name, "kind": entry.kind, "seed": entry.seed,
+        "expected": sorted(entry.expect), "named": sorted(named),
+        "alternatives": [sorted(a.ids) for a in d.selection.alternatives],
+        "right_set": named == set(entry.expect),
+        "params": params,
+        "unexplained": [u["channel"] for u in d.unexplained],
+        "before": dict(d.before.errors), "after": dict(d.after.errors),
+        "wall_s": round(wall, 1),
+    }
+
+
+def rates(results: list[dict[str, Any]]) -> dict[str, Any]:
+    """The figures of the evaluation set: right set, parameters, clean claims, outside."""
+    inside = [r for r in results if r["kind"] != "outside"]
+    params = [p for r in inside for p in r["params"].values()]
+    expected = sum(len(r["expected"]) for r in inside)
+    outside = [r for r in results if r["kind"] == "outside"]
+    return {
+        "recordings": len(results),
+        "right_set_pct": 100.0 * sum(r["right_set"] for r in inside) / max(len(inside), 1),
+        "param_within_15_pct": 100.0 * sum(p["within_15_pct"] for p in params)
+        / max(expected, 1),
+        "clean_claims": sum(bool(r["named"]) for r in results if r["kind"] == "clean"),
+        "unexplained_reported_pct": 100.0 * sum(bool(r["unexplained"]) for r in outside)
+        / max(len(outside), 1),
+        "wall_s": round(sum(r["wall_s"] for r in results), 1),
+    }

@@ -1,0 +1,56 @@
+"""The evaluation set of the rig diagnosis (hil.rigmodel.evalset): what it holds and how
+its figures are counted. The diagnosis of the set itself is bench/diagnose.py's job."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from diagnosis.effects import REGISTRY
+from diagnosis.inputs import with_inputs
+from hil.rigmodel.evalset import EVALUATION, KINDS, Concealed, rates
+from hil.rigmodel.model import load_rig_model
+
+#: the seeds of the test recordings the selection rule was tuned on (tests/diagnose)
+TUNING_SEEDS = {1, 2, 3, 4, 5, 7, 11, 12, 13, 21}
+
+
+def test_the_evaluation_set_is_apart_from_the_tuning_recordings() -> None:
+    assert {e.kind for e in EVALUATION} == set(KINDS)
+    assert not {e.seed for e in EVALUATION} & TUNING_SEEDS
+    assert len({(e.name, e.seed) for e in EVALUATION}) == len(EVALUATION)
+    supported = {e.id for e in REGISTRY.for_model(with_inputs(load_rig_model()))}
+    for e in EVALUATION:
+        assert set(e.expect) <= supported, e.name
+        assert (e.kind == "pair") == (len(e.expect) == 2), e.name
+        assert (e.kind in ("clean", "outside")) == (not e.expect), e.name
+
+
+def test_a_corrupted_input_is_what_its_correction_undoes() -> None:
+    model = load_rig_model()
+    truth = Concealed("clean", "clean", seed=122).recording(model)
+    low = Concealed("low", "single", corrupt={"f_lc": (0.04, 0.0, 0.0)}, seed=122)
+    assert np.allclose(1.04 * low.recording(model)["f_lc"], truth["f_lc"])
+    late = Concealed("late", "single", corrupt={"speed": (0.0, 0.0, -0.01)}, seed=122)
+    # recorded 10 ms late: sample k holds the truth of sample k - 10
+    assert np.allclose(late.recording(model)["speed"][10:], truth["speed"][:-10])
+
+
+def test_rates_count_sets_parameters_clean_claims_and_outside_reports() -> None:
+    def r(kind: str, expected: list[str], named: list[str], ok: list[bool],
+          unexplained: list[str]) -> dict:
+        return {"kind": kind, "expected": expected, "named": named,
+                "right_set": set(named) == set(expected),
+                "params": {e: {"within_15_pct": o} for e, o in zip(expected, ok, strict=False)
+                           if e in named},
+                "unexplained": unexplained, "wall_s": 1.0}
+
+    got = rates([r("clean", [], [], [], []), r("clean", [], ["extra_mass"], [], []),
+                 r("single", ["a"], ["a"], [True], []), r("pair", ["a", "b"], ["a"], [False], []),
+                 r("outside", [], ["x"], [], ["p_A"]), r("outside", [], [], [], [])])
+    assert got["recordings"] == 6
+    assert got["right_set_pct"] == pytest.approx(50.0)  # 2 of the 4 inside
+    assert got["param_within_15_pct"] == pytest.approx(100.0 / 3)  # 1 of 3 expected
+    assert got["clean_claims"] == 1
+    assert got["unexplained_reported_pct"] == pytest.approx(50.0)
+    assert got["wall_s"] == 6.0
