@@ -77,6 +77,8 @@ class CandidateFit:
     success: bool
     message: str = ""
     heldout_gain_pct: float = 0.0
+    #: every member's main parameter at or above its effect's resolution floor
+    resolved: bool = True
 
     @property
     def rank(self) -> int:
@@ -258,9 +260,12 @@ def fit_candidate(prob: Problem, ids: Sequence[str],
     se = np.sqrt(np.clip(np.diag(cov), 0.0, None)) * sc
     ho = prob.weighted(simulate(x_best), prob.heldout)
     bic, aic = _info(rss, m, k)
-    return CandidateFit(tuple(ids), _values(layout, x_best), _values(layout, se),
+    vals = _values(layout, x_best)
+    dt = prob.recording.dt
+    resolved = all(abs(vals[e.id][e.main]) >= e.resolution_samples * dt for e in effects)
+    return CandidateFit(tuple(ids), vals, _values(layout, se),
                         float(np.sqrt(rss / m)), float(np.sqrt(np.mean(ho**2))), bic, aic, k,
-                        nfev, bool(best.success), str(best.message))
+                        nfev, bool(best.success), str(best.message), resolved=resolved)
 
 
 def _scaled(resid: Callable[[np.ndarray], np.ndarray], sc: np.ndarray, u_hi: np.ndarray,

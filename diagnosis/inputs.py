@@ -37,6 +37,8 @@ from recordings import Recording
 #: the bound of a gain error [-] and of a delay [s] of an input channel
 GAIN_BOUND = 0.3
 DELAY_BOUND = 0.05
+#: a delay below this many sample periods is not a finding (see Effect.resolution_samples)
+DELAY_RESOLUTION = 0.5
 KINDS = ("gain", "offset", "delay")
 
 
@@ -86,7 +88,8 @@ def _effect(kind: str, channel: str, unit: str, spec: InputSuspect) -> Effect:
 
     return Effect(id=s, title=f"{channel}: {kind} error of the recorded input", params=(p,),
                   slots=frozenset({s}), contribute=contribute,
-                  enters=enters, signature=sig, main=p.name, starts=starts, rank=1)
+                  enters=enters, signature=sig, main=p.name, starts=starts, rank=1,
+                  resolution_samples=DELAY_RESOLUTION if kind == "delay" else 0.0)
 
 
 def input_effects(model: Model) -> list[Effect]:

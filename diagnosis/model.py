@@ -64,7 +64,8 @@ class Effect:
     parameter; ``contribute(values)`` maps parameter values to additive slot changes;
     ``main`` names the parameter that characterises the effect; ``starts`` holds extra
     start points for the fit where the cost is not convex; ``rank`` orders effects of
-    equal evidence (0 = the common textbook term, higher = a refinement of it).
+    equal evidence (0 = the common textbook term, higher = a refinement of it);
+    ``resolution_samples`` is the floor below which the main parameter is not a finding.
     """
 
     id: str
@@ -77,6 +78,11 @@ class Effect:
     main: str
     starts: tuple[Mapping[str, float], ...] = ()
     rank: int = 0
+    #: the smallest |main parameter| a recording can resolve, in sample periods of the
+    #: recording (0: no floor). A pure delay below half a sample is below the recording's
+    #: time resolution (its channels are sampled at an unknown phase within the period),
+    #: so a fitted set with such a member does not pay.
+    resolution_samples: float = 0.0
 
     def param(self, name: str) -> Param:
         """The parameter called ``name``."""

@@ -57,7 +57,7 @@ def summary(d: Diagnosis) -> dict[str, Any]:
     cands = [
         {"ids": list(f.ids), "heldout_gain_pct": f.heldout_gain_pct, "bic": f.bic,
          "aic": f.aic, "n_params": f.n_params, "values": {k: dict(v) for k, v in f.values.items()},
-         "success": f.success}
+         "resolved": f.resolved, "success": f.success}
         for f in (*sel.singles, *sel.combos)
     ]
     return {

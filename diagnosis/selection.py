@@ -8,7 +8,9 @@ Selection rule (named constants below):
 1. every supported effect is fitted alone (least_squares, bounds, several starts where
    the effect lists them); it *pays for itself* if its held-out rms is at least
    ``MIN_GAIN_PCT`` % below the nominal model's and its BIC (training part, Gaussian
-   likelihood, ``n ln(RSS/n) + k ln n``) is at least ``MIN_BIC_DROP`` below;
+   likelihood, ``n ln(RSS/n) + k ln n``) is at least ``MIN_BIC_DROP`` below, and the
+   recording resolves it (a pure delay of at least half a sample: the effect's
+   ``resolution_samples``; the same holds for sets below);
 2. each of the ``TOP_BASES`` best paying effects is paired with every other supported
    effect using disjoint slots. A pair is first screened: one Gauss-Newton step in the
    added effect's parameters, the base held at its optimum (a few simulations); only a
@@ -54,8 +56,10 @@ def _gain(new: CandidateFit, ref: CandidateFit) -> float:
 
 
 def pays(new: CandidateFit, ref: CandidateFit) -> bool:
-    """The held-out and BIC margins of the selection rule."""
-    return _gain(new, ref) >= MIN_GAIN_PCT and new.bic <= ref.bic - MIN_BIC_DROP
+    """The held-out and BIC margins of the selection rule, for a set whose parameters the
+    recording resolves (``CandidateFit.resolved``)."""
+    return (new.resolved and _gain(new, ref) >= MIN_GAIN_PCT
+            and new.bic <= ref.bic - MIN_BIC_DROP)
 
 
 _PROBLEM: Problem | None = None
