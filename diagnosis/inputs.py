@@ -83,6 +83,7 @@ def _effect(kind: str, channel: str, unit: str, spec: InputSuspect) -> Effect:
         enters = f"{channel}(t) = {channel}_recorded(t - delay)"
         sig = Signature(f"changes of {channel}", f"d{channel}/dt")
         starts = ({"delay": 0.005}, {"delay": -0.005}, {"delay": 0.02})
+
     def contribute(v: Mapping[str, float]) -> Mapping[str, float]:
         return {s: v[p.name]}
 
@@ -156,7 +157,8 @@ class WithInputs:
 
     @property
     def input_slots(self) -> tuple[str, ...]:
-        return tuple(s for e in input_effects(self.inner) for s in e.slots)
+        specs: Mapping[str, InputSuspect] = self.inner.input_suspects
+        return tuple(slot(k, ch) for ch, spec in specs.items() for k in spec.kinds())
 
     @property
     def slots(self) -> dict[str, float]:

@@ -72,16 +72,18 @@ SLOT_KEYS: dict[str, str] = {
     "acc_precharge": "accumulator.precharge",
     "acc_polytropic": "accumulator.polytropic",
     "rig_compliance": "rig.compliance",
-    # data-sheet values: relative errors, the key becomes value*(1 + slot)
+}
+#: data-sheet values: relative errors, the key becomes value*(1 + slot)
+DATA_SHEET_KEYS: dict[str, str] = {
     "lh_rated_flow": "lh_valve.rated_flow",
     "diff_rated_flow": "diff_valve.rated_flow",
     "pump_displacement": "pump.displacement",
     "dead_volume": "cylinder.dead_volume",
     "bulk_modulus": "oil.bulk_modulus",
 }
+SLOT_KEYS.update(DATA_SHEET_KEYS)
 #: slots that scale their key (a relative error of a data-sheet value) instead of adding
-RELATIVE_SLOTS = frozenset({"lh_rated_flow", "diff_rated_flow", "pump_displacement",
-                            "dead_volume", "bulk_modulus"})
+RELATIVE_SLOTS = frozenset(DATA_SHEET_KEYS)
 #: slots only the commanded replay has (the drive dynamics it simulates)
 DRIVE_SLOT_KEYS: dict[str, str] = {
     "valve_dead_time": "lh_valve.dead_time",
