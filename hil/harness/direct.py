@@ -185,15 +185,17 @@ class _Hub:
 
 def run_direct(profile: HostProfile, plant: Plant, step: StepFn,
                period: float = 1e-3, *, drives: DriveSetup | None = None,
-               observer: LoopObserver | None = None) -> list[can.Message]:
+               observer: LoopObserver | None = None,
+               hub: _Hub | None = None) -> list[can.Message]:
     """Run ``profile`` in lockstep with direct calls; returns every frame in bus order.
 
     ``drives``: the drive protocols (default: the own protocol); their start-up runs first
     and its frames are part of the result. ``observer``: the loop's observer after each
-    step (the live view, :mod:`eha_ctrl.observe`).
+    step (the live view, :mod:`eha_ctrl.observe`). ``hub``: the delivery order (default:
+    every node gets a frame before any answer to it is delivered).
     """
     codec = Codec()
-    hub = _Hub()
+    hub = hub if hub is not None else _Hub()
     drives = drives if drives is not None else DriveSetup()
     rbus = DirectBus(hub, "rig")
     nodes = None if drives.own else make_nodes(

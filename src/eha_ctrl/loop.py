@@ -22,6 +22,7 @@ from __future__ import annotations
 import math
 import threading
 import time
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -37,6 +38,7 @@ from eha_ctrl.drives.base import (
     ValveFeedback,
 )
 from eha_ctrl.drives.buses import MergedReader
+from eha_ctrl.errors import ProtocolError
 from eha_ctrl.drives.own import (
     OwnInverter,
     OwnValves,
@@ -144,6 +146,22 @@ class BusIO:
             if got:
                 return got if isinstance(got, str) else "drive"
         return self.rx.on_frame(msg, now)
+
+    def answers_sync(self, msg: can.Message) -> bool:
+        """True for a frame a node sends when it samples on SYNC: the own protocol's
+        :data:`INPUT_FRAMES`, a drive backend's synchronous feedback. Judged by the ID
+        alone; nothing is decoded or checked, nothing changes."""
+        if msg.is_error_frame or msg.is_remote_frame or (
+                msg.arbitration_id in self.echo_ids and not msg.is_extended_id):
+            return False
+        if self.inverter.answers_sync(msg) or self.valves.answers_sync(msg):
+            return True
+        if msg.is_extended_id:
+            return False
+        try:
+            return self.codec.message(msg.arbitration_id).name in INPUT_FRAMES
+        except ProtocolError:
+            return False
 
     def sensors(self, now: float) -> Sensors:
         st = self.rx.store
@@ -270,6 +288,9 @@ class ControlLoop:
         self._sync_count = 0
         self._sync_seen = False
         self._pending: set[str] = set()
+        #: lockstep: frames sampled on a SYNC that arrived before it (see
+        #: on_message_lockstep); bounded, the oldest go first
+        self._early: deque[can.Message] = deque(maxlen=64)
         #: after each step (eha_ctrl.observe.LoopObserver): reads only, must not wait
         self.observer: Callable[[int, float, Sensors, Request, Command, Status, int],
                                 None] | None = None
@@ -335,15 +356,27 @@ class ControlLoop:
         Time is the SYNC count times the period (not the wall clock), so ages and
         results depend on the frames alone: the same run over any bus, or with
         direct calls, gives bit-identical commands.
+
+        A frame sampled on SYNC (:meth:`BusIO.answers_sync`) that comes between a step
+        and the next SYNC is an answer to that SYNC that overtook it: a bus hands a
+        frame to its receivers one after another (python-can ``virtual``, UDP
+        multicast), so a sensor node may answer before this node has the SYNC. Such
+        frames are held and fed after the SYNC, with its time, as if they had come after
+        it.
         """
+        if not self._sync_seen and self.io.answers_sync(msg):
+            self._early.append(msg)
+            return False
         now = self._sync_count * self.period
         name = self.io.feed(msg, now)
         if name == "HOST_Sync":
             self._sync_count += 1
             self._sync_seen = True
             self._pending = set(INPUT_FRAMES)
-            return False
-        if name in self._pending:
+            now = self._sync_count * self.period
+            while self._early:
+                self._pending.discard(self.io.feed(self._early.popleft(), now))  # type: ignore[arg-type]
+        elif name in self._pending:
             self._pending.discard(name)
         if self._sync_seen and not self._pending:
             self._sync_seen = False

@@ -115,6 +115,13 @@ class DriveBackend(ABC, Generic[FB]):
         logical input name (``"INV_Status"``, ``"VALVE_Status"``) if it completes the
         period's input in lockstep."""
 
+    def answers_sync(self, msg: can.Message) -> bool:
+        """True for a frame the drive sends when it samples on SYNC (a synchronous
+        TPDO, a cyclic feedback frame), judged by its ID alone: :meth:`feed` is not
+        called and nothing changes. Lockstep holds such a frame when it overtakes its
+        SYNC."""
+        return False
+
     @abstractmethod
     def feedback(self, now: float) -> FB:
         """The drive's feedback at ``now`` [s], with its age [s] (absent: the defaults)."""

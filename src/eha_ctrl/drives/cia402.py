@@ -254,6 +254,11 @@ class Cia402Inverter(DriveBackend[DriveFeedback]):
             self._fail(f"{su.steps[su.pos].what}: expected an answer within "
                        f"{self.cfg.sdo_timeout} s, but got none")
 
+    def answers_sync(self, msg: can.Message) -> bool:
+        """TPDO1 and TPDO2 (synchronous)."""
+        return not (msg.is_extended_id or msg.is_error_frame) and \
+            msg.arbitration_id in (self.ids["TPDO1"], self.ids["TPDO2"])
+
     def feed(self, msg: can.Message, now: float) -> bool | str:
         """Consume the drive's frames; returns "INV_Status" for TPDO1 (completes a period)."""
         self._now = now

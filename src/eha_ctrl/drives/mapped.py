@@ -56,6 +56,11 @@ class MappedValves(DriveBackend[ValveFeedback]):
         """The factory for ``settings.valve_mapping`` (loaded and validated now)."""
         return mapped_factory(settings.valve_mapping, period=settings.period)
 
+    def answers_sync(self, msg: can.Message) -> bool:
+        """Every feedback frame of the mapping."""
+        spec = self._by_id.get(msg.arbitration_id)
+        return spec is not None and msg.is_extended_id == spec.is_extended
+
     def feed(self, msg: can.Message, now: float) -> bool | str:
         """Decode a feedback frame of the mapping (alive counter checked); True for the
         mapping's frames, "VALVE_Status" for the one that completes a period."""
