@@ -38,13 +38,13 @@ from eha_ctrl.drives.base import (
     ValveFeedback,
 )
 from eha_ctrl.drives.buses import MergedReader
-from eha_ctrl.errors import ProtocolError
 from eha_ctrl.drives.own import (
     OwnInverter,
     OwnValves,
     inverter_command_signals,
     valve_command_signals,
 )
+from eha_ctrl.errors import ProtocolError
 from eha_ctrl.io.codec import Codec
 from eha_ctrl.io.guard import GuardParams, RequestGuard
 from eha_ctrl.io.rx import Receiver
@@ -375,7 +375,7 @@ class ControlLoop:
             self._pending = set(INPUT_FRAMES)
             now = self._sync_count * self.period
             while self._early:
-                self._pending.discard(self.io.feed(self._early.popleft(), now))  # type: ignore[arg-type]
+                self._pending.discard(self.io.feed(self._early.popleft(), now))
         elif name in self._pending:
             self._pending.discard(name)
         if self._sync_seen and not self._pending:
