@@ -102,7 +102,7 @@ def diagnose(model: Model, rec: Recording, *, holdout: float = HOLDOUT_FRACTION,
     model = with_inputs(model)
     prob = make_problem(model, rec, holdout, free_nominal=calibrate)
     regimes = model.regimes(rec)
-    before = locate(model, prob.base, rec, prob.heldout, regimes)
+    before = locate(model, prob.with_initial(prob.base), rec, prob.heldout, regimes)
     sel = select(prob, candidates=candidates, max_effects=max_effects, workers=workers)
     ids = sel.chosen.ids
     values = {k: v for k, v in sel.chosen.values.items() if k != NOMINAL}
@@ -112,7 +112,7 @@ def diagnose(model: Model, rec: Recording, *, holdout: float = HOLDOUT_FRACTION,
         base.update(nominal)
         model = model.with_params(nominal)
     vec = compose(model, [REGISTRY.get(i) for i in ids], values, base)
-    after = locate(model, vec, rec, prob.heldout, regimes)
+    after = locate(model, prob.with_initial(vec), rec, prob.heldout, regimes)
     updated = model.with_effects(values) if ids else model
     left = tuple(loc.unexplained(after.residual, rec, regimes))
     return Diagnosis(model, rec, prob, sel, before, after, updated, left)

@@ -16,7 +16,7 @@ are correlated in time, so they are lower bounds.
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from scipy.optimize import least_squares
@@ -54,11 +54,41 @@ class Problem:
     base: Mapping[str, float]
     #: fit the model's own parameters together with every candidate
     free_nominal: bool = False
+    #: initial-state nuisances (see :func:`make_problem`): slot names, and per channel
+    #: the outputs' sensitivity to each, one column per slot (unweighted) [unit/unit]
+    initial: tuple[str, ...] = ()
+    sensitivity: Mapping[str, np.ndarray] = field(default_factory=dict)
+
+    def _residuals(self, sim: Mapping[str, np.ndarray]) -> tuple[dict[str, np.ndarray],
+                                                                  np.ndarray]:
+        """Weighted residual per channel (whole recording) with the initial-state
+        nuisances removed, and their least-squares values on the training part."""
+        r = {c: (sim[c] - self.recording[c]) * self.weights[c] for c in self.channels}
+        if not self.initial:
+            return r, np.zeros(0)
+        a = np.concatenate([self.sensitivity[c][self.train] * self.weights[c]
+                            for c in self.channels])
+        b = np.concatenate([r[c][self.train] for c in self.channels])
+        if not np.isfinite(b).all():
+            return r, np.zeros(len(self.initial))
+        coef = np.linalg.lstsq(a, b, rcond=None)[0]
+        return {c: r[c] - (self.sensitivity[c] @ coef) * self.weights[c]
+                for c in self.channels}, coef
 
     def weighted(self, sim: Mapping[str, np.ndarray], mask: np.ndarray) -> np.ndarray:
-        """Weighted residuals of all channels over ``mask``, concatenated."""
-        return np.concatenate([(sim[c][mask] - self.recording[c][mask]) * self.weights[c]
-                               for c in self.channels])
+        """Weighted residuals of all channels over ``mask``, concatenated (initial-state
+        nuisances removed, fitted on the training part)."""
+        r, _ = self._residuals(sim)
+        return np.concatenate([r[c][mask] for c in self.channels])
+
+    def with_initial(self, vec: Mapping[str, float]) -> dict[str, float]:
+        """``vec`` with its initial-state slots at their fitted values (one simulation)."""
+        out = dict(vec)
+        if self.initial:
+            _, coef = self._residuals(self.model.simulate(out, self.recording))
+            for slot, c in zip(self.initial, coef, strict=True):
+                out[slot] += float(c)
+        return out
 
 
 @dataclass(frozen=True)
@@ -111,15 +141,37 @@ def make_problem(model: Model, rec: Recording, holdout: float = HOLDOUT_FRACTION
         raise RecordingError(f"{rec.source}: expected model '{model.name}' to replay the "
                              f"recording, but its prediction of {bad} is not finite")
     weights = _weights(sim, rec, channels, train)
-    prob = Problem(model, rec, channels, train, ~train, weights, base, free_nominal)
+    initial = dict(getattr(model, "initial_slots", {}))
+    sens = _sensitivity(model, rec, base, sim, initial, channels)
+    prob = Problem(model, rec, channels, train, ~train, weights, base, free_nominal,
+                   tuple(initial), sens)
+    if initial:
+        # weigh by the residual with the initial states at their best
+        weights = _weights(model.simulate(prob.with_initial(base), rec), rec, channels, train)
+        prob = replace(prob, weights=weights)
     if free_nominal:
         # reweight with the residual of the calibrated nominal model
         nom = fit_candidate(prob, ())
         vec = dict(base)
         vec.update(nom.values[NOMINAL])
-        weights = _weights(model.simulate(vec, rec), rec, channels, train)
-        prob = Problem(model, rec, channels, train, ~train, weights, vec, free_nominal)
+        weights = _weights(model.simulate(prob.with_initial(vec), rec), rec, channels, train)
+        prob = replace(prob, weights=weights, base=vec)
     return prob
+
+
+def _sensitivity(model: Model, rec: Recording, base: Mapping[str, float],
+                 sim: Mapping[str, np.ndarray], steps: Mapping[str, float],
+                 channels: Sequence[str]) -> dict[str, np.ndarray]:
+    """d(output)/d(slot) at ``base`` by one forward difference per slot of ``steps``:
+    per channel an (n, len(steps)) array."""
+    cols: dict[str, list[np.ndarray]] = {c: [] for c in channels}
+    for slot, h in steps.items():
+        v = dict(base)
+        v[slot] += h
+        up = model.simulate(v, rec)
+        for c in channels:
+            cols[c].append((up[c] - sim[c]) / h)
+    return {c: np.column_stack(cols[c]) for c in channels} if steps else {}
 
 
 def _weights(sim: Mapping[str, np.ndarray], rec: Recording, channels: Sequence[str],

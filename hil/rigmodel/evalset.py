@@ -3,9 +3,13 @@ threshold of the selection rule was chosen on.
 
 The selection rule's margins were set looking at the test recordings (seeds 3, 4, 11-13,
 21 and the profiles of ``tests/diagnose``): that is the *tuning* set. The recordings here
-use other seeds (101 and up), other sizes of every effect and pairs no test has, and the
+use other seeds (201 and up), other sizes of every effect and pairs no test has, and the
 diagnosis runs with the whole library (every supported effect, up to pairs): that is the
 *evaluation* set, run by ``bench/diagnose.py`` and reported as measured, never tuned on.
+
+The same recordings on seeds 101-142 (:data:`SPENT_SEEDS`) were the evaluation set once;
+their results chose two rules (the resolution floor of a pure delay, the initial
+accumulator pressure as a nuisance of every fit), so they are tuning data now.
 
 The truth is the rig plant in full rig mode (:func:`hil.rigmodel.model.synthesise_rig`:
 drives, load rig and its force control, sensor noise and quantisation), replayed by the
@@ -34,6 +38,8 @@ LOAD_SWING = RigProfile(diff_rod=True, speed=450.0, speed_frequency=0.2, force=-
 #: both LH valves closed for the second half of every second
 SWITCHING = RigProfile(valve_period=1.0)
 KINDS = ("clean", "single", "pair", "outside")
+#: the seeds of an earlier evaluation set whose results chose rules: tuning data now
+SPENT_SEEDS = frozenset(range(101, 143))
 
 
 @dataclass(frozen=True)
@@ -52,7 +58,7 @@ class Concealed:
     corrupt: Mapping[str, tuple[float, float, float]] = field(default_factory=dict)
     profile: RigProfile = field(default_factory=RigProfile)
     duration: float = 3.0
-    seed: int = 101
+    seed: int = 201
 
     def recording(self, model: RigModel) -> Any:
         flat = paramfile.flatten(model.rig)
@@ -73,53 +79,53 @@ def _c(name: str, kind: str, **kw: Any) -> Concealed:
 
 EVALUATION: tuple[Concealed, ...] = (
     # clean: nothing to find
-    _c("clean, sine", "clean", seed=101),
-    _c("clean, sine", "clean", seed=102),
-    _c("clean, Diff_rod", "clean", profile=DIFF_ROD, duration=5.0, seed=103),
-    _c("clean, load swing", "clean", profile=LOAD_SWING, duration=5.0, seed=104),
-    _c("clean, valves switching", "clean", profile=SWITCHING, seed=105),
+    _c("clean, sine", "clean", seed=201),
+    _c("clean, sine", "clean", seed=202),
+    _c("clean, Diff_rod", "clean", profile=DIFF_ROD, duration=5.0, seed=203),
+    _c("clean, load swing", "clean", profile=LOAD_SWING, duration=5.0, seed=204),
+    _c("clean, valves switching", "clean", profile=SWITCHING, seed=205),
     _c("clean, fast sine", "clean", profile=RigProfile(speed=300.0, speed_frequency=0.8),
-       seed=106),
+       seed=206),
     # one effect each
     _c("Coulomb +200 N", "single", expect={"coulomb_friction": 200.0},
-       adds={"friction.coulomb_pos": 200.0, "friction.coulomb_neg": 200.0}, seed=111),
+       adds={"friction.coulomb_pos": 200.0, "friction.coulomb_neg": 200.0}, seed=211),
     _c("force offset 150 N", "single", expect={"force_offset": 150.0},
-       adds={"cylinder.force_offset": 150.0}, seed=112),
+       adds={"cylinder.force_offset": 150.0}, seed=212),
     _c("viscous +1500", "single", expect={"viscous_friction": 1500.0},
-       adds={"friction.viscous": 1500.0}, seed=113),
+       adds={"friction.viscous": 1500.0}, seed=213),
     _c("pump leakage +2.5e-12", "single", expect={"pump_leakage": 2.5e-12},
-       adds={"pump.leakage": 2.5e-12}, seed=114),
+       adds={"pump.leakage": 2.5e-12}, seed=214),
     _c("air 0.3 %", "single", expect={"entrained_air": 0.003},
-       adds={"oil.air_fraction": 0.003}, seed=115),
+       adds={"oil.air_fraction": 0.003}, seed=215),
     _c("valve lag +15 ms", "single", expect={"valve_lag": 0.015},
-       adds={"lh_valve.time_constant": 0.015}, profile=SWITCHING, seed=116),
+       adds={"lh_valve.time_constant": 0.015}, profile=SWITCHING, seed=216),
     _c("precharge +0.4 bar", "single", expect={"accumulator_precharge": 0.4e5},
-       adds={"accumulator.precharge": 0.4e5}, profile=DIFF_ROD, duration=5.0, seed=117),
+       adds={"accumulator.precharge": 0.4e5}, profile=DIFF_ROD, duration=5.0, seed=217),
     _c("compliance 25 N/um", "single", expect={"rig_compliance": 4e-8},
-       adds={"rig.compliance": 4e-8}, profile=LOAD_SWING, duration=5.0, seed=118),
+       adds={"rig.compliance": 4e-8}, profile=LOAD_SWING, duration=5.0, seed=218),
     _c("LH rated flow x0.8", "single", expect={"lh_valve_rated_flow": -0.2},
-       factors={"lh_valve.rated_flow": 0.8}, seed=119),
+       factors={"lh_valve.rated_flow": 0.8}, seed=219),
     _c("displacement x1.04", "single", expect={"pump_displacement": 0.04},
-       factors={"pump.displacement": 1.04}, seed=120),
+       factors={"pump.displacement": 1.04}, seed=220),
     _c("bulk modulus x0.8", "single", expect={"bulk_modulus": -0.2},
-       factors={"oil.bulk_modulus": 0.8}, seed=121),
+       factors={"oil.bulk_modulus": 0.8}, seed=221),
     _c("load cell 4 % low", "single", expect={"input_gain:f_lc": 0.04},
-       corrupt={"f_lc": (0.04, 0.0, 0.0)}, seed=122),
+       corrupt={"f_lc": (0.04, 0.0, 0.0)}, seed=222),
     _c("position sensor lag 4 ms", "single", expect={"sensor_lag": 0.004},
-       sensor=(0.0, 0.0, 0.004), seed=123),
+       sensor=(0.0, 0.0, 0.004), seed=223),
     # two effects
     _c("Coulomb +200 N and pump leakage", "pair",
        expect={"coulomb_friction": 200.0, "pump_leakage": 2.5e-12},
        adds={"friction.coulomb_pos": 200.0, "friction.coulomb_neg": 200.0,
-             "pump.leakage": 2.5e-12}, seed=131),
+             "pump.leakage": 2.5e-12}, seed=231),
     _c("air and LH rated flow", "pair",
        expect={"entrained_air": 0.003, "lh_valve_rated_flow": -0.2},
-       adds={"oil.air_fraction": 0.003}, factors={"lh_valve.rated_flow": 0.8}, seed=132),
+       adds={"oil.air_fraction": 0.003}, factors={"lh_valve.rated_flow": 0.8}, seed=232),
     # outside the library
     _c("LH cracking current 0.3 -> 0.6 A", "outside",
-       adds={"lh_valve.current_crack": 0.3}, profile=SWITCHING, seed=141),
+       adds={"lh_valve.current_crack": 0.3}, profile=SWITCHING, seed=241),
     _c("pump external leakage 3e-13", "outside", adds={"pump.leakage_external": 3e-13},
-       seed=142),
+       seed=242),
 )
 
 

@@ -90,6 +90,10 @@ DRIVE_SLOT_KEYS: dict[str, str] = {
     "motor_tau": "inverter.speed_lag",
 }
 SENSOR_SLOTS = ("sensor_offset", "sensor_gain", "sensor_tau")
+#: initial states estimated from the recording, refined in every fit as nuisances
+#: (slot -> finite-difference step; see diagnosis.fit.make_problem): an offset [Pa] of
+#: the initial accumulator pressure
+INITIAL_SLOTS = {"init_p_acc": 1.0e3}
 INPUTS = {"speed": "rad/s", "i_lh_pist": "A", "i_lh_rod": "A", "diff_pist": "-",
           "diff_rod": "-", "f_lc": "N"}
 COMMANDED_INPUTS = {"cmd_speed": "rad/s", "cmd_i_lh_pist": "A", "cmd_i_lh_rod": "A",
@@ -202,9 +206,16 @@ class RigModel:
         return ()
 
     @property
+    def initial_slots(self) -> dict[str, float]:
+        """Slots of initial states estimated from the recording (slot -> finite-difference
+        step): the fit refines them with every candidate (``diagnosis.fit``)."""
+        return dict(INITIAL_SLOTS)
+
+    @property
     def slots(self) -> dict[str, float]:
         out = {k: 0.0 for k in self.slot_keys}
         out.update(zip(SENSOR_SLOTS, self.sensor, strict=True))
+        out.update(dict.fromkeys(INITIAL_SLOTS, 0.0))
         return out
 
     def regimes(self, recording: Recording) -> dict[str, np.ndarray]:
@@ -263,7 +274,7 @@ class RigModel:
         x0 = (float(rec["x"][0]) - off) / (1.0 + gain) - rig.rig.compliance * f0
         x0 = min(max(x0, 0.0), rig.cylinder.stroke)
         plant = Plant(rig, period=rec.dt, mode=mode, x0=x0, force0=f0,
-                      p_acc0=self.initial_p_acc(rec))
+                      p_acc0=self.initial_p_acc(rec) + float(params["init_p_acc"]))
         try:
             trace = plant.run(cmds)
         except SimulationError:

@@ -8,7 +8,7 @@ import pytest
 
 from diagnosis.effects import REGISTRY
 from diagnosis.inputs import with_inputs
-from hil.rigmodel.evalset import EVALUATION, KINDS, Concealed, rates
+from hil.rigmodel.evalset import EVALUATION, KINDS, SPENT_SEEDS, Concealed, rates
 from hil.rigmodel.model import load_rig_model
 
 #: the seeds of the test recordings the selection rule was tuned on (tests/diagnose)
@@ -17,7 +17,7 @@ TUNING_SEEDS = {1, 2, 3, 4, 5, 7, 11, 12, 13, 21}
 
 def test_the_evaluation_set_is_apart_from_the_tuning_recordings() -> None:
     assert {e.kind for e in EVALUATION} == set(KINDS)
-    assert not {e.seed for e in EVALUATION} & TUNING_SEEDS
+    assert not {e.seed for e in EVALUATION} & (TUNING_SEEDS | SPENT_SEEDS)
     assert len({(e.name, e.seed) for e in EVALUATION}) == len(EVALUATION)
     supported = {e.id for e in REGISTRY.for_model(with_inputs(load_rig_model()))}
     for e in EVALUATION:
