@@ -99,7 +99,7 @@ def diagnose(model: Model, rec: Recording, *, holdout: float = HOLDOUT_FRACTION,
     the nominal model and again together with every candidate (see
     :func:`diagnosis.fit.make_problem`); "before" is then the nominal model at its best.
     """
-    model = with_inputs(model)
+    model = with_inputs(model, rec)
     prob = make_problem(model, rec, holdout, free_nominal=calibrate)
     regimes = model.regimes(rec)
     before = locate(model, prob.with_initial(prob.base), rec, prob.heldout, regimes)

@@ -3,10 +3,14 @@
 Closed loop with the known controller (EMPS benchmark description)::
 
     nu = kp*kv*(qg - q) - kv*qdot,  |nu| <= u_max,   force = gtau*nu
-    M*qddot = gtau*nu + pulses_N - F0 - Fv*qdot - friction(qdot)
+    M*qddot = gtau*nu + f_ext - F0 - Fv*qdot - friction(qdot)
 
 with qdot estimated by the controller as (q_k - q_{k-2})/(2 dt). Inputs: the reference
-``qg`` [m] and, where the recording has it, the external force ``pulses_N`` [N].
+``qg`` [m] and, where the recording has it, an external force ``f_ext`` [N] (zero
+otherwise). No recorded channel is taken for that force by its name: a channel that may
+act on the axis (the benchmark's ``pulses_N``) is an unused channel, and whether it enters
+as a force, and with which gain, is the point-of-entry effect ``entry:CH>force`` of the
+diagnosis (:data:`ENTRY_POINTS`, :mod:`diagnosis.inputs`).
 Outputs: the measured position ``qm`` [m] and the control voltage ``vir`` [V]
 (the recorded vir is the controller output, so a forward run must reproduce both).
 The nominal model is mass + viscous friction; friction, offset and position-sensor
@@ -28,6 +32,7 @@ import numpy as np
 
 from diagnosis import emps_kernel as K
 from diagnosis.effects import REGISTRY
+from diagnosis.inputs import EntryPoint
 from diagnosis.model import Param, add_contributions, check_vector
 from diagnosis.regimes import MotionThresholds, motion_regimes
 from eha_ctrl import paramfile
@@ -37,6 +42,10 @@ from recordings import Recording
 
 #: published EMPS drive and controller constants (EMPS benchmark description, sec. 1.3)
 NOMINAL_TOML = Path(__file__).with_name("emps_nominal.toml")
+
+#: where an unused channel may enter (diagnosis.inputs): a force on the moving mass, up
+#: to 100 N rms (the axis moves with some 20 N of Coulomb friction)
+ENTRY_POINTS = {"force": EntryPoint("f_ext", 100.0, "a force on the moving mass")}
 
 SLOTS = {
     "mass": 0.0, "viscous": 0.0, "coulomb_pos": 0.0, "coulomb_neg": 0.0,
@@ -93,7 +102,12 @@ class EmpsModel:
 
     @property
     def inputs(self) -> dict[str, str]:
-        return {"qg": "m", "pulses_N": "N"}
+        return {"qg": "m", "f_ext": "N"}
+
+    @property
+    def entry_points(self) -> dict[str, EntryPoint]:
+        """Where an unused channel may enter: a force on the moving mass."""
+        return dict(ENTRY_POINTS)
 
     @property
     def outputs(self) -> dict[str, str]:
@@ -178,8 +192,8 @@ def run(p: EmpsParams, vec: Mapping[str, float], rec: Recording,
         raise RecordingError(f"{rec.source}: expected a regular time base, but got jitter "
                              "above 1 % of the period")
     qg = np.ascontiguousarray(rec["qg"])
-    if "pulses_N" in rec.channels:
-        fext = np.ascontiguousarray(rec["pulses_N"])
+    if "f_ext" in rec.channels:
+        fext = np.ascontiguousarray(rec["f_ext"])
     else:
         fext = np.zeros(rec.n)
     nz = np.zeros(rec.n) if noise is None else np.ascontiguousarray(noise, dtype=float)

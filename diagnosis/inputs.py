@@ -20,6 +20,21 @@ bounds and signatures.
 A model declares its suspects as ``input_suspects``: channel -> :class:`InputSuspect`
 (which of the three apply, and the offset's bound in the channel's unit); a model without
 it has none.
+
+Points of entry. A recording often holds channels the model does not use, and one of them
+may act on the system in a way its name or unit does not tell (an external force pulse, a
+second load, a command added to an actuator's). A model declares where an extra input can
+enter as ``entry_points``: name -> :class:`EntryPoint` (the model input the extra quantity
+adds to, and its bound); an entry whose input is a measurement that already contains such
+an addition (a measured speed contains any extra speed command) is not declared. For every
+unused analogue channel CH of the recording (:func:`unused_channels`) and every entry E,
+
+``entry:CH>E``: amplitude [unit of E's input], the input becoming
+    u_E(t) = u_E,recorded(t) + amplitude * CH(t) / rms(CH)
+
+is a candidate (rms over the recording the wrapper was made for, kept with it, so a found
+entry is a fixed gain amplitude/rms(CH) on any later recording). These candidates are
+screened before they are fitted (``Effect.screen_first``).
 """
 
 from __future__ import annotations
@@ -55,6 +70,63 @@ class InputSuspect:
     def kinds(self) -> tuple[str, ...]:
         return tuple(k for k, on in zip(KINDS, (self.gain, self.offset > 0.0, self.delay),
                                         strict=True) if on)
+
+
+@dataclass(frozen=True)
+class EntryPoint:
+    """Where an extra input can enter a model: added to the model input ``channel``, up to
+    ``bound`` in that input's unit; ``doc`` says what it is physically."""
+
+    channel: str
+    bound: float
+    doc: str = ""
+
+
+#: an unused channel with fewer distinct values is a state, flag or counter, not analogue
+MIN_DISTINCT = 16
+#: an unused channel this correlated with a channel the model uses is a copy of it
+COPY_CORRELATION = 0.999
+
+
+def entry_slot(channel: str, entry: str) -> str:
+    """The slot of the unused channel ``channel`` entering at ``entry``."""
+    return f"entry:{channel}>{entry}"
+
+
+def unused_channels(model: Model, rec: Recording) -> dict[str, float]:
+    """The recording's unused analogue channels with their rms: not a model input or
+    output or the time, finite, at least :data:`MIN_DISTINCT` distinct values, and not a
+    copy (|correlation| >= :data:`COPY_CORRELATION`) of a channel the model uses."""
+    used = set(model.inputs) | set(model.outputs) | {rec.time}
+    ref = [np.asarray(rec[c], dtype=float) for c in used if c in rec.channels and c != rec.time]
+    ref = [r for r in ref if np.all(np.isfinite(r)) and np.std(r) > 0]
+    out: dict[str, float] = {}
+    for name in rec.names:
+        if name in used or name not in rec.channels:
+            continue
+        x = np.asarray(rec[name], dtype=float)
+        if x.size != rec.n or not np.all(np.isfinite(x)) or np.unique(x).size < MIN_DISTINCT:
+            continue
+        if any(abs(float(np.corrcoef(x, r)[0, 1])) >= COPY_CORRELATION for r in ref):
+            continue
+        out[name] = float(np.sqrt(np.mean(x ** 2)))
+    return out
+
+
+def _entry_effect(channel: str, entry: str, ep: EntryPoint, unit: str) -> Effect:
+    s = entry_slot(channel, entry)
+    p = Param("amplitude", 0.0, unit, -ep.bound, ep.bound,
+              f"rms of what {channel} adds to {ep.channel} ({ep.doc or entry})",
+              0.01 * ep.bound)
+
+    def contribute(v: Mapping[str, float]) -> Mapping[str, float]:
+        return {s: v[p.name]}
+
+    return Effect(id=s, title=f"the unused channel {channel} entering as {ep.doc or entry}",
+                  params=(p,), slots=frozenset({s}), contribute=contribute,
+                  enters=f"{ep.channel} += amplitude*{channel}/rms({channel})",
+                  signature=Signature(f"large |{channel}|", channel), main=p.name, rank=2,
+                  screen_first=True)
 
 
 def slot(kind: str, channel: str) -> str:
@@ -109,8 +181,15 @@ def recorded(effect: Effect, rec: Recording, model: Model) -> bool:
     """False for an input effect of ``model`` on a channel ``rec`` does not hold (an
     optional input): there is nothing to fit."""
     specs = getattr(model, "input_suspects", {}) or {}
+    entries = getattr(model, "entries", {}) or {}
     return all(s.split(":", 1)[1] in rec.channels for s in effect.slots
-               if s.startswith("input_") and s.split(":", 1)[1] in specs)
+               if s.startswith("input_") and s.split(":", 1)[1] in specs) and all(
+        _entry_channel(s) in rec.channels for s in effect.slots
+        if s.startswith("entry:") and _entry_channel(s) in entries)
+
+
+def _entry_channel(s: str) -> str:
+    return s.split(":", 1)[1].rsplit(">", 1)[0]
 
 
 def shifted(rec: Recording, channel: str, gain: float, offset: float, delay: float
@@ -127,15 +206,18 @@ def shifted(rec: Recording, channel: str, gain: float, offset: float, delay: flo
 class WithInputs:
     """``inner`` with its recorded inputs as suspects (see the module docstring).
 
-    ``corrections`` (slot -> value) are input errors made part of the model by
-    :meth:`with_effects`; they are applied before the ones a fit tries.
+    ``corrections`` (slot -> value) are input errors and entries made part of the model
+    by :meth:`with_effects`; they are applied before the ones a fit tries. ``entries``:
+    the unused channels offered at the inner model's ``entry_points``, with their rms in
+    the recording the wrapper was made for.
     """
 
     inner: Any
     corrections: Mapping[str, float] = field(default_factory=dict)
+    entries: Mapping[str, float] = field(default_factory=dict)
 
     def __getattr__(self, name: str) -> Any:  # the inner model's own attributes
-        if name in ("inner", "corrections"):
+        if name in ("inner", "corrections", "entries"):
             raise AttributeError(name)
         return getattr(self.inner, name)
 
@@ -156,9 +238,14 @@ class WithInputs:
         return self.inner.params
 
     @property
+    def entry_points(self) -> Mapping[str, EntryPoint]:
+        return getattr(self.inner, "entry_points", {}) or {}
+
+    @property
     def input_slots(self) -> tuple[str, ...]:
-        specs: Mapping[str, InputSuspect] = self.inner.input_suspects
-        return tuple(slot(k, ch) for ch, spec in specs.items() for k in spec.kinds())
+        specs: Mapping[str, InputSuspect] = getattr(self.inner, "input_suspects", {}) or {}
+        return (tuple(slot(k, ch) for ch, spec in specs.items() for k in spec.kinds())
+                + tuple(entry_slot(ch, e) for ch in self.entries for e in self.entry_points))
 
     @property
     def slots(self) -> dict[str, float]:
@@ -176,7 +263,22 @@ class WithInputs:
                        for k in KINDS)
             if g or o or d:
                 changed[ch] = shifted(rec, ch, g, o, d)
-        return rec.with_channels(changed, {c: rec.units[c] for c in changed}) if changed else rec
+        for ch, rms in self.entries.items():
+            if ch not in rec.channels or rms == 0.0:
+                continue
+            for e, ep in self.entry_points.items():
+                s = entry_slot(ch, e)
+                a = float(params.get(s, 0.0)) + self.corrections.get(s, 0.0)
+                if a:
+                    base = changed.get(ep.channel)
+                    if base is None:
+                        base = (rec[ep.channel] if ep.channel in rec.channels
+                                else np.zeros(rec.n))
+                    changed[ep.channel] = base + a * np.asarray(rec[ch], dtype=float) / rms
+        if not changed:
+            return rec
+        units = {c: rec.units[c] if c in rec.channels else self.inner.inputs[c] for c in changed}
+        return rec.with_channels(changed, units)
 
     def simulate(self, params: Mapping[str, float], recording: Recording) -> dict[str, np.ndarray]:
         own = set(self.input_slots)
@@ -184,7 +286,7 @@ class WithInputs:
         return self.inner.simulate(inner, self._recording(params, recording))
 
     def with_params(self, values: Mapping[str, float]) -> WithInputs:
-        return WithInputs(self.inner.with_params(values), self.corrections)
+        return WithInputs(self.inner.with_params(values), self.corrections, self.entries)
 
     def with_effects(self, values: Mapping[str, Mapping[str, float]]) -> WithInputs:
         own = set(self.input_slots)
@@ -194,24 +296,48 @@ class WithInputs:
             (v,) = vals.values()
             corr[eid] = corr.get(eid, 0.0) + float(v)
         rest = {k: v for k, v in values.items() if k not in own}
-        return WithInputs(self.inner.with_effects(rest) if rest else self.inner, corr)
+        return WithInputs(self.inner.with_effects(rest) if rest else self.inner, corr,
+                          self.entries)
 
     def to_toml(self) -> str:
         text = self.inner.to_toml()
         if not any(self.corrections.values()):
             return text
         lines = ["# recorded inputs corrected before the replay (not part of the model file):"]
-        lines += [f"#   {k} = {v!r}" for k, v in sorted(self.corrections.items()) if v]
+        for k, v in sorted(self.corrections.items()):
+            if not v:
+                continue
+            if k.startswith("entry:"):
+                ch = _entry_channel(k)
+                ep = self.entry_points[k.rsplit(">", 1)[1]]
+                unit = self.inner.inputs.get(ep.channel, "?")
+                lines.append(f"#   {k} = {v!r} {unit} rms, i.e. {ep.channel} += "
+                             f"{v / self.entries[ch]!r} {unit} per unit of {ch}")
+            else:
+                lines.append(f"#   {k} = {v!r}")
         return "\n".join(lines) + "\n" + text
 
 
-def with_inputs(model: Model) -> Model:
-    """``model`` with its input suspects (itself if it declares none, or is wrapped)."""
-    if isinstance(model, WithInputs) or not getattr(model, "input_suspects", None):
+def with_inputs(model: Model, rec: Recording | None = None) -> Model:
+    """``model`` with its input suspects and, given the recording ``rec``, the points of
+    entry of ``rec``'s unused channels (itself if it declares neither, or is wrapped)."""
+    if isinstance(model, WithInputs):
+        return model
+    points: Mapping[str, EntryPoint] = getattr(model, "entry_points", {}) or {}
+    entries = unused_channels(model, rec) if rec is not None and points else {}
+    if not getattr(model, "input_suspects", None) and not entries:
         return model
     from diagnosis.effects import REGISTRY
 
-    for eff in input_effects(model):
+    effects = input_effects(model)
+    for ch in entries:
+        for e, ep in points.items():
+            if ep.channel not in model.inputs:
+                raise ParamError(f"model '{model.name}': entry point '{e}' adds to "
+                                 f"'{ep.channel}', which is not one of its inputs "
+                                 f"{sorted(model.inputs)}")
+            effects.append(_entry_effect(ch, e, ep, model.inputs[ep.channel]))
+    for eff in effects:
         if eff.id not in REGISTRY.effects:
             REGISTRY.register(eff)
-    return WithInputs(model)
+    return WithInputs(model, entries=entries)

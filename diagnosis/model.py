@@ -83,6 +83,10 @@ class Effect:
     #: time resolution (its channels are sampled at an unknown phase within the period),
     #: so a fitted set with such a member does not pay.
     resolution_samples: float = 0.0
+    #: fitted alone only if its screening step (one Gauss-Newton step from the nominal
+    #: model, :func:`diagnosis.fit.screen`) gains; for the effects of a recording's
+    #: unused channels, whose number the recording sets
+    screen_first: bool = False
 
     def param(self, name: str) -> Param:
         """The parameter called ``name``."""

@@ -11,6 +11,10 @@ Selection rule (named constants below):
    likelihood, ``n ln(RSS/n) + k ln n``) is at least ``MIN_BIC_DROP`` below, and the
    recording resolves it (a pure delay of at least half a sample: the effect's
    ``resolution_samples``; the same holds for sets below);
+   An effect marked ``screen_first`` (a point of entry of an unused channel: their number
+   depends on the recording) is fitted alone only if its screening step from the nominal
+   model (see 2.) gains at least ``SCREEN_GAIN_PCT`` % held-out; otherwise it is no
+   candidate at all;
 2. each of the ``TOP_BASES`` best paying effects is paired with every other supported
    effect using disjoint slots. A pair is first screened: one Gauss-Newton step in the
    added effect's parameters, the base held at its optimum (a few simulations); only a
@@ -155,6 +159,13 @@ def select(prob: Problem, *, candidates: Sequence[str] | None = None, max_effect
         dup = set(getattr(prob.model, "nominal_slots", ()))
         ids = [i for i in ids if not REGISTRY.get(i).slots <= dup]
     nominal = nominal_fit(prob)
+    screened: dict[tuple[str, ...], float] = {}
+    first = [i for i in ids if REGISTRY.get(i).screen_first]
+    if first:
+        gains = _map(prob, screen, [(nominal, i) for i in first], workers,
+                     "screening unused channels")
+        screened.update({(i,): g for i, g in zip(first, gains, strict=True)})
+        ids = [i for i in ids if screened.get((i,), SCREEN_GAIN_PCT) >= SCREEN_GAIN_PCT]
     singles = fit_many(prob, [((i,), None) for i in ids], workers, "single effects")
     singles = [_with_gain(f, nominal) for f in singles]
     good = sorted((f for f in singles if pays(f, nominal)), key=lambda f: f.heldout_rms)
@@ -162,7 +173,6 @@ def select(prob: Problem, *, candidates: Sequence[str] | None = None, max_effect
     kept: list[CandidateFit] = list(good)
     combos: list[CandidateFit] = []
     frontier: list[CandidateFit] = good[:TOP_BASES]
-    screened: dict[tuple[str, ...], float] = {}
     for size in range(2, max_effects + 1):
         cands: list[tuple[tuple[str, ...], CandidateFit, str]] = []
         queued: set[tuple[str, ...]] = set()

@@ -70,12 +70,14 @@ def synthesise(
     resolution: float = 0.0,
     profile: MoveProfile | None = None,
     seed: int = 0,
+    external_force: np.ndarray | None = None,
 ) -> Recording:
     """A recording (t, qg, qm, vir) of the EMPS model with effects ``truth`` added.
 
     ``truth[effect_id][param]`` are the hidden effect values; ``noise`` is the standard
     deviation [m] of the position-sensor noise inside the loop; ``resolution`` [m] the
-    quantisation step of the sensor (0 = none).
+    quantisation step of the sensor (0 = none); ``external_force`` [N], one value per
+    sample, acts on the truth's moving mass and is not recorded.
     """
     model = model or emps.load_model()
     profile = profile or MoveProfile()
@@ -85,8 +87,10 @@ def synthesise(
     effects = [REGISTRY.get(k) for k in truth]
     vec = compose(model, effects, truth, full_vector(model))
     rng = np.random.default_rng(seed + 1)
-    start = Recording.from_arrays({"t": t, "qg": qg, "qm": np.full(n, qg[0])},
-                                  {"t": "s", "qg": "m", "qm": "m"}, source="<synthetic>")
+    fext = np.zeros(n) if external_force is None else np.asarray(external_force, dtype=float)
+    start = Recording.from_arrays({"t": t, "qg": qg, "qm": np.full(n, qg[0]), "f_ext": fext},
+                                  {"t": "s", "qg": "m", "qm": "m", "f_ext": "N"},
+                                  source="<synthetic>")
     out = emps.run(model.p, vec, start, noise=rng.normal(0.0, noise, n),
                    resolution=resolution)
     name = "+".join(truth) or "nominal"

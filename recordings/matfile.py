@@ -17,7 +17,6 @@ EMPS_CHANNELS: dict[str, str] = {
     "qm": "m",
     "qg": "m",
     "vir": "V",
-    "pulses_N": "N",
 }
 #: scalar gains stored in the file
 EMPS_CONSTANTS: dict[str, str] = {"kp": "1/s", "kv": "V/(m/s)", "gtau": "N/V"}
@@ -56,12 +55,13 @@ def _extra(name: str, a: np.ndarray, n: int, channels: dict[str, np.ndarray],
 
 
 def from_emps_mat(path: str | os.PathLike[str]) -> Recording:
-    """Load an EMPS benchmark file: qm, qg [m], vir [V], t [s], optional pulses_N [N].
+    """Load an EMPS benchmark file: qm, qg [m], vir [V], t [s].
 
     ``vir`` is the control voltage nu computed by the controller (it is called a force
     in the benchmark description; the force is gtau*vir). The gains kp, kv, gtau become
     ``constants``. Every other numeric variable is kept too (:func:`_extra`), with the
-    unit ``?``.
+    unit ``?``: the benchmark's ``pulses_N`` among them, whose name suggests a force in N
+    (what it does comes out of the data, see :mod:`diagnosis.inputs`).
     """
     p = Path(path)
     try:

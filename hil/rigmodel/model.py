@@ -44,7 +44,7 @@ import numpy as np
 from scipy.ndimage import binary_dilation
 from scipy.signal import lfilter
 
-from diagnosis.inputs import InputSuspect
+from diagnosis.inputs import EntryPoint, InputSuspect
 from diagnosis.model import Param, check_vector
 from diagnosis.regimes import MotionThresholds, motion_regimes
 from eha_ctrl import paramfile
@@ -108,6 +108,12 @@ INPUT_SUSPECTS = {**{c: InputSuspect(offset=o) for c, o in _ANALOGUE.items()},
                   **{c: InputSuspect(gain=False) for c in _ON_OFF}}
 COMMANDED_SUSPECTS = {("f_lc" if c == "f_lc" else f"cmd_{c}"): s
                       for c, s in INPUT_SUSPECTS.items()}
+#: where an unused channel may enter (diagnosis.inputs): a force on the moving mass (the
+#: load force input); in the commanded replay also a speed added to the motor's command
+#: (the measured speed of the measured replay would already contain it)
+ENTRY_POINTS = {"force": EntryPoint("f_lc", 2000.0, "a force on the rod")}
+COMMANDED_ENTRY_POINTS = {**ENTRY_POINTS, "speed": EntryPoint(
+    "cmd_speed", 20.0, "a speed added to the motor's command")}
 # the prediction is the sensors' expected reading: no noise and no quantisation (a
 # quantised prediction is a staircase in the effect parameters, which the fit cannot use)
 _NOISELESS = {"sensors.pressure_noise": 0.0, "sensors.position_noise": 0.0,
@@ -200,6 +206,11 @@ class RigModel:
     def input_suspects(self) -> dict[str, InputSuspect]:
         """What may be wrong with each recorded input (see :mod:`diagnosis.inputs`)."""
         return dict(COMMANDED_SUSPECTS if self.commanded else INPUT_SUSPECTS)
+
+    @property
+    def entry_points(self) -> dict[str, EntryPoint]:
+        """Where an unused channel may enter (see :mod:`diagnosis.inputs`)."""
+        return dict(COMMANDED_ENTRY_POINTS if self.commanded else ENTRY_POINTS)
 
     @property
     def params(self) -> tuple[Param, ...]:

@@ -18,8 +18,8 @@ EMPS = Path("/work/shared/data/emps/DATA_EMPS.mat")
 def _hold(n: int, q: float, fext: float) -> Recording:
     t = np.arange(n) * 1e-3
     return Recording.from_arrays(
-        {"t": t, "qg": np.full(n, q), "qm": np.full(n, q), "pulses_N": np.full(n, fext)},
-        {"t": "s", "qg": "m", "qm": "m", "pulses_N": "N"}, source="<hold>")
+        {"t": t, "qg": np.full(n, q), "qm": np.full(n, q), "f_ext": np.full(n, fext)},
+        {"t": "s", "qg": "m", "qm": "m", "f_ext": "N"}, source="<hold>")
 
 
 def test_constant_external_force_gives_the_static_position_error() -> None:
