@@ -398,10 +398,81 @@ class RigProfile:
     p_acc0: float = 3.0e5  # initial accumulator pressure [Pa abs]
 
 
+@dataclass(frozen=True)
+class Acquisition:
+    """A truth that differs from the diagnosis model as a real rig and its data logger do.
+
+    The plant runs at ``substeps`` times the recording's rate (the drives and the rig's
+    force control stay at their 4 kHz: fewer device slots per period), noiseless; the
+    pressure sensors are first-order low-passes of ``pressure_bandwidth`` [Hz]; every
+    sample is taken at its nominal time plus a uniform jitter of +-``jitter`` [s]
+    (interpolated on the fine run) but stamped at the nominal time; then the sensors'
+    noise and quantisation of the rig file are added (pressures, position, load force).
+    """
+
+    substeps: int = 4
+    pressure_bandwidth: float = 1500.0
+    jitter: float = 5e-5
+
+    def __post_init__(self) -> None:
+        if not 1 <= self.substeps <= 16:
+            raise ParamError(f"acquisition substeps: expected 1 <= value <= 16, but got "
+                             f"{self.substeps}")
+        if self.pressure_bandwidth <= 0.0 or not 0.0 <= self.jitter < 5e-4:
+            raise ParamError("acquisition: expected pressure_bandwidth > 0 Hz and "
+                             f"0 <= jitter < 0.5 ms, but got {self.pressure_bandwidth} Hz "
+                             f"and {self.jitter} s")
+
+
+_PRESSURES = ("p_pist", "p_rod", "p_A", "p_B", "p_acc")
+
+
+def _acquired(truth: RigParams, prof: RigProfile, cmds: np.ndarray, dt: float, seed: int,
+              acq: Acquisition, sensor: tuple[float, float, float]) -> dict[str, np.ndarray]:
+    """The measured channels of one run of ``truth`` acquired as ``acq`` says."""
+    s = acq.substeps
+    slots = int(truth.solver.device_slots)
+    quiet = paramfile.replace(truth, {
+        **{k: 0.0 for k in _NOISELESS},
+        "solver.device_slots": max(1, slots // s)}, source="<truth, acquired>")
+    plant = Plant(quiet, period=dt / s, x0=prof.x0, force0=prof.force, p_acc0=prof.p_acc0,
+                  seed=seed)
+    trace = plant.run(np.repeat(cmds, s, axis=0))
+    n = cmds.shape[0]
+    h = dt / s
+    tf = trace.t - trace.t[0] + h  # the fine run's sample times from its start [s]
+    rng = np.random.default_rng(seed + 11)
+    at = dt * np.arange(1, n + 1) + rng.uniform(-acq.jitter, acq.jitter, n)
+    at = np.clip(at, tf[0], tf[-1])
+    a = np.exp(-2.0 * np.pi * acq.pressure_bandwidth * h)
+    sn = truth.sensors
+    out: dict[str, np.ndarray] = {}
+    for name in L.MEAS_NAMES:
+        y = trace.channel(name)
+        if name in _PRESSURES:
+            y, _ = lfilter([1.0 - a], [1.0, -a], y, zi=[a * y[0]])
+        if name in ("diff_pist", "diff_rod", "inverter_state", "valve_fault"):
+            out[name] = y[s - 1::s].copy()  # states: the value at the nominal time
+            continue
+        out[name] = np.interp(at, tf, y)
+    for name in _PRESSURES:
+        v = out[name] + rng.normal(0.0, sn.pressure_noise, n)
+        out[name] = np.clip(sn.pressure_resolution * np.round(v / sn.pressure_resolution),
+                            0.0, sn.pressure_range)
+    x = np.interp(at, tf, trace.x) + rng.normal(0.0, sn.position_noise, n)
+    out["x"] = sensed_position(x, sensor, dt, sn.position_resolution, sn.position_range)
+    q = sn.speed_resolution * 2.0 * np.pi / 60.0  # [rad/s] of 1 rpm
+    out["speed"] = q * np.round(out["speed"] / q) if q > 0.0 else out["speed"]
+    f = out["f_lc"] + rng.normal(0.0, sn.force_noise, n)
+    out["f_lc"] = sn.force_resolution * np.round(f / sn.force_resolution)
+    return out
+
+
 def synthesise_rig(changes: Mapping[str, float], *, duration: float = 4.0, seed: int = 0,
                    rig: RigParams | None = None, valve_period: float = 0.0,
                    profile: RigProfile | None = None,
-                   sensor: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> Recording:
+                   sensor: tuple[float, float, float] = (0.0, 0.0, 0.0),
+                   acquisition: Acquisition | None = None) -> Recording:
     """A recording of the rig (rig mode, sensor noise on) with rig parameters ``changes``.
 
     ``changes`` maps dotted rig keys to new values (the hidden truth); ``profile`` is the
@@ -409,6 +480,8 @@ def synthesise_rig(changes: Mapping[str, float], *, duration: float = 4.0, seed:
     = (offset [m], gain error [-], lag [s]) of the position sensor in the truth: it acts
     on the true position before the sensor's noise and quantisation. Besides every
     measured channel the recording holds the commands (``cmd_*``, see :data:`COMMANDS`).
+    ``acquisition``: a truth that is not the diagnosis model's run (:class:`Acquisition`);
+    None: the plant at the recording's rate with its own sensor models.
     """
     base = rig if rig is not None else load_rig()
     truth = paramfile.replace(base, dict(changes), source="<truth>")
@@ -432,15 +505,23 @@ def synthesise_rig(changes: Mapping[str, float], *, duration: float = 4.0, seed:
         cmds[closed, L.C_SPEED] = 0.0
     cmds[:, L.C_FORCE] = prof.force + prof.force_amplitude * np.sin(
         2 * np.pi * prof.force_frequency * t)
-    plant = Plant(truth, period=dt, x0=prof.x0, force0=prof.force, p_acc0=prof.p_acc0,
-                  seed=seed)
     name = ", ".join(f"{k}={v}" for k, v in changes.items()) or "reference rig"
     if any(sensor):
         name += f", position sensor (offset, gain error, lag) {sensor}"
-    trace = plant.run(cmds)
-    rec = recording_from_trace(trace, f"<synthetic rig: {name}, seed {seed}>")
     ch = {c: cmds[:, col].copy() for c, col in COMMANDS.items()}
     units = dict(COMMAND_UNITS)
+    if acquisition is not None:
+        meas = _acquired(truth, prof, cmds, dt, seed, acquisition, sensor)
+        meas["t"] = t
+        units.update(zip(L.MEAS_NAMES, _units(), strict=True))
+        units["t"] = "s"
+        name += f", acquired {acquisition}"
+        return Recording.from_arrays({**meas, **ch}, units,
+                                     source=f"<synthetic rig: {name}, seed {seed}>")
+    plant = Plant(truth, period=dt, x0=prof.x0, force0=prof.force, p_acc0=prof.p_acc0,
+                  seed=seed)
+    trace = plant.run(cmds)
+    rec = recording_from_trace(trace, f"<synthetic rig: {name}, seed {seed}>")
     if any(sensor):
         s = truth.sensors
         rng = np.random.default_rng(seed + 7)

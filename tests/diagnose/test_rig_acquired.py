@@ -1,0 +1,55 @@
+"""The rig diagnosis against a truth that is not the diagnosis model's own run.
+
+The truth (:class:`hil.rigmodel.model.Acquisition`) runs the plant four times finer than
+the recording with the drives and the rig's force control at their own rate, low-passes the
+pressure sensors at 1.5 kHz, samples every channel with +-50 us of jitter but stamps it on
+the nominal grid, then adds the sensors' noise and quantisation. The diagnosis replays it at
+the recording's rate with its noiseless sensors, with the whole library (37 candidates and
+the unused channels' points of entry), up to pairs. Nothing may be claimed on the clean
+recording; a hidden Coulomb friction must be named alone and recovered within 15 %.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from diagnosis.diagnosis import diagnose
+from eha_ctrl import paramfile
+from hil.rigmodel.model import Acquisition, load_rig_model, synthesise_rig
+
+SEED = 52  # no other test or the evaluation set uses it
+
+
+def _recording(changes: dict[str, float]):
+    return synthesise_rig(changes, duration=3.0, seed=SEED, acquisition=Acquisition())
+
+
+def test_the_acquired_truth_differs_from_the_plant_s_own_recording() -> None:
+    own = synthesise_rig({}, duration=0.5, seed=SEED)
+    acq = synthesise_rig({}, duration=0.5, seed=SEED, acquisition=Acquisition())
+    assert own.names == acq.names and np.allclose(own.t, acq.t, rtol=0, atol=1e-9)
+    for c in ("p_pist", "x", "speed", "f_lc"):
+        assert not np.array_equal(own[c], acq[c]), c
+        # the same run within its sensors' noise
+        assert np.sqrt(np.mean((own[c] - acq[c]) ** 2)) < 0.05 * np.ptp(own[c]), c
+    with pytest.raises(Exception, match="substeps"):
+        Acquisition(substeps=0)
+
+
+@pytest.mark.slow
+def test_a_clean_acquired_recording_names_nothing() -> None:
+    d = diagnose(load_rig_model(), _recording({}), max_effects=2)
+    assert d.selection.nothing_missing, d.selection.chosen.ids
+    assert not d.unexplained, d.unexplained
+
+
+@pytest.mark.slow
+def test_coulomb_friction_is_found_in_an_acquired_recording() -> None:
+    flat = paramfile.flatten(load_rig_model().rig)
+    keys = ("friction.coulomb_pos", "friction.coulomb_neg")
+    d = diagnose(load_rig_model(), _recording({k: flat[k] + 200.0 for k in keys}),
+                 max_effects=2)
+    assert d.selection.chosen.ids == ("coulomb_friction",), d.selection.chosen.ids
+    assert d.selection.chosen.values["coulomb_friction"]["Fc"] == pytest.approx(200.0, rel=0.15)
+    assert d.after.errors["x"] < 0.2 * d.before.errors["x"]
