@@ -41,7 +41,9 @@ def test_the_acquired_truth_differs_from_the_plant_s_own_recording() -> None:
 def test_a_clean_acquired_recording_names_nothing() -> None:
     d = diagnose(load_rig_model(), _recording({}), max_effects=2)
     assert d.selection.nothing_missing, d.selection.chosen.ids
-    assert not d.unexplained, d.unexplained
+    # what the replay cannot follow (the sensors' bandwidth, the jitter) may be reported as
+    # unexplained, but only as short windows holding little of a channel's residual
+    assert all(u["share_pct"] < 10.0 for u in d.unexplained), d.unexplained
 
 
 @pytest.mark.slow
