@@ -86,6 +86,9 @@ class EntryPoint:
 MIN_DISTINCT = 16
 #: an unused channel this correlated with a channel the model uses is a copy of it
 COPY_CORRELATION = 0.999
+#: a channel whose samples are less correlated with their neighbours is not band-limited
+#: (a checksum, a random code): nothing physical it drives could follow it
+MIN_AUTOCORRELATION = 0.5
 
 
 def entry_slot(channel: str, entry: str) -> str:
@@ -95,7 +98,8 @@ def entry_slot(channel: str, entry: str) -> str:
 
 def unused_channels(model: Model, rec: Recording) -> dict[str, float]:
     """The recording's unused analogue channels with their rms: not a model input or
-    output or the time, finite, at least :data:`MIN_DISTINCT` distinct values, and not a
+    output or the time, finite, at least :data:`MIN_DISTINCT` distinct values,
+    band-limited (lag-1 autocorrelation at least :data:`MIN_AUTOCORRELATION`), and not a
     copy (|correlation| >= :data:`COPY_CORRELATION`) of a channel the model uses."""
     used = set(model.inputs) | set(model.outputs) | {rec.time}
     ref = [np.asarray(rec[c], dtype=float) for c in used if c in rec.channels and c != rec.time]
@@ -106,6 +110,8 @@ def unused_channels(model: Model, rec: Recording) -> dict[str, float]:
             continue
         x = np.asarray(rec[name], dtype=float)
         if x.size != rec.n or not np.all(np.isfinite(x)) or np.unique(x).size < MIN_DISTINCT:
+            continue
+        if float(np.corrcoef(x[1:], x[:-1])[0, 1]) < MIN_AUTOCORRELATION:
             continue
         if any(abs(float(np.corrcoef(x, r)[0, 1])) >= COPY_CORRELATION for r in ref):
             continue

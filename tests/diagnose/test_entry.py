@@ -51,12 +51,14 @@ def _recording(acting: bool, seed: int = 31) -> Recording:
 def test_only_analogue_channels_that_are_no_copies_are_offered() -> None:
     t = np.arange(2000) * 1e-3
     rng = np.random.default_rng(1)
+    smooth = np.convolve(rng.normal(size=t.size), np.ones(50) / 50, mode="same")
+    names = ("t", "qg", "qm", "vir", "analogue", "flag", "counter", "copy", "crc")
     rec = Recording.from_arrays(
         {"t": t, "qg": np.sin(t), "qm": np.sin(t), "vir": np.cos(t),
-         "analogue": rng.normal(size=t.size), "flag": (t > 1.0).astype(float),
-         "counter": np.arange(t.size) % 8, "copy": 2.0 * np.sin(t) + 1.0},
-        {c: "?" for c in ("t", "qg", "qm", "vir", "analogue", "flag", "counter", "copy")},
-        source="<channels>")
+         "analogue": smooth, "flag": (t > 1.0).astype(float),
+         "counter": np.arange(t.size) % 8, "copy": 2.0 * np.sin(t) + 1.0,
+         "crc": rng.integers(0, 256, t.size).astype(float)},
+        dict.fromkeys(names, "?"), source="<channels>")
     got = unused_channels(load_model(), rec)
     assert list(got) == ["analogue"]
     assert got["analogue"] == pytest.approx(float(np.sqrt(np.mean(rec["analogue"] ** 2))))
