@@ -157,17 +157,19 @@ def test_real_time_on_three_buses_runs_the_drives() -> None:
                        lockstep=False, drive_bus=d[0])
     rig = RigProcess(m[0], plant, nodes, drive_bus=d[0], valve_bus=v[0])
     io = BusIO(m[1], Codec(), drive_bus=d[1], valve_bus=v[1],
-                    # the rig is a thread here, sharing the GIL with the loop and the test:
-                    # on a loaded machine an SDO answer can take longer than the 0.5 s
-                    # a real drive gets; the frames on the buses are what this test checks
-                    inverter=cia402_factory(node_id=5, sync_producer=True, sdo_timeout=5.0),
+                    # the rig is a thread here, stepping its plant in real time and sharing
+                    # the GIL with the loop and the test: an SDO answer can take far longer
+                    # than the 0.5 s a real drive gets (up to 0.9 s per exchange was seen,
+                    # and once no answer within 5 s); the frames on the buses are what this
+                    # test checks
+                    inverter=cia402_factory(node_id=5, sync_producer=True, sdo_timeout=20.0),
                     valves=mapped_factory(DRIVES.mapping_path))
     loop = ControlLoop(io, make_step())
-    rt = threading.Thread(target=rig.run_realtime, kwargs={"duration": 60.0})
+    rt = threading.Thread(target=rig.run_realtime, kwargs={"duration": 120.0})
     rt.start()
     inv = io.inverter
     try:
-        start_backends(io, timeout=10.0)
+        start_backends(io, timeout=60.0)
         for _ in range(100):  # 0.2 s at a time until the drive has answered enough SYNCs
             loop.run_realtime(duration=0.2)
             if inv.counts["tpdo1"] > 100 and inv.counts["heartbeat"] > 5:
