@@ -20,6 +20,7 @@ The reader waits with ``select`` on the buses' file descriptors where every bus 
 
 from __future__ import annotations
 
+import heapq
 import select
 import time
 from collections.abc import Sequence
@@ -38,7 +39,12 @@ class MergedReader:
         if not buses:
             raise ValueError("MergedReader: expected at least one bus, but got none")
         self.buses = list(buses)
-        self._buf: list[tuple[float, int, bool, can.Message]] = []  # (ts, seq, confirmed, msg)
+        #: confirmed frames, a heap on (receive time, sequence); the frames of the last
+        #: drain wait in ``_new`` until the next drain confirms them. A heap, not a list
+        #: scanned per frame: a reader that falls behind a busy bus must not get slower
+        #: with its backlog (it did, until a drive's SDO answer waited for seconds)
+        self._heap: list[tuple[float, int, can.Message]] = []
+        self._new: list[tuple[float, int, can.Message]] = []
         self._seq = 0
         try:
             self._fds: list[int] | None = [b.fileno() for b in self.buses]
@@ -47,11 +53,13 @@ class MergedReader:
 
     def _drain(self) -> None:
         """Confirm what is buffered, then take every frame now waiting on every bus."""
-        self._buf = [(ts, s, True, m) for ts, s, _, m in self._buf]
+        for item in self._new:
+            heapq.heappush(self._heap, item)
+        self._new = []
         for bus in self.buses:
             while (msg := bus.recv(timeout=0.0)) is not None:
                 self._seq += 1
-                self._buf.append((float(msg.timestamp), self._seq, False, msg))
+                self._new.append((float(msg.timestamp), self._seq, msg))
 
     def _wait(self, timeout: float) -> None:
         if self._fds is not None:
@@ -64,11 +72,11 @@ class MergedReader:
         end = None if timeout is None else time.monotonic() + timeout
         while True:
             self._drain()
-            if self._buf:
-                i = min(range(len(self._buf)), key=lambda j: self._buf[j][:2])
-                if self._buf[i][2]:
-                    return self._buf.pop(i)[3]
-                continue  # one more drain confirms it
+            if self._heap or self._new:
+                first_new = min((f[:2] for f in self._new), default=None)
+                if self._heap and (first_new is None or self._heap[0][:2] < first_new):
+                    return heapq.heappop(self._heap)[2]
+                continue  # the first frame is unconfirmed: one more drain confirms it
             left = None if end is None else end - time.monotonic()
             if left is not None and left <= 0:
                 return None
