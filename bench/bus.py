@@ -35,7 +35,12 @@
   overruns (a rig that falls behind delays every frame the daemon waits for). The daemon
   runs under cProfile with ``--loop-profile FILE``. The daemon is the period's clock
   (``period_sync``, it sends the SYNC the rig's nodes answer); ``--loop-tick`` runs it
-  on its clock tick instead (``period_sync = false``), for comparison.
+  on its clock tick instead (``period_sync = false``), for comparison. By default the daemon
+  polls in its waits (``busy_poll = true``, docs/bus.md) pinned to the last CPU, with the rig
+  and this host process on the others (``set_up``); ``--loop-sleep`` lets it sleep in its waits
+  and ``--loop-no-pin`` pins nothing. ``machine_floor``, measured just before the run: how late
+  a 0.4 ms sleep wakes under SCHED_FIFO (p50/p99) and how often a thread that never sleeps is
+  held up for more than 0.3 ms (per second), i.e. what the machine does to any loop.
 
 * with ``--recording FILE``: the measured load of every bus in a recording (e.g. a
   ``replay --bus socketcan:vcan0 --drive-bus socketcan:vcan1 --valve-bus
@@ -234,10 +239,51 @@ def udp_latency(n: int) -> dict[str, float] | str:
     return json.loads(res.stdout.strip().splitlines()[-1])
 
 
-def loop_inner(seconds: float, tick: bool = False, profile: str | None = None) -> dict[str, object]:
+FLOOR_PROBE = """
+import json, os, time
+try:
+    os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(50))
+    fifo = True
+except OSError:
+    fifo = False
+late = []
+for _ in range(2000):
+    t0 = time.monotonic(); time.sleep(4e-4); late.append(time.monotonic() - t0 - 4e-4)
+late.sort()
+os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+held, t_end = 0, time.monotonic() + 1.0
+last = time.monotonic()
+while last < t_end:
+    t = time.monotonic()
+    held += t - last > 3e-4
+    last = t
+print(json.dumps({"fifo": fifo, "p50": late[1000] * 1e6, "p99": late[1980] * 1e6,
+                  "held_per_s": held}))
+"""
+
+
+def machine_floor(cpu: int | None) -> dict[str, object]:
+    """What the machine itself does to a real-time loop, measured before the run: how late a
+    0.4 ms sleep wakes (SCHED_FIFO where granted; p50/p99 of 2000) and how often a thread
+    that never sleeps is held up for more than 0.3 ms (per second, on the daemon's CPU)."""
+    pre = (lambda: os.sched_setaffinity(0, {cpu})) if cpu is not None else None
+    res = subprocess.run([sys.executable, "-c", FLOOR_PROBE], capture_output=True, text=True,
+                         timeout=60, preexec_fn=pre)
+    if res.returncode != 0:
+        return {"error": res.stderr.strip()[-200:]}
+    f = json.loads(res.stdout)
+    return {"sleep_wakeup_late_p50_us": round(f["p50"], 1),
+            "sleep_wakeup_late_p99_us": round(f["p99"], 1), "sleep_sched_fifo": f["fifo"],
+            "spinning_thread_held_over_300us_per_s": f["held_per_s"]}
+
+
+def loop_inner(seconds: float, tick: bool = False, profile: str | None = None,
+               sleep: bool = False, pin: bool = True) -> dict[str, object]:
     """In the private namespace: rig + daemon in real time on udp_multicast, we are the host
     (``tick``: the daemon steps on its clock tick, not on the period's inputs; ``profile``:
-    run the daemon under cProfile and write its statistics to this file)."""
+    run the daemon under cProfile and write its statistics to this file; ``sleep``: the
+    daemon sleeps in its waits instead of polling (``busy_poll = false``); ``pin``: the
+    daemon on the last CPU, rig and host on the others)."""
     import math
     import tempfile
 
@@ -247,17 +293,27 @@ def loop_inner(seconds: float, tick: bool = False, profile: str | None = None) -
     tmp = tempfile.mkdtemp()
     stats = os.path.join(tmp, "loop.json")
     common = ["--interface", "udp_multicast", "--channel", group]
-    config = []
+    ncpu = os.cpu_count() or 1
+    daemon_cpu = ncpu - 1 if pin and ncpu >= 2 else None
+    others = set(range(ncpu - 1)) if daemon_cpu is not None else None
+    lines = [f"busy_poll = {'false' if sleep else 'true'}"]
     if tick:
-        with open(os.path.join(tmp, "daemon.toml"), "w") as fh:
-            fh.write("period_sync = false\n")
-        config = ["--config", fh.name]
+        lines.append("period_sync = false")
+    if daemon_cpu is not None:
+        lines.append(f"cpu = {daemon_cpu}")
+        os.sched_setaffinity(0, others)  # the host
+    with open(os.path.join(tmp, "daemon.toml"), "w") as fh:
+        fh.write("\n".join(lines) + "\n")
+    config = ["--config", fh.name]
+    floor = machine_floor(daemon_cpu)
     # the rig runs until the daemon is done (stopped by SIGTERM then; the duration only bounds
     # a rig left behind): the daemon's start-up takes seconds on a loaded machine
     rig_log = open(os.path.join(tmp, "rig.log"), "w")  # noqa: SIM115 - closed below
     rig = subprocess.Popen([sys.executable, "-m", "hil", "rig", *common, "--x0", "0.15",
                             "--duration", str(seconds + 600.0)], stdout=subprocess.PIPE,
-                           stderr=rig_log, text=True)
+                           stderr=rig_log, text=True,
+                           preexec_fn=(lambda: os.sched_setaffinity(0, others)) if others
+                           else None)
     assert rig.stdout is not None
     rig.stdout.readline()
     prof = ["-m", "cProfile", "-o", os.path.abspath(profile)] if profile else []
@@ -291,6 +347,9 @@ def loop_inner(seconds: float, tick: bool = False, profile: str | None = None) -
     if m:
         out["rig"] = {"periods": int(m[1]), "overruns": int(m[2]),
                       "overrun_rate_pct": 100.0 * int(m[2]) / max(1, int(m[1]))}
+    out["set_up"] = {"busy_poll": not sleep, "daemon_cpu": daemon_cpu,
+                     "rig_and_host_cpus": sorted(others) if others else None}
+    out["machine_floor"] = floor
     return out
 
 
@@ -364,6 +423,11 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--loop-inner", type=float, help=argparse.SUPPRESS)
     ap.add_argument("--loop-tick", action="store_true",
                     help="--loop: the daemon steps on its clock tick (period_sync = false)")
+    ap.add_argument("--loop-sleep", action="store_true",
+                    help="--loop: the daemon sleeps in its waits (busy_poll = false)")
+    ap.add_argument("--loop-no-pin", action="store_true",
+                    help="--loop: no CPU pinning (default: the daemon on the last CPU, rig "
+                         "and host on the others)")
     ap.add_argument("--loop-profile", metavar="FILE",
                     help="--loop: run the daemon under cProfile, its statistics to FILE "
                          "(the figures then include the profiler's cost)")
@@ -376,7 +440,8 @@ def _parser() -> argparse.ArgumentParser:
 def _inner(args: argparse.Namespace) -> dict[str, object] | list[float] | None:
     """The result of a mode this script runs in a child process (None: the main run)."""
     if args.loop_inner:
-        return loop_inner(args.loop_inner, args.loop_tick, args.loop_profile)
+        return loop_inner(args.loop_inner, args.loop_tick, args.loop_profile, args.loop_sleep,
+                          not args.loop_no_pin)
     if args.udp_responder:
         react: list[float] = []
         bus = udp_bus()
@@ -452,13 +517,14 @@ def _cpu_times() -> tuple[int, int, int] | None:
     return sum(f[:8]), f[3] + f[4], f[7] if len(f) > 7 else 0
 
 
-def _loop_result(seconds: float, tick: bool,
-                 profile: str | None = None) -> dict[str, object] | str:
+def _loop_result(seconds: float, tick: bool, profile: str | None = None, sleep: bool = False,
+                 pin: bool = True) -> dict[str, object] | str:
     """Daemon and rig in real time over udp_multicast for ``seconds`` (private netns)."""
     if os.geteuid() != 0 or shutil.which("unshare") is None:
         return "skipped: needs root and unshare for a private network namespace"
     cmd = (f"{NETNS_SETUP} && exec {sys.executable} {__file__} --loop-inner {seconds}"
-           + (" --loop-tick" if tick else "")
+           + (" --loop-tick" if tick else "") + (" --loop-sleep" if sleep else "")
+           + ("" if pin else " --loop-no-pin")
            + (f" --loop-profile {shlex.quote(os.path.abspath(profile))}" if profile else ""))
     load_before = os.getloadavg()[0]
     cpu_before = _cpu_times()
@@ -503,6 +569,10 @@ def _loop_result(seconds: float, tick: bool,
         "deadline_step_rate_pct": round(lp.get("deadline_step_rate_pct", 0.0), 3),
         "missing_at_deadline": {k[8:]: v for k, v in lp.items() if k.startswith("missing_")},
         "rig": lp.get("rig", {}),
+        # busy polling and pinning of this run, and the machine's own wake-up and hold-up
+        # figures measured just before it (the floor no loop on this machine gets under)
+        "set_up": lp.get("set_up", {}),
+        "machine_floor": lp.get("machine_floor", {}),
         "load_avg_1min": {"before": round(load_before, 2), "after": round(load_after, 2)},
         # all CPUs over the run (rig start-up included): busy, and stolen by the hypervisor
         # (a virtual machine's CPUs held for tens of milliseconds delay every process)
@@ -515,7 +585,8 @@ def _loop_result(seconds: float, tick: bool,
           f"at the deadline); overruns {loop['overrun_rate_pct']} % ("
           f"{loop['overruns_late_step']} late steps, {loop['overruns_skipped_tick']} skipped "
           f"ticks); "
-          f"load average (1 min) {load_before:.2f} -> {load_after:.2f}; CPU {cpu}")
+          f"load average (1 min) {load_before:.2f} -> {load_after:.2f}; CPU {cpu}; set-up "
+          f"{loop['set_up']}; machine floor {loop['machine_floor']}")
     return loop
 
 
@@ -536,7 +607,8 @@ def main() -> int:
     if args.udp:
         result["udp_multicast"] = _udp_result(args.n)
     if args.loop > 0:
-        loop = _loop_result(args.loop, args.loop_tick, args.loop_profile)
+        loop = _loop_result(args.loop, args.loop_tick, args.loop_profile, args.loop_sleep,
+                            not args.loop_no_pin)
         result["loop"] = loop
         if isinstance(loop, dict):
             for key in ("reaction_latency_p50_us", "reaction_latency_p99_us",

@@ -62,7 +62,7 @@ from eha_ctrl.io.guard import GuardParams
 from eha_ctrl.loop import BusIO, ControlLoop
 from eha_ctrl.paramfile import load, load_toml, param, write_atomic
 from eha_ctrl.params import load_params
-from eha_ctrl.process import realtime_setup, sd_notify
+from eha_ctrl.process import realtime_setup, rt_throttle, sd_notify
 from eha_ctrl.provenance import project_version
 from eha_ctrl.stepper import ControllerStep
 
@@ -95,6 +95,11 @@ class DaemonConfig:
                                "single valid frame; a second sender trips HOLD "
                                "(eha_ctrl.io.guard)", default=False)
     params: str = param("-", doc="controller parameter file ('' = shipped reference)", default="")
+    busy_poll: bool = param("-", doc="real time: wait for frames and ticks by polling the bus, "
+                            "never sleeping (takes a whole CPU: set cpu; for hosts whose "
+                            "sleeps wake late, e.g. virtual machines; docs/bus.md). SCHED_FIFO "
+                            "is then asked for only if the kernel's RT throttling is off",
+                            default=False)
     cpu: int = param("-", -1, 1023, doc="pin to this CPU (-1: no pinning)", default=-1)
     priority: int = param("-", 1, 99, doc="SCHED_FIFO priority when permitted", default=50)
     log_format: str = param("-", doc="text or json", default="text")
@@ -231,6 +236,21 @@ def make_io(bus: can.BusABC, cfg: DaemonConfig, drive_bus: can.BusABC | None = N
                  valve_bus=valve_bus, source_guard=guard, bus_echoes=echoes)
 
 
+def _fifo_priority(cfg: DaemonConfig) -> int | None:
+    """The SCHED_FIFO priority to ask for; None: a busy-polling loop under the kernel's RT
+    throttling, which would stop it for the rest of every throttling period (50 ms of every
+    second by default) once its share is used up."""
+    if not cfg.busy_poll:
+        return cfg.priority
+    throttle = rt_throttle()
+    if throttle is None:
+        return cfg.priority
+    log.info("busy_poll: SCHED_FIFO not asked for: the kernel's RT throttling "
+             "(sched_rt_runtime_us = %d of %d) would stop a polling FIFO loop; it runs as a "
+             "normal task (pin it with 'cpu')", *throttle)
+    return None
+
+
 def _run(args: argparse.Namespace) -> int:
     cfg = _config(args)
     _setup_logging(cfg.log_format)
@@ -272,7 +292,8 @@ def _run(args: argparse.Namespace) -> int:
 
     loop = ControlLoop(io, step, period=cfg.period, watchdog=_watchdog,
                        keep_step_times=args.stats is not None,
-                       period_sync=cfg.input_deadline if cfg.period_sync else None)
+                       period_sync=cfg.input_deadline if cfg.period_sync else None,
+                       busy_poll=cfg.busy_poll)
 
     def _stop(signum: int, frame: object) -> None:
         log.info("signal %d: going to HOLD and stopping", signum)
@@ -281,7 +302,7 @@ def _run(args: argparse.Namespace) -> int:
     # restored on return: an in-process caller (a test, a forked worker) keeps its own
     old_handlers = {s: signal.signal(s, _stop) for s in (signal.SIGTERM, signal.SIGINT)}
     if not cfg.lockstep:
-        realtime_setup(None if cfg.cpu < 0 else cfg.cpu, cfg.priority)
+        realtime_setup(None if cfg.cpu < 0 else cfg.cpu, _fifo_priority(cfg))
     else:
         for msg in early:  # e.g. the host's first SYNC, sent while the drives started
             loop.on_message_lockstep(msg)

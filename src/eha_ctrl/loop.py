@@ -271,11 +271,15 @@ class ControlLoop:
     def __init__(self, io: BusIO, step: StepFn, *, period: float = 1e-3,
                  clock: Callable[[], float] = time.monotonic,
                  watchdog: Callable[[], None] | None = None,
-                 keep_step_times: bool = False, period_sync: float | None = None) -> None:
+                 keep_step_times: bool = False, period_sync: float | None = None,
+                 busy_poll: bool = False) -> None:
         """``period_sync``: real time with the loop as the period's clock, stepping at the
-        latest at this fraction of the period after its SYNC (None: on the clock tick)."""
+        latest at this fraction of the period after its SYNC (None: on the clock tick);
+        ``busy_poll``: real time waits by polling the reader (``recv(timeout=0)``) instead
+        of sleeping in it."""
         self.io = io
         self.period_sync = period_sync
+        self.busy_poll = busy_poll
         self.step = step
         self.period = period
         self.clock = clock
@@ -335,7 +339,7 @@ class ControlLoop:
         while not self.stop_event.is_set():
             now = self.clock()
             while now < due:
-                msg = self.io.reader.recv(timeout=due - now)
+                msg = self.io.reader.recv(timeout=0.0 if self.busy_poll else due - now)
                 if msg is not None:
                     self.io.feed(msg, self.clock())
                 now = self.clock()

@@ -104,6 +104,7 @@ class SyncLoop(Protocol):
     period: float
     clock: Callable[[], float]
     stop_event: threading.Event
+    busy_poll: bool
 
     @property
     def stats(self) -> _Stats: ...
@@ -124,13 +125,16 @@ def wait_until(loop: SyncLoop, end: float, pending: set[str] | None = None) -> f
     named input has arrived (names are removed as they come); returns the clock then.
 
     Frames already waiting are read even when ``end`` has passed (at most
-    :data:`MAX_LATE_FRAMES`, so a babbling node cannot hold the step back).
+    :data:`MAX_LATE_FRAMES`, so a babbling node cannot hold the step back). With
+    ``loop.busy_poll`` the reader is polled (``recv(timeout=0)``) until then: the thread
+    never sleeps, so it never waits for its own wake-up.
     """
     io = loop.io
+    poll = loop.busy_poll
     now = loop.clock()
     late = 0
     while pending is None or pending:
-        msg = io.reader.recv(timeout=max(0.0, end - now))
+        msg = io.reader.recv(timeout=0.0 if poll else max(0.0, end - now))
         now = loop.clock()
         if msg is None:
             if now >= end:

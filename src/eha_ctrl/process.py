@@ -1,8 +1,9 @@
 """Process set-up of the controller daemon: real-time scheduling and systemd notification.
 
 :func:`realtime_setup` asks for SCHED_FIFO, locked memory and CPU affinity and reports what
-was not granted (a warning each, the daemon runs on); :func:`sd_notify` sends READY=1,
-WATCHDOG=1, STOPPING=1 to systemd (``Type=notify``).
+was not granted (a warning each, the daemon runs on); :func:`rt_throttle` reads the kernel's
+real-time throttling, which decides whether a busy-polling loop may run as SCHED_FIFO;
+:func:`sd_notify` sends READY=1, WATCHDOG=1, STOPPING=1 to systemd (``Type=notify``).
 """
 
 from __future__ import annotations
@@ -16,8 +17,23 @@ import socket
 log = logging.getLogger("eha_ctrl.loop")
 
 
-def realtime_setup(cpu: int | None = None, priority: int = 50) -> list[str]:
-    """SCHED_FIFO, mlockall and CPU affinity where permitted; returns what was not granted."""
+def rt_throttle(proc: str = "/proc/sys/kernel") -> tuple[int, int] | None:
+    """The kernel's real-time throttling as (runtime, period) [us]: SCHED_FIFO tasks get at
+    most ``runtime`` of every ``period`` and are then stopped for the rest; None when it is
+    off (``sched_rt_runtime_us = -1``) or cannot be read."""
+    try:
+        with open(os.path.join(proc, "sched_rt_runtime_us")) as fh:
+            runtime = int(fh.read())
+        with open(os.path.join(proc, "sched_rt_period_us")) as fh:
+            period = int(fh.read())
+    except (OSError, ValueError):
+        return None
+    return None if runtime < 0 else (runtime, period)
+
+
+def realtime_setup(cpu: int | None = None, priority: int | None = 50) -> list[str]:
+    """SCHED_FIFO (at ``priority``; None: not asked for), mlockall and CPU affinity where
+    permitted; returns what was not granted."""
     missing = []
     libc_name = ctypes.util.find_library("c")  # may fork a helper: before SCHED_FIFO
     try:
@@ -31,10 +47,16 @@ def realtime_setup(cpu: int | None = None, priority: int = 50) -> list[str]:
             os.sched_setaffinity(0, {cpu})
         except OSError as exc:
             missing.append(f"CPU affinity {cpu}: {exc}")
+    if priority is None:
+        return _warn(missing)
     try:  # last: a SCHED_FIFO process that forks can starve its own child
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
     except (PermissionError, OSError, AttributeError) as exc:
         missing.append(f"SCHED_FIFO({priority}): {exc}")
+    return _warn(missing)
+
+
+def _warn(missing: list[str]) -> list[str]:
     for m in missing:
         log.warning("real-time set-up not granted: %s", m)
     return missing

@@ -38,13 +38,18 @@ class Clock:
 
 
 class ScriptedBus:
-    """Frames due at given times; ``respond(msg, t)`` schedules answers to sent frames."""
+    """Frames due at given times; ``respond(msg, t)`` schedules answers to sent frames.
 
-    def __init__(self, clock: Clock) -> None:
+    ``timeouts`` records every ``recv`` timeout; a poll (timeout 0) that finds nothing moves
+    the clock by ``poll_cost`` [s] (a busy-polling loop needs a poll that takes time)."""
+
+    def __init__(self, clock: Clock, poll_cost: float = 0.0) -> None:
         self.clock = clock
+        self.poll_cost = poll_cost
         self.due: list[tuple[float, can.Message]] = []
         self.sent: list[tuple[float, can.Message]] = []
         self.respond: Callable[[can.Message, float], None] | None = None
+        self.timeouts: list[float | None] = []
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
         self.sent.append((self.clock.t, msg))
@@ -52,13 +57,14 @@ class ScriptedBus:
             self.respond(msg, self.clock.t)
 
     def recv(self, timeout: float | None = None) -> can.Message | None:
+        self.timeouts.append(timeout)
         end = self.clock.t + (timeout or 0.0)
         self.due.sort(key=lambda x: x[0])
         if self.due and self.due[0][0] <= end:
             t, msg = self.due.pop(0)
             self.clock.t = max(self.clock.t, t)
             return msg
-        self.clock.t = end
+        self.clock.t = end if timeout else self.clock.t + self.poll_cost
         return None
 
 
@@ -91,10 +97,11 @@ class Sensors_:
                 self.bus.due.append((t + d, f))
 
 
-def _loop(delay: Callable[[int, str], float | None], sync: float | None = 0.6
+def _loop(delay: Callable[[int, str], float | None], sync: float | None = 0.6,
+          busy_poll: bool = False
           ) -> tuple[ControlLoop, ScriptedBus, list[tuple[float, Sensors, Status]]]:
     clock = Clock()
-    bus = ScriptedBus(clock)
+    bus = ScriptedBus(clock, poll_cost=2e-6 if busy_poll else 0.0)
     Sensors_(bus, delay)
     io = BusIO(bus, CODEC)  # type: ignore[arg-type]
     ctrl = ControllerStep(load_params())
@@ -105,7 +112,8 @@ def _loop(delay: Callable[[int, str], float | None], sync: float | None = 0.6
         seen.append((clock(), s, status))
         return cmd, status
 
-    loop = ControlLoop(io, step, period=PERIOD, clock=clock, period_sync=sync)
+    loop = ControlLoop(io, step, period=PERIOD, clock=clock, period_sync=sync,
+                       busy_poll=busy_poll)
     return loop, bus, seen
 
 
@@ -256,3 +264,32 @@ def test_on_the_clock_tick_an_overrun_is_a_late_command_too() -> None:
     loop.run_realtime(duration=30 * PERIOD)
     assert len(seen) >= 29
     assert loop.stats.overruns == 1  # the late one; the next step starts 0.2 periods late
+
+
+@pytest.mark.parametrize("sync", [0.6, None])
+def test_busy_polling_never_sleeps_and_steps_as_the_sleeping_loop(sync: float | None) -> None:
+    """``busy_poll``: every wait polls (``recv(timeout=0)``), and the loop steps when the
+    sleeping one does, within one poll: on the set's last frame, or at the deadline for a
+    late stream (from period 5 on), and on the tick with ``period_sync = false``."""
+    def delay(k: int, name: str) -> float | None:
+        late = name == "SENS_Pressures" and k >= 5
+        return 0.8 * PERIOD if late else {"INV_Status": 50e-6, "VALVE_Status": 80e-6,
+                                          "SENS_Pressures": 110e-6, "SENS_Motion": 140e-6}[name]
+
+    runs = {}
+    for poll in (False, True):
+        loop, bus, seen = _loop(delay, sync=sync, busy_poll=poll)
+        loop.run_realtime(duration=12 * PERIOD)
+        runs[poll] = (loop, bus, seen)
+    (sleeping, bus_s, seen_s), (polling, bus_p, seen_p) = runs[False], runs[True]
+    assert bus_p.timeouts and set(bus_p.timeouts) == {0.0}  # never a wait inside recv
+    assert any(t for t in bus_s.timeouts)  # the sleeping loop did wait inside recv
+    assert len(seen_p) == len(seen_s) >= 11
+    for (t_p, s_p, st_p), (t_s, s_s, st_s) in zip(seen_p, seen_s, strict=True):
+        assert t_p == pytest.approx(t_s, abs=2 * bus_p.poll_cost)
+        assert s_p.age_pressure == pytest.approx(s_s.age_pressure, abs=2 * bus_p.poll_cost)
+        assert st_p.phase == st_s.phase and st_p.faults == st_s.faults
+    assert polling.stats.overruns == sleeping.stats.overruns == 0
+    if sync is not None:
+        assert polling.stats.inputs is not None and sleeping.stats.inputs is not None
+        assert polling.stats.inputs.at_deadline == sleeping.stats.inputs.at_deadline >= 6
