@@ -278,12 +278,13 @@ def machine_floor(cpu: int | None) -> dict[str, object]:
 
 
 def loop_inner(seconds: float, tick: bool = False, profile: str | None = None,
-               sleep: bool = False, pin: bool = True) -> dict[str, object]:
+               sleep: bool = False, pin: bool = True, rig_poll: bool = False
+               ) -> dict[str, object]:
     """In the private namespace: rig + daemon in real time on udp_multicast, we are the host
     (``tick``: the daemon steps on its clock tick, not on the period's inputs; ``profile``:
     run the daemon under cProfile and write its statistics to this file; ``sleep``: the
     daemon sleeps in its waits instead of polling (``busy_poll = false``); ``pin``: the
-    daemon on the last CPU, rig and host on the others)."""
+    daemon on the last CPU, rig and host on the others; ``rig_poll``: the rig polls too)."""
     import math
     import tempfile
 
@@ -310,7 +311,8 @@ def loop_inner(seconds: float, tick: bool = False, profile: str | None = None,
     # a rig left behind): the daemon's start-up takes seconds on a loaded machine
     rig_log = open(os.path.join(tmp, "rig.log"), "w")  # noqa: SIM115 - closed below
     rig = subprocess.Popen([sys.executable, "-m", "hil", "rig", *common, "--x0", "0.15",
-                            "--duration", str(seconds + 600.0)], stdout=subprocess.PIPE,
+                            "--duration", str(seconds + 600.0),
+                            *(["--busy-poll"] if rig_poll else [])], stdout=subprocess.PIPE,
                            stderr=rig_log, text=True,
                            preexec_fn=(lambda: os.sched_setaffinity(0, others)) if others
                            else None)
@@ -347,7 +349,7 @@ def loop_inner(seconds: float, tick: bool = False, profile: str | None = None,
     if m:
         out["rig"] = {"periods": int(m[1]), "overruns": int(m[2]),
                       "overrun_rate_pct": 100.0 * int(m[2]) / max(1, int(m[1]))}
-    out["set_up"] = {"busy_poll": not sleep, "daemon_cpu": daemon_cpu,
+    out["set_up"] = {"busy_poll": not sleep, "rig_busy_poll": rig_poll, "daemon_cpu": daemon_cpu,
                      "rig_and_host_cpus": sorted(others) if others else None}
     out["machine_floor"] = floor
     return out
@@ -425,6 +427,8 @@ def _parser() -> argparse.ArgumentParser:
                     help="--loop: the daemon steps on its clock tick (period_sync = false)")
     ap.add_argument("--loop-sleep", action="store_true",
                     help="--loop: the daemon sleeps in its waits (busy_poll = false)")
+    ap.add_argument("--loop-rig-poll", action="store_true",
+                    help="--loop: the rig polls its bus too (hil rig --busy-poll)")
     ap.add_argument("--loop-no-pin", action="store_true",
                     help="--loop: no CPU pinning (default: the daemon on the last CPU, rig "
                          "and host on the others)")
@@ -441,7 +445,7 @@ def _inner(args: argparse.Namespace) -> dict[str, object] | list[float] | None:
     """The result of a mode this script runs in a child process (None: the main run)."""
     if args.loop_inner:
         return loop_inner(args.loop_inner, args.loop_tick, args.loop_profile, args.loop_sleep,
-                          not args.loop_no_pin)
+                          not args.loop_no_pin, args.loop_rig_poll)
     if args.udp_responder:
         react: list[float] = []
         bus = udp_bus()
@@ -518,13 +522,13 @@ def _cpu_times() -> tuple[int, int, int] | None:
 
 
 def _loop_result(seconds: float, tick: bool, profile: str | None = None, sleep: bool = False,
-                 pin: bool = True) -> dict[str, object] | str:
+                 pin: bool = True, rig_poll: bool = False) -> dict[str, object] | str:
     """Daemon and rig in real time over udp_multicast for ``seconds`` (private netns)."""
     if os.geteuid() != 0 or shutil.which("unshare") is None:
         return "skipped: needs root and unshare for a private network namespace"
     cmd = (f"{NETNS_SETUP} && exec {sys.executable} {__file__} --loop-inner {seconds}"
            + (" --loop-tick" if tick else "") + (" --loop-sleep" if sleep else "")
-           + ("" if pin else " --loop-no-pin")
+           + ("" if pin else " --loop-no-pin") + (" --loop-rig-poll" if rig_poll else "")
            + (f" --loop-profile {shlex.quote(os.path.abspath(profile))}" if profile else ""))
     load_before = os.getloadavg()[0]
     cpu_before = _cpu_times()
@@ -608,7 +612,7 @@ def main() -> int:
         result["udp_multicast"] = _udp_result(args.n)
     if args.loop > 0:
         loop = _loop_result(args.loop, args.loop_tick, args.loop_profile, args.loop_sleep,
-                            not args.loop_no_pin)
+                            not args.loop_no_pin, args.loop_rig_poll)
         result["loop"] = loop
         if isinstance(loop, dict):
             for key in ("reaction_latency_p50_us", "reaction_latency_p99_us",

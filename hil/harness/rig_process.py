@@ -94,6 +94,8 @@ class RigProcess:
         #: real time: the set built from a plant period, not sent yet (sent on the next SYNC)
         self._held: list[can.Message] | None = None
         self._t_sync = -math.inf  # real time: when the last SYNC came [s, monotonic]
+        #: real time: poll the buses instead of sleeping in them (as the daemon's busy_poll)
+        self.busy_poll = False
 
     def _publish(self, meas: Any) -> None:
         """The nodes' frames of one period from the measurement ``meas``, each on its bus."""
@@ -201,7 +203,7 @@ class RigProcess:
         while not self.stop_event.is_set():
             now = time.monotonic()
             while now < due:
-                msg = self.reader.recv(timeout=due - now)
+                msg = self.reader.recv(timeout=0.0 if self.busy_poll else due - now)
                 now = time.monotonic()
                 if msg is not None:
                     self.on_message_realtime(msg, now)
@@ -267,6 +269,9 @@ def _parser() -> argparse.ArgumentParser:
     add_rig_live_arguments(ap)
     ap.add_argument("--priority", type=int, default=50,
                     help="real time: SCHED_FIFO priority when permitted (0: none)")
+    ap.add_argument("--busy-poll", action="store_true",
+                    help="real time: poll the buses, never sleep (a whole CPU; SCHED_FIFO only "
+                         "if the kernel's RT throttling is off; docs/bus.md)")
     ap.add_argument("--inverter", default="own", help="inverter protocol: own or cia402")
     ap.add_argument("--inverter-node-id", type=int, default=5, help="CiA 402 node ID")
     ap.add_argument("--valves", default="own",
@@ -351,10 +356,12 @@ def main(argv: list[str]) -> int:
 
     # restored on return: an in-process caller (a test, a forked worker) keeps its own
     old_handlers = {s: signal.signal(s, _stop) for s in (signal.SIGTERM, signal.SIGINT)}
+    proc.busy_poll = args.busy_poll
     if not args.lockstep and args.priority > 0:
-        from eha_ctrl.process import realtime_setup
+        from eha_ctrl.process import realtime_setup, rt_throttle
 
-        realtime_setup(None, args.priority)  # a log line names what was not granted
+        fifo = None if args.busy_poll and rt_throttle() is not None else args.priority
+        realtime_setup(None, fifo)  # a log line names what was not granted
     print(RIG_READY, flush=True)
     try:
         stats = (proc.run_lockstep(max_periods=args.max_periods) if args.lockstep
