@@ -14,7 +14,10 @@ The evaluation set (:mod:`hil.rigmodel.evalset`: clean recordings, single effect
 and truths outside the library, seeds no test uses) is diagnosed with the whole library,
 up to pairs; ``eval_right_set_pct``, ``eval_param_within_15_pct``, ``eval_clean_claims``,
 ``eval_unexplained_reported_pct`` and ``eval_wall_s`` report it, each recording's verdict
-goes to stderr. ``--no-evaluation`` skips it; ``--evaluation-only`` runs nothing else.
+goes to stderr. ``--no-evaluation`` skips it; ``--evaluation-only`` runs nothing else;
+``--evaluation-match TEXT`` runs only the recordings whose name holds TEXT (e.g.
+``acquired``). The same figures over the acquired recordings alone (a truth that is not
+the model's run) are given as ``eval_acquired_*``.
 """
 
 from __future__ import annotations
@@ -37,8 +40,13 @@ DEFAULT = Path("/work/shared/data/emps/DATA_EMPS.mat")
 def main(argv: list[str]) -> int:
     with_rig = "--no-rig" not in argv
     with_eval = "--no-evaluation" not in argv
+    match = ""
+    if "--evaluation-match" in argv:
+        i = argv.index("--evaluation-match")
+        match = argv[i + 1]
+        del argv[i:i + 2]
     if "--evaluation-only" in argv:
-        print(json.dumps(_evaluation()))
+        print(json.dumps(_evaluation(match)))
         return 0
     argv = [a for a in argv if a not in ("--no-rig", "--no-evaluation")]
     rig_seconds = 20.0
@@ -99,20 +107,26 @@ def _rig(seconds: float) -> dict[str, object]:
             "rig_p_pist_nrmse_after_pct": d.after.errors["p_pist"]}
 
 
-def _evaluation() -> dict[str, object]:
+def _evaluation(match: str = "") -> dict[str, object]:
     from hil.rigmodel.evalset import EVALUATION, rates, run
     from hil.rigmodel.model import load_rig_model
 
     model = load_rig_model()
     results = []
     for entry in EVALUATION:
+        if match not in entry.name:
+            continue
         r = run(entry, model)
         results.append(r)
         print(f"eval: {r['kind']:7s} {r['name']} (seed {r['seed']}): expected "
               f"{r['expected']}, named {r['named']}, alternatives {r['alternatives']}, "
               f"params {r['params']}, unexplained {r['unexplained']}, {r['wall_s']} s",
               file=sys.stderr, flush=True)
-    return {f"eval_{k}": v for k, v in rates(results).items()}
+    out = {f"eval_{k}": v for k, v in rates(results).items()}
+    acquired = [r for r in results if r["acquired"]]
+    if acquired:
+        out.update({f"eval_acquired_{k}": v for k, v in rates(acquired).items()})
+    return out
 
 
 if __name__ == "__main__":

@@ -13,7 +13,11 @@ accumulator pressure as a nuisance of every fit), so they are tuning data now.
 
 The truth is the rig plant in full rig mode (:func:`hil.rigmodel.model.synthesise_rig`:
 drives, load rig and its force control, sensor noise and quantisation), replayed by the
-diagnosis in ``measured`` mode; it is the same plant code and integrator as the model.
+diagnosis in ``measured`` mode. In the first 23 recordings it is the same plant code,
+step and integrator as the model. The ``acquired`` ones (seeds 251 and up) come from a
+truth that is not the model's run (:class:`hil.rigmodel.model.Acquisition`: the plant at
+a 4x finer step, pressure sensors of 1.5 kHz bandwidth, +-50 us sampling jitter, then
+the sensors' noise and quantisation).
 """
 
 from __future__ import annotations
@@ -27,7 +31,7 @@ from diagnosis.diagnosis import diagnose
 from diagnosis.effects import REGISTRY
 from diagnosis.inputs import shifted
 from eha_ctrl import paramfile
-from hil.rigmodel.model import RigModel, RigProfile, synthesise_rig
+from hil.rigmodel.model import Acquisition, RigModel, RigProfile, synthesise_rig
 
 #: Diff_rod open under a pushing force: the differential flow passes the accumulator
 DIFF_ROD = RigProfile(diff_rod=True, speed=450.0, speed_frequency=0.2, force=-6000.0,
@@ -59,13 +63,16 @@ class Concealed:
     profile: RigProfile = field(default_factory=RigProfile)
     duration: float = 3.0
     seed: int = 201
+    #: a truth that is not the model's run (None: the plant at the recording's rate)
+    acquisition: Acquisition | None = None
 
     def recording(self, model: RigModel) -> Any:
         flat = paramfile.flatten(model.rig)
         changes = {k: flat[k] * f for k, f in self.factors.items()}
         changes.update({k: flat[k] + a for k, a in self.adds.items()})
         rec = synthesise_rig(changes, duration=self.duration, seed=self.seed,
-                             profile=self.profile, sensor=self.sensor)
+                             profile=self.profile, sensor=self.sensor,
+                             acquisition=self.acquisition)
         for ch, (g, o, d) in self.corrupt.items():
             # the recording holds what, corrected by (g, o, d), gives the true input
             early = shifted(rec, ch, 0.0, 0.0, -d)  # u_true(t + d)
@@ -75,6 +82,11 @@ class Concealed:
 
 def _c(name: str, kind: str, **kw: Any) -> Concealed:
     return Concealed(name, kind, **kw)
+
+
+def _a(name: str, kind: str, **kw: Any) -> Concealed:
+    """An acquired recording: the truth is not the model's run."""
+    return Concealed(name, kind, acquisition=Acquisition(), **kw)
 
 
 EVALUATION: tuple[Concealed, ...] = (
@@ -126,6 +138,41 @@ EVALUATION: tuple[Concealed, ...] = (
        adds={"lh_valve.current_crack": 0.3}, profile=SWITCHING, seed=241),
     _c("pump external leakage 3e-13", "outside", adds={"pump.leakage_external": 3e-13},
        seed=242),
+    # acquired: the same kinds from a truth that is not the model's run
+    _a("acquired, clean, sine", "clean", seed=251),
+    _a("acquired, clean, Diff_rod", "clean", profile=DIFF_ROD, duration=5.0, seed=252),
+    _a("acquired, clean, valves switching", "clean", profile=SWITCHING, seed=253),
+    _a("acquired, clean, fast sine", "clean",
+       profile=RigProfile(speed=300.0, speed_frequency=0.8), seed=254),
+    _a("acquired, Coulomb +150 N", "single", expect={"coulomb_friction": 150.0},
+       adds={"friction.coulomb_pos": 150.0, "friction.coulomb_neg": 150.0}, seed=255),
+    _a("acquired, pump leakage +2e-12", "single", expect={"pump_leakage": 2e-12},
+       adds={"pump.leakage": 2e-12}, seed=256),
+    _a("acquired, air 0.4 %", "single", expect={"entrained_air": 0.004},
+       adds={"oil.air_fraction": 0.004}, seed=257),
+    _a("acquired, load cell 3 % high", "single", expect={"input_gain:f_lc": -0.03},
+       corrupt={"f_lc": (-0.03, 0.0, 0.0)}, seed=258),
+    _a("acquired, LH rated flow x0.75", "single", expect={"lh_valve_rated_flow": -0.25},
+       factors={"lh_valve.rated_flow": 0.75}, seed=259),
+    _a("acquired, viscous +2000", "single", expect={"viscous_friction": 2000.0},
+       adds={"friction.viscous": 2000.0}, seed=260),
+    _a("acquired, force offset -120 N", "single", expect={"force_offset": -120.0},
+       adds={"cylinder.force_offset": -120.0}, seed=261),
+    _a("acquired, bulk modulus x0.75", "single", expect={"bulk_modulus": -0.25},
+       factors={"oil.bulk_modulus": 0.75}, seed=262),
+    _a("acquired, valve lag +20 ms", "single", expect={"valve_lag": 0.02},
+       adds={"lh_valve.time_constant": 0.02}, profile=SWITCHING, seed=263),
+    _a("acquired, position sensor lag 5 ms", "single", expect={"sensor_lag": 0.005},
+       sensor=(0.0, 0.0, 0.005), seed=264),
+    _a("acquired, Coulomb +150 N and air 0.4 %", "pair",
+       expect={"coulomb_friction": 150.0, "entrained_air": 0.004},
+       adds={"friction.coulomb_pos": 150.0, "friction.coulomb_neg": 150.0,
+             "oil.air_fraction": 0.004}, seed=265),
+    _a("acquired, viscous +2000 and pump leakage +2e-12", "pair",
+       expect={"viscous_friction": 2000.0, "pump_leakage": 2e-12},
+       adds={"friction.viscous": 2000.0, "pump.leakage": 2e-12}, seed=266),
+    _a("acquired, pump external leakage 4e-13", "outside",
+       adds={"pump.leakage_external": 4e-13}, seed=267),
 )
 
 
@@ -145,6 +192,7 @@ def run(entry: Concealed, model: RigModel, workers: int | None = None) -> dict[s
                            "within_15_pct": abs(got - truth) <= 0.15 * abs(truth)}
     return {
         "name": entry.name, "kind": entry.kind, "seed": entry.seed,
+        "acquired": entry.acquisition is not None,
         "expected": sorted(entry.expect), "named": sorted(named),
         "alternatives": [sorted(a.ids) for a in d.selection.alternatives],
         "right_set": named == set(entry.expect),

@@ -26,6 +26,21 @@ def test_the_evaluation_set_is_apart_from_the_tuning_recordings() -> None:
         assert (e.kind in ("clean", "outside")) == (not e.expect), e.name
 
 
+def test_every_kind_is_also_acquired_from_a_truth_that_is_not_the_model() -> None:
+    acquired = [e for e in EVALUATION if e.acquisition is not None]
+    assert {e.kind for e in acquired} == set(KINDS)
+    assert all(e.name.startswith("acquired") for e in acquired)
+    assert len(EVALUATION) == 40
+    model = load_rig_model()
+    entry = next(e for e in acquired if e.kind == "clean")
+    same = Concealed(entry.name, entry.kind, profile=entry.profile, duration=entry.duration,
+                     seed=entry.seed)  # the same recording, the model's own run as truth
+    a, b = entry.recording(model), same.recording(model)
+    assert set(a.channels) == set(b.channels)
+    # a finer plant and the pressure sensors' bandwidth: p_pist differs beyond its noise
+    assert not np.allclose(a["p_pist"], b["p_pist"], atol=3 * 2e3)
+
+
 def test_a_corrupted_input_is_what_its_correction_undoes() -> None:
     model = load_rig_model()
     truth = Concealed("clean", "clean", seed=122).recording(model)
