@@ -358,10 +358,10 @@ def main(argv: list[str]) -> int:
     old_handlers = {s: signal.signal(s, _stop) for s in (signal.SIGTERM, signal.SIGINT)}
     proc.busy_poll = args.busy_poll
     if not args.lockstep and args.priority > 0:
-        from eha_ctrl.process import realtime_setup, rt_throttle
+        from eha_ctrl.process import polling_priority, realtime_setup
 
-        fifo = None if args.busy_poll and rt_throttle() is not None else args.priority
-        realtime_setup(None, fifo)  # a log line names what was not granted
+        # a log line names what was not granted
+        realtime_setup(None, polling_priority(args.priority, args.busy_poll))
     print(RIG_READY, flush=True)
     try:
         stats = (proc.run_lockstep(max_periods=args.max_periods) if args.lockstep

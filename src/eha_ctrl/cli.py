@@ -62,7 +62,7 @@ from eha_ctrl.io.guard import GuardParams
 from eha_ctrl.loop import BusIO, ControlLoop
 from eha_ctrl.paramfile import load, load_toml, param, write_atomic
 from eha_ctrl.params import load_params
-from eha_ctrl.process import realtime_setup, rt_throttle, sd_notify
+from eha_ctrl.process import polling_priority, realtime_setup, rt_throttle, sd_notify
 from eha_ctrl.provenance import project_version
 from eha_ctrl.stepper import ControllerStep
 
@@ -237,18 +237,14 @@ def make_io(bus: can.BusABC, cfg: DaemonConfig, drive_bus: can.BusABC | None = N
 
 
 def _fifo_priority(cfg: DaemonConfig) -> int | None:
-    """The SCHED_FIFO priority to ask for; None: a busy-polling loop under the kernel's RT
-    throttling, which would stop it for the rest of every throttling period (50 ms of every
-    second by default) once its share is used up."""
-    if not cfg.busy_poll:
-        return cfg.priority
-    throttle = rt_throttle()
-    if throttle is None:
-        return cfg.priority
-    log.info("busy_poll: SCHED_FIFO not asked for: the kernel's RT throttling "
-             "(sched_rt_runtime_us = %d of %d) would stop a polling FIFO loop; it runs as a "
-             "normal task (pin it with 'cpu')", *throttle)
-    return None
+    """The SCHED_FIFO priority to ask for (:func:`eha_ctrl.process.polling_priority`); a
+    log line says why when it is None."""
+    priority = polling_priority(cfg.priority, cfg.busy_poll)
+    if priority is None:
+        log.info("busy_poll: SCHED_FIFO not asked for: the kernel's RT throttling "
+                 "(sched_rt_runtime_us = %d of %d) would stop a polling FIFO loop; it runs "
+                 "as a normal task (pin it with 'cpu')", *(rt_throttle() or (0, 0)))
+    return priority
 
 
 def _run(args: argparse.Namespace) -> int:

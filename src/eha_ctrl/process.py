@@ -31,6 +31,16 @@ def rt_throttle(proc: str = "/proc/sys/kernel") -> tuple[int, int] | None:
     return None if runtime < 0 else (runtime, period)
 
 
+def polling_priority(priority: int, busy_poll: bool) -> int | None:
+    """The SCHED_FIFO priority a loop should ask for: ``priority``, or None for a loop that
+    polls (``busy_poll``) under the kernel's RT throttling, which would stop it for the rest
+    of every throttling period (50 ms of every second by default) once its share is used
+    up."""
+    if busy_poll and rt_throttle() is not None:
+        return None
+    return priority
+
+
 def realtime_setup(cpu: int | None = None, priority: int | None = 50) -> list[str]:
     """SCHED_FIFO (at ``priority``; None: not asked for), mlockall and CPU affinity where
     permitted; returns what was not granted."""
