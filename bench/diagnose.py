@@ -81,7 +81,7 @@ def main(argv: list[str]) -> int:
     else:
         print("rig_wall_s omitted: --no-rig", file=sys.stderr)
     if with_eval:
-        out.update(_evaluation())
+        out.update(_evaluation(match))
     else:
         print("evaluation set omitted: --no-evaluation", file=sys.stderr)
     print(json.dumps(out))

@@ -62,7 +62,7 @@ from eha_ctrl.io.guard import GuardParams
 from eha_ctrl.loop import BusIO, ControlLoop
 from eha_ctrl.paramfile import load, load_toml, param, write_atomic
 from eha_ctrl.params import load_params
-from eha_ctrl.process import polling_priority, realtime_setup, rt_throttle, sd_notify
+from eha_ctrl.process import polling_priority, realtime_setup, sd_notify
 from eha_ctrl.provenance import project_version
 from eha_ctrl.stepper import ControllerStep
 
@@ -236,17 +236,6 @@ def make_io(bus: can.BusABC, cfg: DaemonConfig, drive_bus: can.BusABC | None = N
                  valve_bus=valve_bus, source_guard=guard, bus_echoes=echoes)
 
 
-def _fifo_priority(cfg: DaemonConfig) -> int | None:
-    """The SCHED_FIFO priority to ask for (:func:`eha_ctrl.process.polling_priority`); a
-    log line says why when it is None."""
-    priority = polling_priority(cfg.priority, cfg.busy_poll)
-    if priority is None:
-        log.info("busy_poll: SCHED_FIFO not asked for: the kernel's RT throttling "
-                 "(sched_rt_runtime_us = %d of %d) would stop a polling FIFO loop; it runs "
-                 "as a normal task (pin it with 'cpu')", *(rt_throttle() or (0, 0)))
-    return priority
-
-
 def _run(args: argparse.Namespace) -> int:
     cfg = _config(args)
     _setup_logging(cfg.log_format)
@@ -298,7 +287,8 @@ def _run(args: argparse.Namespace) -> int:
     # restored on return: an in-process caller (a test, a forked worker) keeps its own
     old_handlers = {s: signal.signal(s, _stop) for s in (signal.SIGTERM, signal.SIGINT)}
     if not cfg.lockstep:
-        realtime_setup(None if cfg.cpu < 0 else cfg.cpu, _fifo_priority(cfg))
+        realtime_setup(None if cfg.cpu < 0 else cfg.cpu,
+                       polling_priority(cfg.priority, cfg.busy_poll))
     else:
         for msg in early:  # e.g. the host's first SYNC, sent while the drives started
             loop.on_message_lockstep(msg)

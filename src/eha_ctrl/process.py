@@ -35,10 +35,14 @@ def polling_priority(priority: int, busy_poll: bool) -> int | None:
     """The SCHED_FIFO priority a loop should ask for: ``priority``, or None for a loop that
     polls (``busy_poll``) under the kernel's RT throttling, which would stop it for the rest
     of every throttling period (50 ms of every second by default) once its share is used
-    up."""
-    if busy_poll and rt_throttle() is not None:
-        return None
-    return priority
+    up (a log line says so)."""
+    throttle = rt_throttle() if busy_poll else None
+    if throttle is None:
+        return priority
+    log.info("busy polling: SCHED_FIFO not asked for: the kernel's RT throttling "
+             "(sched_rt_runtime_us = %d of %d) would stop a polling FIFO loop; it runs as a "
+             "normal task (pin it to a CPU of its own)", *throttle)
+    return None
 
 
 def realtime_setup(cpu: int | None = None, priority: int | None = 50) -> list[str]:

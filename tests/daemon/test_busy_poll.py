@@ -1,6 +1,6 @@
 """``busy_poll``: the daemon asks for SCHED_FIFO only where the kernel would not throttle a
-polling loop (eha_ctrl.process.polling_priority and rt_throttle, eha_ctrl.cli._fifo_priority;
-the rig takes the same rule).
+polling loop (eha_ctrl.process.polling_priority and rt_throttle; the daemon and the rig take
+the same rule).
 
 The kernel files are written to a temporary directory; no scheduling class is changed.
 """
@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from eha_ctrl import cli, process
+from eha_ctrl import process
 from eha_ctrl.cli import DaemonConfig
 from eha_ctrl.errors import ParamError
 from eha_ctrl.paramfile import load
@@ -40,10 +40,9 @@ def test_a_polling_loop_asks_for_fifo_only_without_throttling(
     expected: int | None,
 ) -> None:
     kernel = str(_kernel(tmp_path, runtime))
-    for module in (cli, process):
-        monkeypatch.setattr(module, "rt_throttle", lambda: rt_throttle(kernel))
+    monkeypatch.setattr(process, "rt_throttle", lambda: rt_throttle(kernel))
     cfg = load(DaemonConfig, {"busy_poll": busy_poll, "priority": 40}, source="<test>")
-    assert cli._fifo_priority(cfg) == expected
+    assert process.polling_priority(cfg.priority, cfg.busy_poll) == expected
 
 
 def test_busy_poll_is_a_boolean_key() -> None:
