@@ -72,15 +72,29 @@ def refresh(y: np.ndarray, hg: float, ub: np.ndarray, p: np.ndarray, jac: np.nda
     return newton_matrix(jac, hg, m, piv)
 
 
+# rows of the per-period scratch array (NSCRATCH, NPOW) an SDIRK2 step works in
+_Y1, _Y2, _YB, _F1, _F2, _G, _PW1, _PW2 = range(8)
+NSCRATCH = 8
+_ETA = 3  # flags: the Newton contraction estimate theta/(1-theta), kept between steps
+
+
 @njit(cache=True)
 def _stage(ybase: np.ndarray, yguess: np.ndarray, th: float, hg: float, ub: np.ndarray,
            p: np.ndarray, m: np.ndarray, piv: np.ndarray, f: np.ndarray, pw: np.ndarray,
-           alg: np.ndarray) -> int:
-    """Solve Y = ybase + hg*f(Y) in place in yguess; returns iterations used, -1 on failure."""
+           alg: np.ndarray, g: np.ndarray, flags: np.ndarray) -> int:
+    """Solve Y = ybase + hg*f(Y) in place in yguess; returns iterations used, -1 on failure.
+
+    The iteration stops when the estimated distance to the solution, eta*|dY| with
+    eta = theta/(1 - theta) from the observed contraction theta, is below the tolerance
+    (in units of the state scales). A stage's first correction is judged with the
+    contraction of the previous stages, raised to the power 0.8 so that the estimate
+    drifts up while it goes unchecked (Hairer and Wanner, RADAU5): a Newton matrix that
+    contracts well settles most stages with one right-hand side evaluation.
+    """
     n = L.NY
     tol = p[K_NTOL]
     maxit = int(p[K_NMAX])
-    g = np.empty(n)
+    eta = max(flags[_ETA], 1e-16) ** 0.8 if flags[_ETA] > 0.0 else 1.0  # 0: none observed yet
     prev = 1e300
     for it in range(maxit):
         rhs(yguess, th, ub, p, f, pw, alg)
@@ -95,43 +109,52 @@ def _stage(ybase: np.ndarray, yguess: np.ndarray, th: float, hg: float, ub: np.n
                 norm = r
         if not math.isfinite(norm):
             return -1
-        if norm <= tol:
+        if it > 0:
+            theta = norm / prev
+            if it > 1 and theta > 0.9:
+                return -1  # not contracting: the Jacobian is stale
+            eta = theta / (1.0 - theta) if theta < 1.0 else 1e300
+        if eta * norm <= tol or norm <= 1e-3 * tol:
+            flags[_ETA] = eta
             return it + 1
-        if it > 1 and norm > 0.9 * prev:
-            return -1  # not contracting: the Jacobian is stale
         prev = norm
     return -1
 
 
 @njit(cache=True)
 def sdirk_step(y: np.ndarray, h: float, ub: np.ndarray, p: np.ndarray, f0: np.ndarray,
-               m: np.ndarray, piv: np.ndarray, energy: np.ndarray, alg: np.ndarray) -> int:
+               m: np.ndarray, piv: np.ndarray, energy: np.ndarray, alg: np.ndarray,
+               scr: np.ndarray, flags: np.ndarray) -> int:
     """One SDIRK2 step of length h, in place, with the factored Newton matrix m/piv.
 
     On entry f0 = f(y); on success y moves to the step's end, f0 = f(y_new) (from the
     last Newton evaluation), alg holds the algebraic outputs there and ``energy`` has
     gained h*((1-g)*pw(Y1) + g*pw(Y2)); returns the Newton iterations used. On failure
-    (-1) y, f0 and ``energy`` are as they were.
+    (-1) y, f0 and ``energy`` are as they were. ``scr`` is the (NSCRATCH, NPOW) scratch
+    array, ``flags`` the Newton workspace's flags row.
     """
     n = L.NY
     g = GAMMA
     hg = h * g
-    f1 = np.empty(n)
-    f2 = np.empty(n)
-    pw1 = np.empty(L.NPOW)
-    pw2 = np.empty(L.NPOW)
-    y1 = np.empty(n)
-    y2 = np.empty(n)
-    yb = np.empty(n)
+    y1, y2, yb, f1, f2, gw = scr[_Y1], scr[_Y2], scr[_YB], scr[_F1], scr[_F2], scr[_G]
+    pw1, pw2 = scr[_PW1], scr[_PW2]
+    # each stage starts from a linearly implicit prediction: one Newton correction from a
+    # point where f is already known (y for stage 1, the first stage for stage 2)
     for i in range(n):
-        y1[i] = y[i] + hg * f0[i]
-    it1 = _stage(y, y1, g, hg, ub, p, m, piv, f1, pw1, alg)
+        y1[i] = hg * f0[i]
+    lu_solve(m, piv, y1)
+    for i in range(n):
+        y1[i] += y[i]
+    it1 = _stage(y, y1, g, hg, ub, p, m, piv, f1, pw1, alg, gw, flags)
     if it1 <= 0:
         return -1
     for i in range(n):
         yb[i] = y[i] + h * (1.0 - g) * f1[i]
-        y2[i] = y[i] + h * f1[i]
-    it2 = _stage(yb, y2, 1.0, hg, ub, p, m, piv, f2, pw2, alg)
+        y2[i] = h * (1.0 - g) * f1[i]
+    lu_solve(m, piv, y2)
+    for i in range(n):
+        y2[i] += y1[i]
+    it2 = _stage(yb, y2, 1.0, hg, ub, p, m, piv, f2, pw2, alg, gw, flags)
     if it2 <= 0:
         return -1
     for i in range(n):
@@ -145,7 +168,7 @@ def sdirk_step(y: np.ndarray, h: float, ub: np.ndarray, p: np.ndarray, f0: np.nd
 @njit(cache=True)
 def _split(y: np.ndarray, h: float, ub: np.ndarray, p: np.ndarray, f0: np.ndarray,
            jac: np.ndarray, m: np.ndarray, piv: np.ndarray, energy: np.ndarray,
-           alg: np.ndarray) -> int:
+           alg: np.ndarray, scr: np.ndarray, flags: np.ndarray) -> int:
     """Cover a substep of length h with halved steps (down to h/2**12), the valve openings
     interpolated within it, each with a fresh Jacobian; the step grows again after a
     success. Returns Newton iterations used or -1. On return ``m`` is factored for h again.
@@ -165,7 +188,7 @@ def _split(y: np.ndarray, h: float, ub: np.ndarray, p: np.ndarray, f0: np.ndarra
         rhs(y, 0.0, ubs, p, f0, pw, alg)
         if not refresh(y, hs * GAMMA, ubs, p, jac, m, piv):
             return -1
-        it = sdirk_step(y, hs, ubs, p, f0, m, piv, energy, alg)
+        it = sdirk_step(y, hs, ubs, p, f0, m, piv, energy, alg, scr, flags)
         if it > 0:
             total += it
             a = b
@@ -183,7 +206,7 @@ def _split(y: np.ndarray, h: float, ub: np.ndarray, p: np.ndarray, f0: np.ndarra
 @njit(cache=True)
 def substep(y: np.ndarray, h: float, ub: np.ndarray, p: np.ndarray, f0: np.ndarray,
             jac: np.ndarray, m: np.ndarray, piv: np.ndarray, energy: np.ndarray,
-            alg: np.ndarray, fresh: bool) -> int:
+            alg: np.ndarray, fresh: bool, scr: np.ndarray, flags: np.ndarray) -> int:
     """One substep of length h, in place: an SDIRK2 step, retried once with a fresh
     Jacobian when Newton fails on a kept one (``fresh`` False), else split adaptively.
 
@@ -191,14 +214,14 @@ def substep(y: np.ndarray, h: float, ub: np.ndarray, p: np.ndarray, f0: np.ndarr
     defeat Newton at the nominal substep; the interval is then covered by halved steps.
     Returns Newton iterations used or -1. On return ``m`` is factored for h.
     """
-    it = sdirk_step(y, h, ub, p, f0, m, piv, energy, alg)
+    it = sdirk_step(y, h, ub, p, f0, m, piv, energy, alg, scr, flags)
     if it > 0:
         return it
     if not fresh and refresh(y, h * GAMMA, ub, p, jac, m, piv):
-        it = sdirk_step(y, h, ub, p, f0, m, piv, energy, alg)
+        it = sdirk_step(y, h, ub, p, f0, m, piv, energy, alg, scr, flags)
         if it > 0:
             return it
-    return _split(y, h, ub, p, f0, jac, m, piv, energy, alg)
+    return _split(y, h, ub, p, f0, jac, m, piv, energy, alg, scr, flags)
 
 
 @njit(cache=True)

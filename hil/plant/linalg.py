@@ -1,7 +1,10 @@
 """Small dense linear algebra for the Newton iteration: LU with partial pivoting.
 
 The matrices are the plant's Newton matrices (NY x NY, a dozen rows), factored and
-solved in place without allocation.
+solved in place without allocation. The size is the compile-time constant ``NY``, so
+the compiler unrolls and vectorises the loops, and the factorisation keeps the
+reciprocals of the pivots on the diagonal, so that a solve has no division in its
+dependency chain (back substitution multiplies).
 """
 
 from __future__ import annotations
@@ -9,15 +12,20 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from firmware_model.slots import NY
+
 
 @njit(cache=True)
 def lu_factor(a: np.ndarray, piv: np.ndarray) -> bool:
-    """In-place LU with partial pivoting; False if singular."""
-    n = a.shape[0]
-    for k in range(n):
+    """In-place LU with partial pivoting of the NY x NY matrix ``a``; False if singular.
+
+    On return the strict lower triangle holds L (unit diagonal), the strict upper
+    triangle U and the diagonal the reciprocals 1/U[k, k].
+    """
+    for k in range(NY):
         m = k
         big = abs(a[k, k])
-        for i in range(k + 1, n):
+        for i in range(k + 1, NY):
             if abs(a[i, k]) > big:
                 big = abs(a[i, k])
                 m = i
@@ -25,37 +33,36 @@ def lu_factor(a: np.ndarray, piv: np.ndarray) -> bool:
         if big == 0.0:
             return False
         if m != k:
-            for j in range(n):
+            for j in range(NY):
                 t = a[k, j]
                 a[k, j] = a[m, j]
                 a[m, j] = t
         inv = 1.0 / a[k, k]
-        for i in range(k + 1, n):
+        for i in range(k + 1, NY):
             a[i, k] *= inv
             f = a[i, k]
             if f != 0.0:
-                for j in range(k + 1, n):
+                for j in range(k + 1, NY):
                     a[i, j] -= f * a[k, j]
+        a[k, k] = inv
     return True
 
 
 @njit(cache=True)
 def lu_solve(a: np.ndarray, piv: np.ndarray, b: np.ndarray) -> None:
     """Solve in place a x = b with the factors from :func:`lu_factor`."""
-    n = a.shape[0]
-    for k in range(n):
+    for k in range(NY):
         m = piv[k]
-        if m != k:
-            t = b[k]
-            b[k] = b[m]
-            b[m] = t
-    for i in range(n):
+        t = b[k]
+        b[k] = b[m]
+        b[m] = t
+    for i in range(NY):
         s = b[i]
         for j in range(i):
             s -= a[i, j] * b[j]
         b[i] = s
-    for i in range(n - 1, -1, -1):
+    for i in range(NY - 1, -1, -1):
         s = b[i]
-        for j in range(i + 1, n):
+        for j in range(i + 1, NY):
             s -= a[i, j] * b[j]
-        b[i] = s / a[i, i]
+        b[i] = s * a[i, i]

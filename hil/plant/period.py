@@ -17,7 +17,7 @@ from numba import njit
 from firmware_model import slots as L
 from hil.plant.devices import D_FSET, D_WREF, ND, begin_period, devices
 from hil.plant.inputs import NU, openings_between
-from hil.plant.integrator import keep_newton, newton_rows, start_newton, substep
+from hil.plant.integrator import NSCRATCH, keep_newton, newton_rows, start_newton, substep
 from hil.plant.pack import K_JREUSE, K_NSLOT, K_NSUB
 from hil.plant.sensors import measure
 from hil.plant.state import pressures
@@ -56,6 +56,8 @@ def advance(
     ub = np.empty(NU)
     ubs = np.empty(NU)
     jac, m, f0 = newton_rows(work)
+    flags = work[work.shape[0] - 1]
+    scr = np.empty((NSCRATCH, L.NPOW))
     iters = 0
     pressures(y, p, alg)
     for k in range(nslot):
@@ -69,7 +71,7 @@ def advance(
                 if started < 0:
                     return -1
                 fresh = started == 1
-            it = substep(y, h, ubs, p, f0, jac, m, piv, energy, alg, fresh)
+            it = substep(y, h, ubs, p, f0, jac, m, piv, energy, alg, fresh, scr, flags)
             if it < 0:
                 return -1
             iters += it

@@ -39,7 +39,7 @@ from hil.plant.pack import (
 )
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def chamber_volumes(x: float, p: np.ndarray) -> tuple[float, float, float, float]:
     """Volumes [m^3] of piston, rod and the two load-cylinder chambers at rod position x."""
     vmin = 1e-3 * p[K_V0]
@@ -51,7 +51,7 @@ def chamber_volumes(x: float, p: np.ndarray) -> tuple[float, float, float, float
     return max(vp, vmin), max(vr, vmin), max(v1, vmin), max(v2, vmin)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def pressures(y: np.ndarray, p: np.ndarray, out: np.ndarray) -> None:
     """Fill out[A_P_PIST..A_P_L2] with the absolute pressures [Pa] of state y."""
     vp, vr, v1, v2 = chamber_volumes(y[L.X], p)
