@@ -211,6 +211,8 @@ class Plant:
         self.meas = np.zeros(L.NM)
         self.alg = np.zeros(L.NALG)
         self._work = np.zeros((NWORK, L.NY))
+        #: Newton iterations the last :meth:`step` needed (all stages of all substeps)
+        self.last_newton_iterations = 0
         self.time = 0.0
         self.energy0 = float(stored_energy(self.y, self.params))
 
@@ -226,6 +228,7 @@ class Plant:
                 f"plant integrator failed at t = {self.time:.4f} s: expected a converged "
                 f"Newton iteration, but it stalled (state {self.y.tolist()})"
             )
+        self.last_newton_iterations = it
         self.time += self.period
         return self.meas
 

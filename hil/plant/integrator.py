@@ -78,7 +78,7 @@ NSCRATCH = 8
 _ETA = 3  # flags: the Newton contraction estimate theta/(1-theta), kept between steps
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _stage(ybase: np.ndarray, yguess: np.ndarray, th: float, hg: float, ub: np.ndarray,
            p: np.ndarray, m: np.ndarray, piv: np.ndarray, f: np.ndarray, pw: np.ndarray,
            alg: np.ndarray, g: np.ndarray, flags: np.ndarray) -> int:
@@ -121,7 +121,7 @@ def _stage(ybase: np.ndarray, yguess: np.ndarray, th: float, hg: float, ub: np.n
     return -1
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def sdirk_step(y: np.ndarray, h: float, ub: np.ndarray, p: np.ndarray, f0: np.ndarray,
                m: np.ndarray, piv: np.ndarray, energy: np.ndarray, alg: np.ndarray,
                scr: np.ndarray, flags: np.ndarray) -> int:

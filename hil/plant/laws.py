@@ -26,6 +26,8 @@ def reg_sqrt(dp: float, dp_lam: float) -> float:
 @njit(cache=True, inline="always")
 def orifice(k: float, opening: float, dp: float, dp_lam: float) -> float:
     """Turbulent orifice Q = k*opening*sqrt(dp) [m^3/s], regularised (k in m^3/(s*sqrt(Pa)))."""
+    if opening == 0.0:
+        return 0.0  # closed (most valves, most of the time): no square roots
     return k * opening * reg_sqrt(dp, dp_lam)
 
 
@@ -41,7 +43,7 @@ def valve_block_flow(
     Solves dp = dp_valves + dp_pipe(q_lh + q_cv) for the drop over the valves (monotone:
     bracketed Newton on the valve drop).
     """
-    q_lh = k_lh * opening * reg_sqrt(dp, dp_lam) + leak * dp
+    q_lh = orifice(k_lh, opening, dp, dp_lam) + leak * dp
     q_cv = check_valve(k_cv, crack, full, dp, dp_lam)
     if (c1 == 0.0 and c2 == 0.0) or dp == 0.0:
         return q_lh, q_cv
@@ -84,6 +86,8 @@ def softplus(x: float, w: float) -> float:
     z = x / w
     if z > 30.0:
         return x
+    if z < -37.0:
+        return 0.0  # below 1e-16*w: zero to the last bit of any sum it enters
     if z < -30.0:
         return w * math.exp(z)
     return w * math.log1p(math.exp(z))
@@ -98,7 +102,7 @@ def check_valve(k: float, cracking: float, full_dp: float, dp: float, dp_lam: fl
     op = softplus(dp - cracking, 0.1 * full_dp) / full_dp
     if op > 1.0:
         op = 1.0
-    return k * op * reg_sqrt(dp, dp_lam)
+    return orifice(k, op, dp, dp_lam)
 
 
 @njit(cache=True, inline="always")
@@ -109,10 +113,10 @@ def relief(gradient: float, setting: float, dp: float) -> float:
 
 @njit(cache=True, inline="always")
 def friction_force(
-    v: float, fc_pos: float, fc_neg: float, fs: float, vs: float, fv: float, veps: float
+    v: float, fc_pos: float, fc_neg: float, fs: float, vs: float, fv: float, sg: float
 ) -> float:
-    """Seal friction [N]: asymmetric Coulomb + Stribeck bump + viscous, sign(v) as tanh."""
-    sg = math.tanh(v / veps)
+    """Seal friction [N]: asymmetric Coulomb + Stribeck bump + viscous; ``sg`` is the
+    smooth sign of v, tanh(v/v_eps), which the caller shares with the rig's friction."""
     coulomb = 0.5 * (fc_pos + fc_neg) * sg + 0.5 * (fc_pos - fc_neg) * sg * sg
     stribeck = fs * math.exp(-(v / vs) * (v / vs)) * sg
     return coulomb + stribeck + fv * v

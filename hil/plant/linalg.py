@@ -50,19 +50,23 @@ def lu_factor(a: np.ndarray, piv: np.ndarray) -> bool:
 
 @njit(cache=True)
 def lu_solve(a: np.ndarray, piv: np.ndarray, b: np.ndarray) -> None:
-    """Solve in place a x = b with the factors from :func:`lu_factor`."""
+    """Solve in place a x = b with the factors from :func:`lu_factor`.
+
+    Column by column: each solved unknown updates all later (earlier) ones at once, so
+    the updates are independent of each other and the dependency chain is NY long,
+    not NY^2/2 as in a row-by-row dot product.
+    """
     for k in range(NY):
         m = piv[k]
         t = b[k]
         b[k] = b[m]
         b[m] = t
-    for i in range(NY):
-        s = b[i]
-        for j in range(i):
-            s -= a[i, j] * b[j]
-        b[i] = s
-    for i in range(NY - 1, -1, -1):
-        s = b[i]
-        for j in range(i + 1, NY):
-            s -= a[i, j] * b[j]
-        b[i] = s * a[i, i]
+    for j in range(NY):
+        bj = b[j]
+        for i in range(j + 1, NY):
+            b[i] -= a[i, j] * bj
+    for j in range(NY - 1, -1, -1):
+        bj = b[j] * a[j, j]
+        b[j] = bj
+        for i in range(j):
+            b[i] -= a[i, j] * bj

@@ -251,7 +251,9 @@ class Solver:
     device_slots: int = param("-", 1, 64, doc="drive and rig controller updates per control period")
     substeps: int = param("-", 1, 64, doc="implicit SDIRK2 steps per device slot")
     newton_tol: float = param(
-        "-", 1e-6, 1e3, doc="Newton step norm, in units of the state scales (10 Pa per volume)"
+        "-", 1e-6, 1e3,
+        doc="estimated distance to the Newton solution (contraction-rate estimate times the "
+        "last correction), in units of the state scales (10 Pa per volume)"
     )
     newton_max_iter: int = param("-", 2, 50)
     jacobian_reuse: float = param(

@@ -34,11 +34,13 @@ def reference_run(
     rtol: float = 1e-9,
     atol_factor: float = 1e-2,
     mode: float = 0.0,
+    method: str = "Radau",
 ) -> tuple[np.ndarray, np.ndarray]:
-    """(y, alg) at the end of every period, integrated with Radau at ``rtol``.
+    """(y, alg) at the end of every period, integrated with ``method`` at ``rtol``.
 
     ``atol`` per state is ``atol_factor`` times the state's Newton scale
-    (10 Pa of pressure per volume, 10 nm, 0.1 um/s, 1e-4 rad/s).
+    (10 Pa of pressure per volume, 10 nm, 0.1 um/s, 1e-4 rad/s). ``method`` is one of
+    scipy's implicit methods ("Radau", "BDF", "LSODA"), all given the same Jacobian.
     """
     p = pack(rig, mode)
     y, aux = initial_state(rig, initial)
@@ -70,7 +72,7 @@ def reference_run(
         pressures(y, p, alg)
         for _ in range(nslot):
             devices(aux, y, dev, p, hs, alg, ub)
-            sol = solve_ivp(fun, (0.0, hs), y, method="Radau", rtol=rtol, atol=atol, jac=jacf,
+            sol = solve_ivp(fun, (0.0, hs), y, method=method, rtol=rtol, atol=atol, jac=jacf,
                             first_step=hs / 64)
             if not sol.success:
                 raise SimulationError(f"reference integrator failed in period {k}: {sol.message}")

@@ -26,7 +26,6 @@ from hil.plant.laws import (
     friction_force,
     motor_loss,
     orifice,
-    reg_sqrt,
     relief,
     valve_block_flow,
 )
@@ -175,10 +174,10 @@ def _servovalve(
     wsv, zsv = p[K_WSV], p[K_ZSV]
     xp = xs if xs > 0.0 else 0.0
     xn = -xs if xs < 0.0 else 0.0
-    qs1 = ksv * xp * reg_sqrt(ps - p1, lam) + kl * (ps - p1)
-    qt1 = ksv * xn * reg_sqrt(p1 - pt, lam) + kl * (p1 - pt)
-    qs2 = ksv * xn * reg_sqrt(ps - p2, lam) + kl * (ps - p2)
-    qt2 = ksv * xp * reg_sqrt(p2 - pt, lam) + kl * (p2 - pt)
+    qs1 = orifice(ksv, xp, ps - p1, lam) + kl * (ps - p1)
+    qt1 = orifice(ksv, xn, p1 - pt, lam) + kl * (p1 - pt)
+    qs2 = orifice(ksv, xn, ps - p2, lam) + kl * (ps - p2)
+    qt2 = orifice(ksv, xp, p2 - pt, lam) + kl * (p2 - pt)
     d1, d2 = qs1 - qt1, qs2 - qt2
     dxs, dvs = vs, wsv * wsv * (u - xs) - 2.0 * zsv * wsv * vs
     if force_given:
@@ -220,9 +219,10 @@ def _mechanics(
     f0, f1 = ub[U.F0], ub[U.F1]  # read in every mode, used only with the force given
     m_pist, m_rig = p[K_MPIST], p[K_MRIG]
     f_cyl = alg[L.A_P_PIST] * p[K_AP] - alg[L.A_P_ROD] * p[K_AA] - p[K_F0]
-    f_fric = friction_force(v, p[K_FCP], p[K_FCN], p[K_FS], p[K_VS], p[K_FV], p[K_VEPS])
+    sg = math.tanh(v / p[K_VEPS])
+    f_fric = friction_force(v, p[K_FCP], p[K_FCN], p[K_FS], p[K_VS], p[K_FV], sg)
     f_l = alg[L.A_P_L1] * p[K_ALP] - alg[L.A_P_L2] * p[K_ALA]
-    f_fric_l = p[K_FCL] * math.tanh(v / p[K_VEPS]) + p[K_FVL] * v
+    f_fric_l = p[K_FCL] * sg + p[K_FVL] * v
     f_stop, p_stop = _end_stop(x, v, p[K_STROKE], p[K_KSTOP], p[K_CSTOP])
     if force_given:
         f_lc = lerp(f0, f1, th)
