@@ -72,10 +72,17 @@ BENCHES: dict[str, Bench] = {
     "plant": Bench(
         "Plant speed and accuracy",
         "The 20 s open-loop bench scenario (extend/retract at 50–150 mm/s under up to ±30 kN) "
-        "on the compiled plant, against scipy Radau at rtol 1e-9 as the reference.",
+        "on the compiled plant, against scipy Radau at rtol 1e-9 as the reference; scipy BDF "
+        "(rtol 1e-6) on the same model in the same run for the speed ratio.",
+        goal="real-time factor ≥ 150 with the worst NRMSE ≤ 0.5 % and the energy balance "
+        "within 1 %",
         rows=(("realtime_factor", "real-time factor, whole profile compiled [-]"),
               ("realtime_factor_step_api", "real-time factor, one call per 1 ms period [-]"),
+              ("speedup_vs_scipy_bdf", "speed-up over scipy BDF on the same model [-]"),
               ("steps_per_s", "control periods per second [1/s]"),
+              ("newton_iterations_per_period", "Newton iterations per period (8 stages) [-]"),
+              ("worst_nrmse_pct", "worst NRMSE vs. reference [% of range]"),
+              ("energy_balance_pct", "energy balance residual [% of the energy through]"),
               ("nrmse_pct.p_pist", "NRMSE p_pist vs. reference [% of range]"),
               ("nrmse_pct.p_rod", "NRMSE p_rod [%]"),
               ("nrmse_pct.p_A", "NRMSE p_A [%]"),
@@ -84,9 +91,13 @@ BENCHES: dict[str, Bench] = {
               ("nrmse_pct.position", "NRMSE position [%]"),
               ("nrmse_pct.velocity", "NRMSE velocity [%]"),
               ("nrmse_pct.motor_speed", "NRMSE motor speed [%]"),
+              ("bdf_worst_nrmse_pct", "worst NRMSE of scipy BDF vs. reference [%]"),
+              ("bdf_wall_s", "wall time of the scipy BDF run [s]"),
               ("reference_wall_s", "wall time of the reference run [s]"),
               ("simulated_s", "simulated time [s]"),
-              ("period_s", "command period [s]")),
+              ("period_s", "command period [s]"),
+              ("load_average_1min", "load average (1 min) at the end [-]")),
+        skip=("bdf_rtol", "reference_rtol", "goal_realtime_factor"),
     ),
     "controller": Bench(
         "Controller step time",

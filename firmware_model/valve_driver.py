@@ -10,8 +10,6 @@ does. On/off differential valves switch with a linear stroke in
 
 from __future__ import annotations
 
-import math
-
 from numba import njit
 
 
@@ -20,19 +18,22 @@ def lh_spool(
     i_set: float,
     i_now: float,
     s_now: float,
-    h: float,
+    decay_coil: float,
+    decay_spool: float,
     i_crack: float,
     i_full: float,
     i_max: float,
-    tau_coil: float,
-    tau_spool: float,
 ) -> tuple[float, float]:
-    """(coil current [A], opening [0, 1]) after h seconds at set-point i_set."""
+    """(coil current [A], opening [0, 1]) one update later at set-point i_set.
+
+    ``decay_coil`` and ``decay_spool`` are exp(-h/tau) of the coil and the spool over
+    the update interval h (constant for a fixed rate, so the caller computes them once).
+    """
     i_set = min(max(i_set, 0.0), i_max)
-    i_new = i_set + (i_now - i_set) * math.exp(-h / tau_coil)
+    i_new = i_set + (i_now - i_set) * decay_coil
     i_mid = 0.5 * (i_now + i_new)
     target = (i_mid - i_crack) / (i_full - i_crack)
-    s_new = target + (s_now - target) * math.exp(-h / tau_spool)
+    s_new = target + (s_now - target) * decay_spool
     return i_new, min(1.0, max(0.0, s_new))
 
 

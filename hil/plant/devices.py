@@ -51,7 +51,10 @@ NAUX_TOTAL = L.NAUX + L.NC
 
 # device set-points latched at the start of a period (see begin_period)
 D_WREF, D_ENABLE, D_TLIM, D_ILHP, D_ILHR, D_DP, D_DR, D_FSET = range(8)
-ND = 8
+# and the firmware's first-order decays over one slot, exp(-slot/tau) [-]: speed-request
+# filter, torque (current loop), LH coil, LH spool (constant within a period)
+D_DECAY_W, D_DECAY_T, D_DECAY_COIL, D_DECAY_SPOOL = range(8, 12)
+ND = 12
 
 NDELAY = 128  # periods the valve-command delay line holds
 DELAY0 = NAUX_TOTAL  # four rings of NDELAY after the held command
@@ -127,6 +130,12 @@ def begin_period(aux: np.ndarray, cmd: np.ndarray, y: np.ndarray, p: np.ndarray,
         dev[D_DR] = 0.0
         aux[HELD0 + L.C_DIFF_ROD] = 0.0
     dev[D_FSET] = cmd[L.C_FORCE]  # the rig's own set-point, not a drive command
+    hs = period / p[K_NSLOT]
+    dev[D_DECAY_W] = math.exp(-hs / p[K_WLAG]) if p[K_WLAG] > 0.0 else 0.0
+    dev[D_DECAY_T] = math.exp(-hs / p[K_TTAU]) if p[K_TTAU] > 0.0 else 0.0
+    replay = p[K_MODE] > 0.5 and p[K_MODE] < 1.5  # measured currents drive the spools
+    dev[D_DECAY_COIL] = math.exp(-hs / (1e-6 if replay else p[K_TCOIL]))
+    dev[D_DECAY_SPOOL] = math.exp(-hs / p[K_TLH])
     if p[K_MODE] > 1.5:
         # drives: the drives run from their commands; the force is the measured one
         aux[L.REPLAY_SLOT] = 0.0
@@ -162,29 +171,30 @@ def devices(aux: np.ndarray, y: np.ndarray, dev: np.ndarray, p: np.ndarray, hs: 
     replay = p[K_MODE] > 0.5 and p[K_MODE] < 1.5
     drives = p[K_MODE] > 1.5
     if replay:
-        i_lhp, i_lhr, t_coil = dev[D_ILHP], dev[D_ILHR], 1e-6
+        i_lhp, i_lhr = dev[D_ILHP], dev[D_ILHR]
     else:  # the inverter: speed-request filter, speed loop, current loop as a lag
         enable = dev[D_ENABLE] > 0.5
         w_ref = dev[D_WREF]
         if p[K_WLAG] > 0.0:
-            aux[L.W_FILT] = w_ref + (aux[L.W_FILT] - w_ref) * math.exp(-hs / p[K_WLAG])
+            aux[L.W_FILT] = w_ref + (aux[L.W_FILT] - w_ref) * dev[D_DECAY_W]
             w_ref = aux[L.W_FILT]
         t_ref, aux[L.T_INT] = inverter_torque(aux[L.T_INT], w_ref, y[L.OMEGA], enable,
                                               dev[D_TLIM], p[K_KP], p[K_KI], p[K_TPEAK],
                                               p[K_PMAX], p[K_WMAX], hs)
-        tm, tau = aux[L.T_MOTOR], p[K_TTAU]
-        aux[L.T_MOTOR] = t_ref + (tm - t_ref) * math.exp(-hs / tau) if tau > 0.0 else t_ref
+        tm = aux[L.T_MOTOR]
+        aux[L.T_MOTOR] = t_ref + (tm - t_ref) * dev[D_DECAY_T] if p[K_TTAU] > 0.0 else t_ref
         aux[L.EN] = 1.0 if enable else 0.0
-        i_lhp, i_lhr, t_coil = aux[L.I_LHP], aux[L.I_LHR], p[K_TCOIL]
+        i_lhp, i_lhr = aux[L.I_LHP], aux[L.I_LHR]
     # the valve driver: coils and spools of the LH valves, the switching Diff valves
     ub[U.LHP0] = aux[L.S_LHP]
     ub[U.LHR0] = aux[L.S_LHR]
     ub[U.DP0] = aux[L.S_DP]
     ub[U.DR0] = aux[L.S_DR]
-    aux[L.I_LHP], aux[L.S_LHP] = lh_spool(dev[D_ILHP], i_lhp, aux[L.S_LHP], hs,
-                                          p[K_ICR], p[K_IFULL], p[K_IMAX], t_coil, p[K_TLH])
-    aux[L.I_LHR], aux[L.S_LHR] = lh_spool(dev[D_ILHR], i_lhr, aux[L.S_LHR], hs,
-                                          p[K_ICR], p[K_IFULL], p[K_IMAX], t_coil, p[K_TLH])
+    dc, ds = dev[D_DECAY_COIL], dev[D_DECAY_SPOOL]
+    aux[L.I_LHP], aux[L.S_LHP] = lh_spool(dev[D_ILHP], i_lhp, aux[L.S_LHP], dc, ds,
+                                          p[K_ICR], p[K_IFULL], p[K_IMAX])
+    aux[L.I_LHR], aux[L.S_LHR] = lh_spool(dev[D_ILHR], i_lhr, aux[L.S_LHR], dc, ds,
+                                          p[K_ICR], p[K_IFULL], p[K_IMAX])
     aux[L.S_DP] = switching_valve(dev[D_DP], aux[L.S_DP], hs, p[K_TSW])
     aux[L.S_DR] = switching_valve(dev[D_DR], aux[L.S_DR], hs, p[K_TSW])
     ub[U.LHP1] = aux[L.S_LHP]

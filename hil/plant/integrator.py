@@ -25,7 +25,7 @@ from numba import njit
 from firmware_model import slots as L
 from hil.plant.inputs import openings_between
 from hil.plant.linalg import lu_factor, lu_solve
-from hil.plant.pack import K_NMAX, K_NTOL, SCALE0
+from hil.plant.pack import ISCALE0, K_NMAX, K_NTOL, SCALE0
 from hil.plant.rhs import rhs
 
 GAMMA = 1.0 - math.sqrt(2.0) / 2.0  # Alexander's SDIRK2
@@ -104,7 +104,7 @@ def _stage(ybase: np.ndarray, yguess: np.ndarray, th: float, hg: float, ub: np.n
         norm = 0.0
         for i in range(n):
             yguess[i] += g[i]
-            r = abs(g[i]) / p[SCALE0 + i]
+            r = abs(g[i]) * p[ISCALE0 + i]
             if r > norm:
                 norm = r
         if not math.isfinite(norm):
@@ -231,12 +231,16 @@ def start_newton(y: np.ndarray, h: float, ub: np.ndarray, p: np.ndarray, work: n
 
     Last period's matrix is kept if it was formed for the same h and Newton needed at
     most ``budget`` iterations with it; else a fresh one is formed. Returns 1 (fresh),
-    0 (kept) or -1 (singular).
+    0 (kept) or -1 (singular). f(y) is evaluated only in a plant's first period: after
+    that the f row holds f at the end of the last step (from its last Newton
+    evaluation, under last slot's inputs), which only the stage predictions use, as
+    they do at every slot boundary within a period.
     """
     n = L.NY
-    pw = np.empty(L.NPOW)
-    rhs(y, 0.0, ub, p, work[_F0], pw, alg)
     flags = work[_FLAGS]
+    if flags[0] != 1.0:
+        pw = np.empty(L.NPOW)
+        rhs(y, 0.0, ub, p, work[_F0], pw, alg)
     if flags[0] != 1.0 or flags[1] != h or flags[2] > budget:
         return 1 if refresh(y, h * GAMMA, ub, p, work[0:n], work[n : 2 * n], piv) else -1
     for i in range(n):

@@ -30,7 +30,8 @@ F0 HC1 HC2 VDEAD WLAG COMP
 #: name -> index into the packed parameter array
 IDX: dict[str, int] = {n: i for i, n in enumerate(_NAMES)}
 SCALE0 = len(_NAMES)  # Newton scales for each implicit state follow
-NP = SCALE0 + L.NY
+ISCALE0 = SCALE0 + L.NY  # then their reciprocals (the Newton norm multiplies)
+NP = ISCALE0 + L.NY
 
 # compile-time constants for the core (checked against _NAMES below)
 K_AP = 0
@@ -333,5 +334,6 @@ def pack(rig: RigParams, mode: float = MODE_RIG) -> np.ndarray:
     arr = np.zeros(NP)
     for name, v in values.items():
         arr[IDX[name]] = v
-    _newton_scales(rig, arr[SCALE0:])
+    _newton_scales(rig, arr[SCALE0:ISCALE0])
+    arr[ISCALE0:] = 1.0 / arr[SCALE0:ISCALE0]
     return arr
