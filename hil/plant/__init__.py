@@ -223,7 +223,7 @@ class Plant:
         """
         it = advance(self.y, self.aux, self.energy, cmd, self.params, self.period, self.rng,
                      self.meas, self.alg, self._work)
-        if it < 0 or not np.isfinite(self.y).all():
+        if it < 0:
             raise SimulationError(
                 f"plant integrator failed at t = {self.time:.4f} s: expected a converged "
                 f"Newton iteration, but it stalled (state {self.y.tolist()})"

@@ -11,6 +11,8 @@ layout :mod:`firmware_model.slots`).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 
@@ -43,7 +45,8 @@ def advance(
     as digital controllers at NSLOT/period Hz; within a slot the implicit
     states take ``substeps`` SDIRK2 steps. ``work`` is a (NWORK, NY) scratch
     array that keeps the Newton matrix between calls.
-    Returns the Newton iterations used, or -1 if the integrator failed.
+    Returns the Newton iterations used, or -1 if the integrator failed (Newton stalled,
+    or a state is not finite).
     """
     nslot = int(p[K_NSLOT])
     nint = int(p[K_NSUB])
@@ -80,6 +83,9 @@ def advance(
     aux[L.REPLAY_W_PREV] = dev[D_WREF]
     aux[L.REPLAY_F_PREV] = dev[D_FSET]
     keep_newton(work, piv, h, iters)
+    for i in range(L.NY):
+        if not math.isfinite(y[i]):
+            return -1
     pressures(y, p, alg)
     measure(y, aux, alg, p, rng, meas)
     return iters
