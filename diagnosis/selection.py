@@ -10,7 +10,9 @@ Selection rule (named constants below):
    ``MIN_GAIN_PCT`` % below the nominal model's and its BIC (training part, Gaussian
    likelihood, ``n ln(RSS/n) + k ln n``) is at least ``MIN_BIC_DROP`` below, and the
    recording resolves it (a pure delay of at least half a sample: the effect's
-   ``resolution_samples``; the same holds for sets below);
+   ``resolution_samples``) and its main parameter is material (at least
+   ``diagnosis.fit.MATERIAL_FRACTION`` of its typical magnitude from neutral); the same
+   holds for sets below;
    An effect marked ``screen_first`` (a point of entry of an unused channel: their number
    depends on the recording) is fitted alone only if its screening step from the nominal
    model (see 2.) gains at least ``SCREEN_GAIN_PCT`` % held-out; otherwise it is no
