@@ -55,3 +55,14 @@ def test_coulomb_friction_is_found_in_an_acquired_recording() -> None:
     assert d.selection.chosen.ids == ("coulomb_friction",), d.selection.chosen.ids
     assert d.selection.chosen.values["coulomb_friction"]["Fc"] == pytest.approx(200.0, rel=0.15)
     assert d.after.errors["x"] < 0.2 * d.before.errors["x"]
+
+
+def test_a_parts_per_million_data_sheet_error_is_no_finding() -> None:
+    from diagnosis.effects import REGISTRY
+    from diagnosis.fit import material
+
+    disp = REGISTRY.get("pump_displacement")  # typical magnitude 1 %
+    assert not material(disp, -3.3e-5)  # what the clean acquired recording was credited with
+    assert material(disp, -0.0005) and material(disp, 0.04)
+    leak = REGISTRY.get("pump_leakage")  # the evaluation set's smallest true effect
+    assert material(leak, 2e-12)
