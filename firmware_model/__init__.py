@@ -15,6 +15,6 @@ The plant (:mod:`hil.plant`) imports these models; they never import the plant.
 """
 
 import can_db.canimport  # noqa: F401  (first: python-can without its MF4 start-up import)
-from firmware_model.jitcache import configure as _configure_jit_cache  # noqa: E402
 
-_configure_jit_cache()  # before any compiled function of the plant or firmware is defined
+# before any compiled function of the plant or firmware is defined: where numba caches them
+import firmware_model.jitcache  # noqa: E402, F401

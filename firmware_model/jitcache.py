@@ -7,8 +7,8 @@ documentation gives for changing physics) the cached loop would silently keep th
 laws. So the compiled packages (:data:`PACKAGES`) share one cache directory named after a
 hash of all their sources, ``firmware_model/__pycache__/numba-<hash>``: a change to any of
 them starts a fresh directory (and removes the stale ones), an unchanged tree reuses its
-cache. :func:`configure` runs when :mod:`firmware_model` is imported, before any compiled
-function is defined; the plant imports it first.
+cache. :func:`configure` runs when this module is imported (by :mod:`firmware_model`, before
+any compiled function is defined; the plant imports it first).
 
 ``NUMBA_CACHE_DIR`` set by the user wins; where the package directory is not writable
 (a system-wide install) numba's own cache location is left as it is.
@@ -19,6 +19,7 @@ from __future__ import annotations
 import hashlib
 import os
 import shutil
+import sys
 from pathlib import Path
 
 #: the packages with compiled (``cache=True``) functions that call into each other,
@@ -60,7 +61,14 @@ def prepare(directory: Path) -> bool:
 
 def configure() -> Path | None:
     """Point numba's cache at :func:`cache_dir` of this installation; returns it (or None
-    where the user chose ``NUMBA_CACHE_DIR`` or the directory cannot be written)."""
+    where the user chose ``NUMBA_CACHE_DIR`` or the directory cannot be written).
+
+    numba reads ``NUMBA_CACHE_DIR`` when it is imported, so where it is not imported yet
+    the variable is set (importing numba here would cost a third of a second to every
+    process that imports the firmware models without compiling anything); child
+    processes inherit it with the same directory. Where numba is already imported its
+    configuration is set directly.
+    """
     if os.environ.get("NUMBA_CACHE_DIR"):
         return None
     root = Path(__file__).resolve().parent.parent
@@ -70,7 +78,14 @@ def configure() -> Path | None:
         return None
     if not prepare(directory):
         return None
-    from numba.core import config
+    if "numba" in sys.modules:
+        from numba.core import config
 
-    config.CACHE_DIR = str(directory)  # type: ignore[attr-defined]  # set from the env at import
+        config.CACHE_DIR = str(directory)  # type: ignore[attr-defined]  # read from the env
+    else:
+        os.environ["NUMBA_CACHE_DIR"] = str(directory)
     return directory
+
+
+#: the directory :func:`configure` chose when this module was imported (None: see there)
+CONFIGURED = configure()

@@ -45,7 +45,11 @@ def test_a_new_cache_directory_removes_the_stale_ones(tmp_path: Path) -> None:
     assert new.is_dir() and not old.exists()
 
 
-@pytest.mark.skipif(bool(os.environ.get("NUMBA_CACHE_DIR")), reason="the user set the cache")
+OURS = ("", str(jitcache.cache_dir(ROOT)))  # unset, or set by firmware_model.jitcache
+
+
+@pytest.mark.skipif(os.environ.get("NUMBA_CACHE_DIR", "") not in OURS,
+                    reason="the user set another cache directory")
 def test_the_installed_plant_compiles_into_the_directory_of_its_sources() -> None:
     import numba.core.config as config
 
