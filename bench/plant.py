@@ -48,12 +48,13 @@ def nrmse(sim: dict[str, np.ndarray], ref: dict[str, np.ndarray]) -> dict[str, f
     return out
 
 
-def energy_balance_pct(plant: Plant, e0: float) -> float:
-    """|shaft + supply - losses - stored| over a run, % of the energy that went through."""
+def energy_balance_pct(plant: Plant) -> float:
+    """|shaft + supply - losses - stored| since the plant's start, % of the energy that went
+    through."""
     e = plant.energies()
     inputs = e["shaft"] + e["supply"]
     losses = sum(plant.energy[i] for i in L.LOSS_SLOTS)
-    stored = plant.stored_energy() - e0
+    stored = plant.stored_energy() - plant.energy0
     through = sum(abs(plant.energy[i]) for i in L.LOSS_SLOTS) + abs(e["shaft"]) + abs(e["supply"])
     return 100.0 * abs(inputs - losses - stored) / through
 
@@ -73,11 +74,10 @@ def main() -> int:
     best_run = np.inf
     for _ in range(3):
         plant = Plant(rig, initial=ic)
-        e0 = plant.stored_energy()
         t0 = time.perf_counter()
         trace = plant.run(cmds)
         best_run = min(best_run, time.perf_counter() - t0)
-    balance = energy_balance_pct(plant, e0)
+    balance = energy_balance_pct(plant)
     plant = Plant(rig, initial=ic)
     iters = np.empty(n)
     t0 = time.perf_counter()

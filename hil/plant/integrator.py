@@ -11,8 +11,8 @@ are integrated with the same quadrature as the states, so the loss breakdown clo
 the energy balance.
 
 The Newton workspace ``work`` is an (NWORK, NY) array: rows 0..NY-1 the Jacobian,
-NY..2*NY-1 the factored Newton matrix, then the pivots, f(y) and three flags (matrix
-valid, its h [s], the last period's Newton iterations).
+NY..2*NY-1 the factored Newton matrix, then the pivots, f(y) and a row of flags (matrix
+valid, its h [s], the last period's Newton iterations, the contraction estimate eta).
 """
 
 from __future__ import annotations
@@ -249,10 +249,11 @@ def start_newton(y: np.ndarray, h: float, ub: np.ndarray, p: np.ndarray, work: n
 
 
 @njit(cache=True, inline="always")
-def newton_rows(work: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(jac, m, f0): the Jacobian, the factored Newton matrix and the f(y) row of ``work``."""
+def newton_rows(work: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(jac, m, f0, flags): the Jacobian, the factored Newton matrix, the f(y) row and the
+    flags row of ``work``."""
     n = L.NY
-    return work[0:n], work[n : 2 * n], work[_F0]
+    return work[0:n], work[n : 2 * n], work[_F0], work[_FLAGS]
 
 
 @njit(cache=True, inline="always")

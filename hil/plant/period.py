@@ -58,8 +58,7 @@ def advance(
     begin_period(aux, cmd, y, p, period, dev)
     ub = np.empty(NU)
     ubs = np.empty(NU)
-    jac, m, f0 = newton_rows(work)
-    flags = work[work.shape[0] - 1]
+    jac, m, f0, flags = newton_rows(work)
     scr = np.empty((NSCRATCH, L.NPOW))
     iters = 0
     pressures(y, p, alg)
