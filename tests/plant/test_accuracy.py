@@ -16,9 +16,9 @@ def test_the_plant_tracks_radau_on_the_bench_scenario_within_its_budget() -> Non
     # The first 1.5 s of the bench scenario: a 100 mm/s extension under 30 kN with its
     # load reversal (valves opening onto loaded chambers, a check valve cracking). The
     # reference is scipy's Radau at rtol 1e-8 on the same right-hand side and device
-    # firmware. Measured: at most 0.04 % (p_B; 0.01 % over the 20 s of bench/plant.py); a Newton
-    # iteration stopped too early (a tolerance of 100 gives 0.3 % on p_B) or a wrong
-    # stage formula shows up here far above the bound.
+    # firmware. Measured: at most 0.035 % (velocity; 0.01 % over the 20 s of
+    # bench/plant.py); a Newton iteration stopped too early (a tolerance of 100 gives
+    # 0.3 % on p_B) or a wrong stage formula shows up here far above the bound.
     cmds, ic = bench_profile(RIG, 20.0)
     cmds = cmds[:1500]
     trace = Plant(RIG, initial=ic).run(cmds)
