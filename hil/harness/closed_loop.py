@@ -23,7 +23,7 @@ from eha_ctrl.controller import Controller
 from eha_ctrl.observe import Observation, Sink
 from eha_ctrl.paramfile import replace
 from eha_ctrl.params import ControllerParams, load_params
-from eha_ctrl.types import Event, Request, Sensors
+from eha_ctrl.types import Command, Event, Request, Sensors, Status, new_record
 from firmware_model import slots as L
 from hil.plant import Command as PlantCommand
 from hil.plant import Plant
@@ -31,9 +31,14 @@ from hil.plant.params import RigParams, load_rig
 
 Profile = Callable[[float], float]
 
-# status channels recorded per period
+# status channels recorded per period: the fields of eha_ctrl.types.Status, in its order
 STATUS_NAMES = ("live", "requested", "phase", "faults", "hold", "v_req", "p_load",
                 "throttle", "limits")
+assert len(STATUS_NAMES) == len(Status._fields)
+# the command array starts with the fields of eha_ctrl.types.Command, in its order
+_NCMD = len(Command._fields)
+assert (L.C_SPEED, L.C_ENABLE, L.C_TORQUE_LIMIT, L.C_I_LHP, L.C_I_LHR, L.C_DIFF_PIST,
+        L.C_DIFF_ROD) == tuple(range(_NCMD))
 
 
 @dataclass
@@ -94,11 +99,11 @@ def actuator_from_rig(rig: RigParams | None = None,
 def sensors_of(m: np.ndarray) -> Sensors:
     """Controller inputs from a sensor array (all streams fresh)."""
     v = m.tolist()
-    return Sensors(
+    return new_record(Sensors, (
         v[L.M_P_PIST], v[L.M_P_ROD], v[L.M_P_A], v[L.M_P_B], v[L.M_P_ACC], v[L.M_X],
         v[L.M_SPEED], v[L.M_TORQUE], int(v[L.M_INV_STATE]), v[L.M_DIFF_PIST] > 0.5,
-        v[L.M_DIFF_ROD] > 0.5, v[L.M_VALVE_FAULT] > 0.5,
-    )
+        v[L.M_DIFF_ROD] > 0.5, v[L.M_VALVE_FAULT] > 0.5, math.nan, 0.0, 0.0, 0.0, 0.0,
+    ))
 
 
 def run(
@@ -149,13 +154,7 @@ def run(
             sink.put(Observation(k, tk, st, sens, req, c, stat, 0, ctl.params))
         if ev:
             events.extend(ev)
-        cmd[L.C_SPEED] = c.speed
-        cmd[L.C_ENABLE] = 1.0 if c.enable else 0.0
-        cmd[L.C_TORQUE_LIMIT] = c.torque_limit
-        cmd[L.C_I_LHP] = c.i_lh_pist
-        cmd[L.C_I_LHR] = c.i_lh_rod
-        cmd[L.C_DIFF_PIST] = 1.0 if c.diff_pist else 0.0
-        cmd[L.C_DIFF_ROD] = 1.0 if c.diff_rod else 0.0
+        cmd[:_NCMD] = c  # the Command's fields, bools as 0/1
         fk = f_profile(tk)
         cmd[L.C_FORCE] = fk
         try:
@@ -168,8 +167,7 @@ def run(
         alg[k] = plant.alg
         meas[k] = m
         cmds[k] = cmd
-        status[k] = (stat.live, stat.requested, stat.phase, stat.faults, stat.hold, stat.v_req,
-                     stat.p_load, stat.throttle_engaged, stat.limits)
+        status[k] = stat
     else:
         k = n
     sl = slice(0, k)

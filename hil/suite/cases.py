@@ -29,6 +29,7 @@ import math
 import sys
 import tomllib
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 from typing import Any
 
@@ -110,7 +111,7 @@ class Case:
         return self.spec.expected
 
     # -- time base
-    @property
+    @cached_property  # the profiles ask for it every period
     def window(self) -> tuple[float, float]:
         """Transition [t0, t1] [s]."""
         tm = self.timing
@@ -119,7 +120,7 @@ class Case:
             return t0, t0 + tm.vr_reversal
         return tm.fr_t0, tm.fr_t0 + tm.fr_ramp_force
 
-    @property
+    @cached_property
     def hold_end(self) -> float:
         """End of the constant-velocity hold after the transition [s]."""
         tm = self.timing

@@ -42,6 +42,7 @@ from eha_ctrl.types import (
     Sensors,
     Status,
     Valve,
+    new_record,
 )
 
 _METERING = (V_METER, V_FIELD, V_PRESET)
@@ -91,7 +92,8 @@ def _valve_current(
         return throttle.field_current(a, q, dp), throttle.ThrottleState(), False
     p_in = s.p_rod if pist else s.p_pist
     st, out, _ = throttle.step(
-        thr_state, throttle.ThrottleInputs(qd, q, p_load, s.p_acc, p_in, p_port), params, dt)
+        thr_state, new_record(throttle.ThrottleInputs, (qd, q, p_load, s.p_acc, p_in, p_port)),
+        params, dt)
     return out.current, st, out.engaged
 
 
@@ -105,77 +107,80 @@ def step(
 def _step(
     state: ControllerState, s: Sensors, r: Request, params: ControllerParams, dt: float
 ) -> tuple[ControllerState, Command, Status, tuple[Event, ...]]:
-    t = state.t + dt
+    (sup0, pos0, quad0, sync0, thr0, thr_valve0, spd0, t, pending, i_lp_pist,
+     i_lp_rod) = state  # unpacked once: a local reads in a fraction of a field's time
+    t += dt
     a = params.actuator
+    x, p_pist, p_rod, p_a, p_b = s.x, s.p_pist, s.p_rod, s.p_a, s.p_b
     sup_st, sup, ev_sup = supervisor.step(
-        state.sup,
-        supervisor.SupervisorInputs(s, r, t, state.pending, state.i_lp_pist, state.i_lp_rod),
+        sup0, new_record(supervisor.SupervisorInputs, (s, r, t, pending, i_lp_pist, i_lp_rod)),
         params, dt)
+    hold = sup.hold
     pos_st, v, _ = position.step(
-        state.pos, position.PositionInputs(r.v, r.x_ref, s.x), params, dt)
-    v = 0.0 if sup.hold else supervisor.stroke_limit(v, s.x, params)
+        pos0, new_record(position.PositionInputs, (r.v, r.x_ref, x)), params, dt)
+    v = 0.0 if hold else supervisor.stroke_limit(v, x, params)
     # power limit of the drive at the present pump pressure difference
-    live = state.sync.live
+    live = sync0.live
     area = a.area_piston if (live in (Q_Q1, Q_Q4) or
                              (live == Q_NONE and v >= 0.0)) else a.area_annulus
-    dp_pump = s.p_a - s.p_b
-    w_pow = speed_max_power(a, dp_pump, params.speed.power_margin)
+    dp_pump = p_a - p_b
+    margin = params.speed.power_margin
+    w_pow = speed_max_power(a, dp_pump, margin)
     if v != 0.0:
-        v_pow = v_max_power(a, area, dp_pump, params.speed.power_margin,
-                            1 if v > 0.0 else -1, w_pow, speed_sync.leakage_of(state.spd, params))
+        v_pow = v_max_power(a, area, dp_pump, margin, 1 if v > 0.0 else -1, w_pow,
+                            speed_sync.leakage_of(spd0, params))
         if v > v_pow:
             v = v_pow
         elif v < -v_pow:
             v = -v_pow
     quad_st, requested, ev_q = quadrant.step(
-        state.quad, quadrant.QuadrantInputs(v, s.p_pist, s.p_rod, t, live), params, dt)
+        quad0, new_record(quadrant.QuadrantInputs, (v, p_pist, p_rod, t, live)), params, dt)
     sync_st, so, ev_s = sequencer.step(
-        state.sync, sequencer.SyncInputs(requested, v, s, sup.hold, t), params, dt)
+        sync0, new_record(sequencer.SyncInputs, (requested, v, s, hold, t)), params, dt)
+    (live, phase, lhp, lhr, peak_pist, peak_rod, diff_pist, diff_rod, motor, motor_q, v_motor,
+     port_a, p_target, _, fault) = so
     p_load = quad_st.p_load
     # one throttle state, for whichever valve meters
-    which = 1 if so.lhp in _METERING else (2 if so.lhr in _METERING else 0)
-    thr = state.thr if which == state.thr_valve else throttle.ThrottleState()
+    which = 1 if lhp in _METERING else (2 if lhr in _METERING else 0)
+    thr = thr0 if which == thr_valve0 else throttle.ThrottleState()
     # closed and open valves inline (most periods); metering ones through _valve_current
-    mode = so.lhp
-    if mode == V_CLOSED:
+    if lhp == V_CLOSED:
         i_p, eng_p = 0.0, False
-    elif mode == V_OPEN:
-        i_p, eng_p = (a.lh_current_peak if so.peak_pist else a.lh_current_full), False
+    elif lhp == V_OPEN:
+        i_p, eng_p = (a.lh_current_peak if peak_pist else a.lh_current_full), False
     else:
-        i_p, thr, eng_p = _valve_current(mode, so.peak_pist, True, v, s, p_load, thr, params,
-                                         dt)
-    mode = so.lhr
-    if mode == V_CLOSED:
+        i_p, thr, eng_p = _valve_current(lhp, peak_pist, True, v, s, p_load, thr, params, dt)
+    if lhr == V_CLOSED:
         i_r, eng_r = 0.0, False
-    elif mode == V_OPEN:
-        i_r, eng_r = (a.lh_current_peak if so.peak_rod else a.lh_current_full), False
+    elif lhr == V_OPEN:
+        i_r, eng_r = (a.lh_current_peak if peak_rod else a.lh_current_full), False
     else:
-        i_r, thr, eng_r = _valve_current(mode, so.peak_rod, False, v, s, p_load, thr, params,
-                                         dt)
+        i_r, thr, eng_r = _valve_current(lhr, peak_rod, False, v, s, p_load, thr, params, dt)
     # lead on the open-loop valve moves of a switch (FIELD, PRESET): (1 + tau_v s)/(1 + tau_f s)
     sy = params.sync
     a_f = dt / (sy.valve_lead_filter + dt)
-    lp_p = state.i_lp_pist + a_f * (i_p - state.i_lp_pist)
-    lp_r = state.i_lp_rod + a_f * (i_r - state.i_lp_rod)
+    lp_p = i_lp_pist + a_f * (i_p - i_lp_pist)
+    lp_r = i_lp_rod + a_f * (i_r - i_lp_rod)
     if sy.valve_lead > 0.0:
         g = sy.valve_lead / sy.valve_lead_filter
-        i_hi = params.actuator.lh_current_peak
-        if so.lhp in (V_FIELD, V_PRESET):
+        i_hi = a.lh_current_peak
+        if lhp in (V_FIELD, V_PRESET):
             i_p = min(i_hi, max(0.0, g * i_p + (1.0 - g) * lp_p))
-        if so.lhr in (V_FIELD, V_PRESET):
+        if lhr in (V_FIELD, V_PRESET):
             i_r = min(i_hi, max(0.0, g * i_r + (1.0 - g) * lp_r))
     spd_st, sp, _ = speed_sync.step(
-        state.spd,
-        speed_sync.SpeedInputs(so.motor, int(so.motor_quadrant), so.v_motor, s.p_a, s.p_b,
-                               p_load, so.p_target, so.prepress_port_a, w_pow,
-                               s.speed, sup_st.v_est),
+        spd0,
+        new_record(speed_sync.SpeedInputs, (motor, int(motor_q), v_motor, p_a, p_b, p_load,
+                                            p_target, port_a, w_pow, s.speed, sup_st.v_est)),
         params, dt)
-    speed = 0.0 if so.phase == P_HOLD else sp.speed  # HOLD: motor to zero speed
-    cmd = Command(speed, True, sp.torque_limit, i_p, i_r, so.diff_pist, so.diff_rod)
-    status = Status(so.live, requested, so.phase, sup.faults | sup_st.latched, sup.hold, v,
-                    p_load, eng_p or eng_r, sp.limits)
-    new = ControllerState(sup_st, pos_st, quad_st, sync_st, thr, which, spd_st, t, so.fault,
-                          lp_p, lp_r)
+    speed, torque_limit, limits = sp
+    if phase == P_HOLD:
+        speed = 0.0  # HOLD: motor to zero speed
+    cmd = new_record(Command, (speed, True, torque_limit, i_p, i_r, diff_pist, diff_rod))
+    status = new_record(Status, (live, requested, phase, sup.faults | sup_st.latched, hold, v,
+                                 p_load, eng_p or eng_r, limits))
+    new = new_record(ControllerState, (sup_st, pos_st, quad_st, sync_st, thr, which, spd_st, t,
+                                       fault, lp_p, lp_r))
     events = (ev_sup + ev_q + ev_s) if (ev_sup or ev_q or ev_s) else NO_EVENTS
     return new, cmd, status, events
 

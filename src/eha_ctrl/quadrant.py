@@ -48,7 +48,17 @@ from collections.abc import Callable
 from typing import NamedTuple
 
 from eha_ctrl.params import ControllerParams, QuadrantParams
-from eha_ctrl.types import NO_EVENTS, Q_NONE, Q_Q1, Q_Q2, Q_Q3, Q_Q4, Event, Quadrant
+from eha_ctrl.types import (
+    NO_EVENTS,
+    Q_NONE,
+    Q_Q1,
+    Q_Q2,
+    Q_Q3,
+    Q_Q4,
+    Event,
+    Quadrant,
+    new_record,
+)
 from eha_ctrl.valve_table import direction
 
 Q = Quadrant
@@ -121,30 +131,28 @@ def step(
 ) -> tuple[QuadrantState, Quadrant, tuple[Event, ...]]:
     """One period: (new state, requested quadrant, events)."""
     qp = params.quadrant
-    raw = inp.p_pist - params.actuator.alpha * inp.p_rod
+    v, p_pist, p_rod, t, live = inp  # unpacked once: a local reads in a fraction of a
+    cur, d0, pl, t_dead, primed, live0, settle = state  # named field's time
+    raw = p_pist - params.actuator.alpha * p_rod
     if not math.isfinite(raw):
-        raw = state.p_load  # an absent/implausible pressure must not poison the filter
-    if state.primed and qp.filter_time > 0.0:
+        raw = pl  # an absent/implausible pressure must not poison the filter
+    if primed and qp.filter_time > 0.0:
         a = dt / (qp.filter_time + dt)
-        pl = state.p_load + a * (raw - state.p_load)
+        pl = pl + a * (raw - pl)
     else:
         pl = raw
-    v = inp.v_req
     db = qp.direction_deadband
-    t_dead = state.t_dead
     if v > db:
         d, t_dead = 1, 0.0
     elif v < -db:
         d, t_dead = -1, 0.0
     else:
         t_dead += dt
-        d = state.direction if t_dead < qp.standstill_time else 0
-    cur = state.requested
+        d = d0 if t_dead < qp.standstill_time else 0
     new = cur
     cause = ""
-    live = inp.live
-    settle = state.settle - dt if state.settle > 0.0 else 0.0
-    if live != state.live and live != Q_NONE:
+    settle = settle - dt if settle > 0.0 else 0.0
+    if live != live0 and live != Q_NONE:
         settle = qp.switch_settle_time  # a quadrant just went live: its transient
     # a force switch under way or a quadrant settling: p_load is no load measurement, a
     # load-driven switch needs it switch_settle_margin beyond its edge; stopping or
@@ -192,5 +200,5 @@ def step(
             }[(cur, new)]
             op = "<" if cause.startswith("p_load <") else ">"
             detail += f"p_load {pl / 1e5:+.2f} bar {op} {edge / 1e5:+.2f} bar"
-        events = (Event(inp.t, "quadrant_request", detail),)
-    return QuadrantState(new, d, pl, t_dead, True, live, settle), new, events
+        events = (Event(t, "quadrant_request", detail),)
+    return new_record(QuadrantState, (new, d, pl, t_dead, True, live, settle)), new, events

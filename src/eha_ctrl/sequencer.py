@@ -74,6 +74,7 @@ from eha_ctrl.types import (
     Quadrant,
     Sensors,
     Valve,
+    new_record,
 )
 from eha_ctrl.valve_table import (
     TABLE,
@@ -432,9 +433,10 @@ def _motor(st: SyncState, i: SyncInputs, p: ControllerParams,
 
 def _aged(s0: SyncState, dt: float) -> SyncState:
     """The state one period on: its timers advanced by ``dt`` [s]."""
-    return SyncState(s0.phase, s0.live, s0.target, s0.kind, s0.t_phase + dt, s0.lhp, s0.lhr,
-                     s0.diff_pist, s0.diff_rod, s0.t_lhp + dt, s0.t_lhr + dt,
-                     s0.t_switch + dt, s0.held)
+    phase, live, target, kind, t_phase, lhp, lhr, diff_pist, diff_rod, t_lhp, t_lhr, t_switch, \
+        held = s0
+    return new_record(SyncState, (phase, live, target, kind, t_phase + dt, lhp, lhr, diff_pist,
+                                  diff_rod, t_lhp + dt, t_lhr + dt, t_switch + dt, held))
 
 
 def _live_events(st: SyncState, s0: SyncState, t: float) -> tuple[Event, ...]:
@@ -477,11 +479,12 @@ def step(
     t_lhr = 0.0 if (st.lhr == C and lhr != C) else st.t_lhr
     mode, mq, v_m, port_a, p_t = _motor(st, inp, params)
     meter_q = st.target if _IS_TRANSIENT[st.phase] else st.live
-    st = SyncState(st.phase, st.live, st.target, st.kind, st.t_phase, lhp, lhr, dp, dr,
-                   t_lhp, t_lhr, st.t_switch, st.held)
+    phase, live, target, kind, t_phase, _, _, _, _, _, _, t_switch, held = st
+    st = new_record(SyncState, (phase, live, target, kind, t_phase, lhp, lhr, dp, dr, t_lhp,
+                                t_lhr, t_switch, held))
     pt = params.sync.peak_time
-    out = SyncOutputs(
-        st.live, st.phase, lhp, lhr, lhp == O and t_lhp < pt, lhr == O and t_lhr < pt,
+    out = new_record(SyncOutputs, (
+        live, phase, lhp, lhr, lhp == O and t_lhp < pt, lhr == O and t_lhr < pt,
         dp, dr, mode, mq, v_m, port_a, p_t, meter_q, fault,
-    )
+    ))
     return st, out, events

@@ -47,7 +47,7 @@ from typing import NamedTuple
 
 from eha_ctrl.boundaries import compression, pump_torque, speed_max_power
 from eha_ctrl.params import ControllerParams
-from eha_ctrl.types import M_FOLLOW, M_PREPRESS, Motor
+from eha_ctrl.types import M_FOLLOW, M_PREPRESS, Motor, new_record
 
 LIMIT_SPEED = 1
 LIMIT_POWER = 2
@@ -97,31 +97,55 @@ def step(
 ) -> tuple[SpeedState, SpeedOutputs, tuple[()]]:
     """One period of speed synchronisation."""
     a, sp = params.actuator, params.speed
+    # unpacked once: a local reads in a fraction of a named field's time
+    mode, quadrant, v, p_a, p_b, p_load, p_target, port_a, w_pow, speed_meas, v_meas = inp
+    p_lp, primed, pp_integ0, v_cmd0, w_lp, k, w_meas, t_steady, quadrant0 = state
     d = a.disp_rad
-    dp = inp.p_a - inp.p_b
-    if state.primed:
-        p_lp = state.p_lp + dt / (sp.feedback_time + dt) * (inp.p_load - state.p_lp)
+    dp = p_a - p_b
+    if primed:
+        p_lp = p_lp + dt / (sp.feedback_time + dt) * (p_load - p_lp)
     else:
-        p_lp = inp.p_load
-    k, w_meas, t_steady = _leakage(state, inp, params, dt)
+        p_lp = p_load
+    # the leakage estimate (see the module's docstring)
+    if k < 0.0:
+        k = a.pump_leakage
+    if speed_meas == speed_meas:  # not NaN
+        w_meas += dt / (params.supervisor.v_filter + dt) * (speed_meas - w_meas)
+    t_steady = t_steady + dt if (mode == M_FOLLOW and quadrant == quadrant0) else 0.0
+    if sp.leak_adapt_time > 0.0 and speed_meas == speed_meas and abs(dp) >= sp.leak_min_dp:
+        tau = sp.leak_adapt_time
+        if mode == M_PREPRESS:
+            q = 0.0  # LH valves closed: the pump's flow goes into leakage (and the port's
+            # small capacitance, a few % of it while the pressure rises)
+            tau = sp.leak_prepress_time
+        elif (t_steady >= sp.leak_settle_time and v_meas == v_meas
+              and abs(v_meas) >= sp.leak_min_velocity):
+            q = _displaced(params, high_area(params, quadrant) * v_meas, dp)
+        else:
+            tau = -1.0  # not observable this period
+        if tau > 0.0:
+            k += dt / (tau + dt) * ((d * w_meas - q) / dp - k)
+            lo, hi = sp.leak_range
+            k0 = a.pump_leakage
+            k = min(hi * k0, max(lo * k0, k))
     leak = k * dp
     pp_integ = 0.0
     v_cmd = 0.0
-    if inp.mode == M_FOLLOW:
+    if mode == M_FOLLOW:
         # after a rest the request is caught up with a bounded acceleration
         dv = sp.accel_limit * dt
-        v_cmd = min(state.v_cmd + dv, max(state.v_cmd - dv, inp.v))
-        q = high_area(params, inp.quadrant) * v_cmd
-        q -= sp.pressure_feedback * (inp.p_load - p_lp)
+        v_cmd = min(v_cmd0 + dv, max(v_cmd0 - dv, v))
+        q = high_area(params, quadrant) * v_cmd
+        q -= sp.pressure_feedback * (p_load - p_lp)
         w = (_displaced(params, q, dp) + leak) / d
-    elif inp.mode == M_PREPRESS:  # PI on the port pressure, leakage made up
+    elif mode == M_PREPRESS:  # PI on the port pressure, leakage made up
         sy = params.sync
-        e = inp.p_target - inp.p_a if inp.port_a else -(inp.p_target - inp.p_b)
-        w_pi = sy.prepress_gain * e + state.pp_integ
+        e = p_target - p_a if port_a else -(p_target - p_b)
+        w_pi = sy.prepress_gain * e + pp_integ0
         if -PREPRESS_MAX_SPEED < w_pi < PREPRESS_MAX_SPEED:
-            pp_integ = state.pp_integ + sy.prepress_ki * e * dt
+            pp_integ = pp_integ0 + sy.prepress_ki * e * dt
         else:
-            pp_integ = state.pp_integ
+            pp_integ = pp_integ0
         # far from the target the drive gets at least prepress_min_speed: at a few rad/s
         # its speed loop barely turns the pump against friction
         if e > sy.prepress_tolerance and w_pi < sy.prepress_min_speed:
@@ -135,13 +159,14 @@ def step(
         w = min(PREPRESS_MAX_SPEED, max(-PREPRESS_MAX_SPEED, w))
     # lead (1 + tau_d s)/(1 + tau_f s) on the speed command: the drive's lag is compensated,
     # so a mode switch's speed step (area ratio 1/alpha) arrives in a few ms, not ~40 ms
-    w_lp = state.w_lp + dt / (sp.lead_filter + dt) * (w - state.w_lp)
-    if sp.lead_time > 0.0 and inp.mode == M_FOLLOW:
+    w_lp = w_lp + dt / (sp.lead_filter + dt) * (w - w_lp)
+    if sp.lead_time > 0.0 and mode == M_FOLLOW:
         w = w_lp + sp.lead_time / sp.lead_filter * (w - w_lp)
     limits = 0
     t_dp = pump_torque(a, dp)
     w_max = a.max_speed_rad
-    w_pow = inp.w_pow if inp.w_pow >= 0.0 else speed_max_power(a, dp, sp.power_margin, t_dp)
+    if w_pow < 0.0:
+        w_pow = speed_max_power(a, dp, sp.power_margin, t_dp)
     if w_pow < w_max:
         w_max = w_pow
         if abs(w) > w_max:
@@ -158,8 +183,9 @@ def step(
         t_lim = sp.torque_min
     if t_lim > t_cap:
         t_lim = t_cap
-    return (SpeedState(p_lp, True, pp_integ, v_cmd, w_lp, k, w_meas, t_steady, inp.quadrant),
-            SpeedOutputs(w, t_lim, limits), ())
+    return (new_record(SpeedState, (p_lp, True, pp_integ, v_cmd, w_lp, k, w_meas, t_steady,
+                                    quadrant)),
+            new_record(SpeedOutputs, (w, t_lim, limits)), ())
 
 
 def _displaced(params: ControllerParams, q: float, dp: float) -> float:
@@ -171,33 +197,3 @@ def _displaced(params: ControllerParams, q: float, dp: float) -> float:
 def leakage_of(state: SpeedState, params: ControllerParams) -> float:
     """The leakage coefficient in use [m^3/(s*Pa)]: the estimate, or the data sheet's."""
     return state.k_leak if state.k_leak >= 0.0 else params.actuator.pump_leakage
-
-
-def _leakage(state: SpeedState, inp: SpeedInputs, params: ControllerParams, dt: float
-             ) -> tuple[float, float, float]:
-    """(leakage estimate, low-passed measured speed, steady time) after this period."""
-    a, sp = params.actuator, params.speed
-    k = leakage_of(state, params)
-    w_meas = state.w_meas
-    sm = inp.speed_meas
-    if sm == sm:  # not NaN
-        w_meas += dt / (params.supervisor.v_filter + dt) * (sm - w_meas)
-    steady = inp.mode == M_FOLLOW and inp.quadrant == state.quadrant
-    t_steady = state.t_steady + dt if steady else 0.0
-    dp = inp.p_a - inp.p_b
-    if sp.leak_adapt_time <= 0.0 or sm != sm or abs(dp) < sp.leak_min_dp:
-        return k, w_meas, t_steady
-    tau = sp.leak_adapt_time
-    if inp.mode == M_PREPRESS:
-        q = 0.0  # LH valves closed: the pump's flow goes into leakage (and the port's
-        # small capacitance, a few % of it while the pressure rises)
-        tau = sp.leak_prepress_time
-    else:
-        v = inp.v_meas
-        if t_steady < sp.leak_settle_time or not (v == v and abs(v) >= sp.leak_min_velocity):
-            return k, w_meas, t_steady
-        q = _displaced(params, high_area(params, inp.quadrant) * v, dp)
-    k += dt / (tau + dt) * ((a.disp_rad * w_meas - q) / dp - k)
-    lo, hi = sp.leak_range
-    k0 = a.pump_leakage
-    return min(hi * k0, max(lo * k0, k)), w_meas, t_steady

@@ -22,7 +22,7 @@ import math
 from typing import NamedTuple
 
 from eha_ctrl.params import ControllerParams
-from eha_ctrl.types import NO_EVENTS, Event, Fault, Request, Sensors
+from eha_ctrl.types import NO_EVENTS, Event, Fault, Request, Sensors, new_record
 
 # plain-int bits for the hot path (IntFlag arithmetic is slow); same values as Fault
 _STALE_P, _STALE_X, _STALE_D = int(Fault.STALE_PRESSURE), int(Fault.STALE_POSITION), int(
@@ -83,24 +83,6 @@ def stroke_limit(v: float, x: float, params: ControllerParams) -> float:
     return v
 
 
-def _stale(inp: SupervisorInputs, params: ControllerParams) -> int:
-    """The other blocks' faults and a STALE bit for every stream older than its limit."""
-    sp = params.supervisor
-    s, r = inp.sensors, inp.request
-    f = int(inp.extra)
-    if s.age_pressure > sp.age_pressure:
-        f |= _STALE_P
-    if s.age_position > sp.age_position:
-        f |= _STALE_X
-    if s.age_drive > sp.age_drive:
-        f |= _STALE_D
-    if s.age_valves > sp.age_valves:
-        f |= _STALE_V
-    if r.age > sp.age_request:
-        f |= _STALE_R
-    return f
-
-
 def _latch(state: SupervisorState, f: int, reset: bool, t: float,
            ) -> tuple[bool, int, tuple[Event, ...]]:
     """(hold, latched causes, events): any cause holds; HOLD is left only on a reset
@@ -123,23 +105,35 @@ def step(
 ) -> tuple[SupervisorState, SupervisorOutputs, tuple[Event, ...]]:
     """One period of the supervisor."""
     sp = params.supervisor
-    s, r = inp.sensors, inp.request
-    f = _stale(inp, params)
-    t_over, t_lo, t_hi = state.t_over, state.t_acc_low, state.t_acc_high
-    p_last, t_frz, t_con = state.p_last, state.t_frozen, state.t_contra
+    # the records unpacked once: a local is read in a fraction of a named field's time
+    s, r, t, f, i_lh_pist, i_lh_rod = inp
+    (pp, pr, pa, pb, pacc, x, _, _, inverter_state, _, _, valve_fault, oil_temp,
+     age_p, age_x, age_d, age_v) = s
+    (_, _, t_over, t_lo, t_hi, p_last, t_frz, t_op, t_or, t_con, x_last, v_est, pd_p,
+     pd_r) = state
+    # the other blocks' faults and a STALE bit for every stream older than its limit
+    f = int(f)
+    if age_p > sp.age_pressure:
+        f |= _STALE_P
+    if age_x > sp.age_position:
+        f |= _STALE_X
+    if age_d > sp.age_drive:
+        f |= _STALE_D
+    if age_v > sp.age_valves:
+        f |= _STALE_V
+    if r.age > sp.age_request:
+        f |= _STALE_R
     # an LH valve is taken as open once commanded at (nearly) full current for lh_open_time
     i_open = 0.9 * params.actuator.lh_current_full
-    t_op = state.t_open_pist + dt if inp.i_lh_pist >= i_open else 0.0
-    t_or = state.t_open_rod + dt if inp.i_lh_rod >= i_open else 0.0
-    x_last, v_est = state.x_last, state.v_est
+    t_op = t_op + dt if i_lh_pist >= i_open else 0.0
+    t_or = t_or + dt if i_lh_rod >= i_open else 0.0
     a_f = dt / (sp.v_filter + dt)
-    if _isfinite(s.x) and not f & _STALE_X:
+    x_ok = _isfinite(x)
+    if x_ok and not f & _STALE_X:
         if _isfinite(x_last):
-            v_est += a_f * ((s.x - x_last) / dt - v_est)
-        x_last = s.x
-    pd_p, pd_r = state.pdot_pist, state.pdot_rod
+            v_est += a_f * ((x - x_last) / dt - v_est)
+        x_last = x
     if not f & _STALE_P:
-        pp, pr, pa, pb, pacc = s.p_pist, s.p_rod, s.p_a, s.p_b, s.p_acc
         if not (_isfinite(pp) and _isfinite(pr) and _isfinite(pa) and _isfinite(pb)
                 and _isfinite(pacc)):
             f |= _IMPL
@@ -160,7 +154,7 @@ def step(
             p_now = (pp, pr, pa, pb, pacc)
             if p_now != p_last:
                 t_frz = 0.0
-            elif s.age_pressure < dt:
+            elif age_p < dt:
                 t_frz += dt
             if p_last:
                 pd_p += a_f * ((pp - p_last[0]) / dt - pd_p)
@@ -180,21 +174,21 @@ def step(
             t_con = t_con + dt if bad else 0.0
             if t_con > sp.dp_open_time:
                 f |= _IMPL
-    if not f & _STALE_X and not _isfinite(s.x):
+    if not x_ok and not f & _STALE_X:
         f |= _IMPL
     if not f & _STALE_R and not _isfinite(r.v):
         f |= _IMPL
-    if not f & _STALE_D and s.inverter_state >= 2:  # 2 timeout stop, 3 fault
+    if not f & _STALE_D and inverter_state >= 2:  # 2 timeout stop, 3 fault
         f |= _DRIVE
-    if not f & _STALE_V and s.valve_fault:
+    if not f & _STALE_V and valve_fault:
         f |= _VALVE
-    if s.oil_temp > sp.t_oil_max:  # NaN (not fitted) compares False
+    if oil_temp > sp.t_oil_max:  # NaN (not fitted) compares False
         f |= _TEMP
-    hold, latched, events = _latch(state, f, r.reset, inp.t)
-    v = 0.0 if hold else stroke_limit(r.v, s.x, params)
+    hold, latched, events = _latch(state, f, r.reset, t)
+    v = 0.0 if hold else stroke_limit(r.v, x, params)
     return (
-        SupervisorState(hold, latched, t_over, t_lo, t_hi, p_last, t_frz, t_op, t_or, t_con,
-                        x_last, v_est, pd_p, pd_r),
-        SupervisorOutputs(hold, f, v),
+        new_record(SupervisorState, (hold, latched, t_over, t_lo, t_hi, p_last, t_frz, t_op,
+                                     t_or, t_con, x_last, v_est, pd_p, pd_r)),
+        new_record(SupervisorOutputs, (hold, f, v)),
         events,
     )

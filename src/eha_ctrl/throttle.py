@@ -43,7 +43,7 @@ import math
 from typing import NamedTuple
 
 from eha_ctrl.params import Actuator, ControllerParams
-from eha_ctrl.types import Q_Q1, Quadrant
+from eha_ctrl.types import Q_Q1, Quadrant, new_record
 
 
 def field_opening(a: Actuator, q: float, dp: float) -> float:
@@ -102,22 +102,23 @@ def step(
 ) -> tuple[ThrottleState, ThrottleOutputs, tuple[()]]:
     """One period of the throttle: field feed-forward + PI on the drop, anti-windup."""
     tp, a = params.throttle, params.actuator
-    if state.primed:
-        pl = state.p_load + dt / (tp.load_filter_time + dt) * (inp.p_load - state.p_load)
+    quadrant, q_out, p_load, p_acc, p_inflow, p_port = inp  # unpacked once: a local reads
+    integ, engaged0, pl, primed, t_low = state  # in a fraction of a named field's time
+    if primed:
+        pl = pl + dt / (tp.load_filter_time + dt) * (p_load - pl)
     else:
-        pl = inp.p_load
-    dp_set = dp_setpoint(params, inp.quadrant, pl, inp.p_acc, inp.p_port)
-    dp_open = (inp.q_out / a.lh_k) ** 2  # drop of the fully open valve at this flow
+        pl = p_load
+    dp_set = dp_setpoint(params, quadrant, pl, p_acc, p_port)
+    dp_open = (q_out / a.lh_k) ** 2  # drop of the fully open valve at this flow
     # error in outflow-chamber pressure units, so the loop gain is kp in Q1 and Q3 alike:
     # the outflow chamber moves the inflow one by alpha (Q1) or 1/alpha (Q3) in steady state
-    e = inp.p_acc + tp.inflow_margin - inp.p_inflow  # > 0: inflow chamber too low -> close
-    e = e / a.alpha if inp.quadrant == Q_Q1 else e * a.alpha
+    e = p_acc + tp.inflow_margin - p_inflow  # > 0: inflow chamber too low -> close
+    e = e / a.alpha if quadrant == Q_Q1 else e * a.alpha
     # gain schedule: at small flows the valve works near its cracking point, where the
     # rig's force loop and the spool lag make the full gain ring; scale down to one half
-    g = inp.q_out / tp.flow_ref
+    g = q_out / tp.flow_ref
     g = 0.5 if g < 0.5 else (1.0 if g > 1.0 else g)
     kp, ki = tp.kp * g, tp.ki * g
-    integ = state.integ
     raw = dp_set + kp * e + integ
     lo = max(tp.dp_min, dp_open)
     if not ((raw >= tp.dp_max and e > 0.0) or (raw <= lo and e < 0.0)):
@@ -129,12 +130,12 @@ def step(
     dp_cmd = min(tp.dp_max, max(tp.dp_min, raw))
     # engaged as soon as a drop above dp_min is needed; released (fully open) only after the
     # need has stayed below dp_min for release_time, so the valve does not chatter open/shut
-    t_low = state.t_low + dt if raw <= tp.dp_min else 0.0
-    engaged = raw > tp.dp_min or (state.engaged and t_low < tp.release_time)
+    t_low = t_low + dt if raw <= tp.dp_min else 0.0
+    engaged = raw > tp.dp_min or (engaged0 and t_low < tp.release_time)
     if engaged:
-        u = max(tp.i_min, field_current(a, inp.q_out, dp_cmd))
+        u = max(tp.i_min, field_current(a, q_out, dp_cmd))
         engaged = u < a.lh_current_full - 1e-3
     else:
         u, integ, t_low = a.lh_current_full, 0.0, 0.0
-    return (ThrottleState(integ, engaged, pl, True, t_low), ThrottleOutputs(u, dp_cmd, engaged),
-            ())
+    return (new_record(ThrottleState, (integ, engaged, pl, True, t_low)),
+            new_record(ThrottleOutputs, (u, dp_cmd, engaged)), ())

@@ -90,12 +90,20 @@ class Fault(IntFlag):
     VALVE_FAULT = 4096  # the valve driver reports a coil fault (open or short circuit)
 
 
-@dataclass(frozen=True, slots=True)
-class Sensors:
+#: ``new_record(Cls, (every field, in order))`` builds the named tuple ``Cls`` in about 40 %
+#: of the time ``Cls(...)`` takes (no Python-level ``__new__``, no defaults, no count
+#: check): the blocks build their per-period states and outputs with it
+new_record = tuple.__new__
+
+
+class Sensors(NamedTuple):
     """One control period's measurements, each stream with its age [s].
 
     Streams: pressures (p_*), position (x), drive (speed, torque, inverter_state),
     valve driver (diff_*_fb), temperature (oil_temp, NaN if not fitted).
+    A named tuple, like the blocks' states: one is built every period, and a named tuple
+    is built in a fifth of the time of a frozen dataclass (``s._replace(...)`` for a
+    changed copy).
     """
 
     p_pist: float
@@ -117,8 +125,7 @@ class Sensors:
     age_valves: float = 0.0
 
 
-@dataclass(frozen=True, slots=True)
-class Request:
+class Request(NamedTuple):
     """What the host asks: velocity feed-forward [m/s], optional position [m] (NaN = none)."""
 
     v: float = 0.0

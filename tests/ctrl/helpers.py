@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 from eha_ctrl.params import ControllerParams, load_params
 from eha_ctrl.types import Sensors
 
@@ -15,4 +13,4 @@ def sensors(**kw: float) -> Sensors:
     """A plausible, fresh sensor record at rest (3 bar everywhere), with overrides."""
     base = Sensors(p_pist=3 * BAR, p_rod=3 * BAR, p_a=3 * BAR, p_b=3 * BAR, p_acc=3 * BAR,
                    x=0.15)
-    return replace(base, **kw)
+    return base._replace(**kw)

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 from hypothesis import given
 from hypothesis import strategies as st
 
@@ -41,7 +39,7 @@ def test_never_opens_on_a_loaded_chamber_before_prepressurisation(seq) -> None:
             if prev.lhr == C and out.lhr != C:
                 assert sq.may_open(sens, False, P)
             fb_p, fb_r = out.diff_pist, out.diff_rod
-            sens = replace(sens, diff_pist_fb=fb_p, diff_rod_fb=fb_r)
+            sens = sens._replace(diff_pist_fb=fb_p, diff_rod_fb=fb_r)
 
 
 @given(st.lists(step_input, min_size=1, max_size=25))

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 import pytest
 
 from eha_ctrl import sequencer as sq
@@ -30,10 +28,10 @@ def run(state: SyncState, requested: Q, v: float, sens: Sensors, n: int,
     for k in range(n):
         state, out, ev = sq.step(state, SyncInputs(requested, v, sens, False, k * DT), P, DT)
         trace.append((state, out, ev))
-        sens = replace(sens, diff_pist_fb=out.diff_pist, diff_rod_fb=out.diff_rod)
+        sens = sens._replace(diff_pist_fb=out.diff_pist, diff_rod_fb=out.diff_rod)
         if prepress_follows and out.motor == Motor.PREPRESS:
-            sens = replace(sens, p_a=sens.p_pist) if out.prepress_port_a else \
-                replace(sens, p_b=sens.p_rod)
+            sens = sens._replace(p_a=sens.p_pist) if out.prepress_port_a else \
+                sens._replace(p_b=sens.p_rod)
     return state, trace
 
 

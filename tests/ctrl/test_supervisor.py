@@ -22,7 +22,7 @@ REQ = Request(0.1)
 def _live(sens, k):
     """``sens`` with one LSB (1 kPa) of sensor noise on the accumulator pressure, as a live
     stream has: a pressure frame that never changes is a frozen stream (a fault)."""
-    return replace(sens, p_acc=sens.p_acc + 1e3 * (k % 2))
+    return sens._replace(p_acc=sens.p_acc + 1e3 * (k % 2))
 
 
 def _run(state, sens, req=REQ, n=1, i_lh=(0.0, 0.0)):
@@ -138,7 +138,7 @@ def test_a_port_pressure_contradicting_an_open_lh_valve_is_implausible(rod: bool
     i_full = P.actuator.lh_current_full
     i_lh = (0.0, i_full) if rod else (i_full, 0.0)
     far = sensors(p_pist=150 * BAR, p_rod=60 * BAR, p_a=150 * BAR, p_b=60 * BAR)
-    far = replace(far, **({"p_b": 3 * BAR} if rod else {"p_a": 3 * BAR}))
+    far = far._replace(**({"p_b": 3 * BAR} if rod else {"p_a": 3 * BAR}))
     n_open = int(round(SP.lh_open_time / DT))
     n_deb = int(round(SP.dp_open_time / DT))
     # valve commanded closed, or not yet open long enough: a difference is normal
@@ -151,7 +151,7 @@ def test_a_port_pressure_contradicting_an_open_lh_valve_is_implausible(rod: bool
     s, out, _ = _run(s, far, n=3, i_lh=i_lh)
     assert out.hold and Fault(out.faults) == Fault.IMPLAUSIBLE
     # the same difference within dp_open_max is the valve's flow loss: no fault
-    near = replace(far, **({"p_b": 60 * BAR - 0.9 * SP.dp_open_max} if rod
+    near = far._replace(**({"p_b": 60 * BAR - 0.9 * SP.dp_open_max} if rod
                            else {"p_a": 150 * BAR - 0.9 * SP.dp_open_max}))
     _, out, _ = _run(SupervisorState(), near, n=n_open + n_deb + 5, i_lh=i_lh)
     assert not out.hold

@@ -17,8 +17,8 @@ class BlindController(Controller):
     """Claims every stream is fresh (a broken watchdog)."""
 
     def step(self, state, sensors, request, dt=None):
-        s = dataclasses.replace(sensors, age_pressure=0.0, age_position=0.0, age_drive=0.0,
-                                age_valves=0.0)
+        s = sensors._replace(age_pressure=0.0, age_position=0.0, age_drive=0.0,
+                             age_valves=0.0)
         return super().step(state, s, request, dt)
 
 

@@ -4,7 +4,6 @@ and the supervisor's HOLD on a stale input with the load held."""
 from __future__ import annotations
 
 import math
-from dataclasses import replace
 
 import pytest
 
@@ -41,7 +40,7 @@ def test_stale_pressure_stream_holds_the_load_until_reset(monkeypatch) -> None:
         calls["n"] += 1
         s = orig(m)
         if 600 <= calls["n"] < 700:  # the pressure stream stops for 0.1 s at 0.6 s
-            s = replace(s, age_pressure=1.0, p_pist=math.nan)
+            s = s._replace(age_pressure=1.0, p_pist=math.nan)
         return s
 
     monkeypatch.setattr(cl, "sensors_of", stale)
