@@ -87,3 +87,27 @@ def test_controller_never_leaves_hold_without_a_reset(seq) -> None:
                 assert not (cmd.diff_pist or cmd.diff_rod)
                 assert cmd.speed == 0.0
             was_hold = status.hold
+
+
+def _incomplete(rec: object, path: str = "") -> list[str]:
+    """Named tuples within ``rec`` that lack fields (``new_record`` does not count them)."""
+    fields = getattr(type(rec), "_fields", None)
+    if fields is None:
+        return []
+    bad = [f"{path or type(rec).__name__}: {len(rec)} of {len(fields)} fields"] \
+        if len(rec) != len(fields) else []
+    for name, value in zip(fields, rec, strict=False):
+        bad += _incomplete(value, f"{path or type(rec).__name__}.{name}")
+    return bad
+
+
+@given(st.lists(st.tuples(st.floats(-0.15, 0.15), pressure, pressure, st.booleans(),
+                          st.integers(1, 60)), min_size=1, max_size=12))
+def test_every_record_a_step_builds_has_all_its_fields(seq) -> None:
+    ctl = Controller(P)
+    state = ctl.initial_state()
+    for v, pp, pr, reset, n in seq:
+        sens = sensors(p_pist=pp, p_rod=pr, p_a=pr, p_b=pr)
+        for _ in range(n):
+            state, cmd, status, _ = ctl.step(state, sens, Request(v, reset=reset))
+            assert not (_incomplete(state) + _incomplete(cmd) + _incomplete(status))
