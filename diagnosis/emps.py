@@ -27,6 +27,7 @@ import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 
@@ -99,6 +100,9 @@ class EmpsModel:
     name: str = "emps"
     #: slots that only re-parameterise a nominal parameter (M, Fv)
     nominal_slots: frozenset[str] = frozenset({"mass", "viscous"})
+    #: how far past a sample [s] the replay reads the recording: none, the closed loop
+    #: runs forward in time (``diagnosis.fit.training_recording``)
+    lookahead: ClassVar[float] = 0.0
 
     @property
     def inputs(self) -> dict[str, str]:

@@ -61,25 +61,36 @@ class Problem:
 
     def _residuals(self, sim: Mapping[str, np.ndarray]) -> tuple[dict[str, np.ndarray],
                                                                   np.ndarray]:
-        """Weighted residual per channel (whole recording) with the initial-state
-        nuisances removed, and their least-squares values on the training part."""
-        r = {c: (sim[c] - self.recording[c]) * self.weights[c] for c in self.channels}
+        """Weighted residual per channel with the initial-state nuisances removed, and
+        their least-squares values on the training part. ``sim`` is a replay of the whole
+        recording or of its first samples (at least the training part,
+        :func:`training_recording`); the residual is as long."""
+        n = len(sim[self.channels[0]])
+        if n < self.recording.n and self.train[n:].any():
+            raise ValueError(f"expected a replay of at least the training part, but got "
+                             f"{n} of {self.recording.n} samples")
+        train = self.train[:n]
+        r = {c: (sim[c] - self.recording[c][:n]) * self.weights[c] for c in self.channels}
         if not self.initial:
             return r, np.zeros(0)
-        a = np.concatenate([self.sensitivity[c][self.train] * self.weights[c]
+        a = np.concatenate([self.sensitivity[c][:n][train] * self.weights[c]
                             for c in self.channels])
-        b = np.concatenate([r[c][self.train] for c in self.channels])
+        b = np.concatenate([r[c][train] for c in self.channels])
         if not np.isfinite(b).all():
             return r, np.zeros(len(self.initial))
         coef = np.linalg.lstsq(a, b, rcond=None)[0]
-        return {c: r[c] - (self.sensitivity[c] @ coef) * self.weights[c]
+        return {c: r[c] - (self.sensitivity[c][:n] @ coef) * self.weights[c]
                 for c in self.channels}, coef
 
     def weighted(self, sim: Mapping[str, np.ndarray], mask: np.ndarray) -> np.ndarray:
         """Weighted residuals of all channels over ``mask``, concatenated (initial-state
         nuisances removed, fitted on the training part)."""
         r, _ = self._residuals(sim)
-        return np.concatenate([r[c][mask] for c in self.channels])
+        n = len(r[self.channels[0]])
+        if mask[n:].any():
+            raise ValueError(f"expected a replay of every masked sample, but got {n} of "
+                             f"{mask.size} samples")
+        return np.concatenate([r[c][mask[:n]] for c in self.channels])
 
     def with_initial(self, vec: Mapping[str, float]) -> dict[str, float]:
         """``vec`` with its initial-state slots at their fitted values (one simulation)."""
@@ -243,6 +254,25 @@ class _Setup:
     resid: Callable[[np.ndarray], np.ndarray]
 
 
+def training_recording(prob: Problem) -> Recording:
+    """What a training residual needs replayed: the training part and the model's
+    ``lookahead`` (how far past a sample [s] its replay reads the recorded inputs, an
+    optional attribute of the model), or the whole recording if it declares none.
+
+    A replay's sample depends on no input later than the lookahead, so the training
+    residual is the same as from a replay of the whole recording, at the training share
+    (1 - holdout) of the cost: the fits' residuals and Jacobian columns are most of the
+    diagnosis's time.
+    """
+    rec = prob.recording
+    la = getattr(prob.model, "lookahead", None)
+    if la is None:
+        return rec
+    last = int(np.flatnonzero(prob.train)[-1]) + 1 if prob.train.any() else 0
+    stop = min(rec.n, last + int(np.ceil(float(la) / rec.dt)) + 1)
+    return rec if stop >= rec.n else rec.slice(0, stop)
+
+
 def _setup(prob: Problem, ids: Sequence[str],
            warm: Mapping[str, Mapping[str, float]] | None) -> _Setup:
     effects = [REGISTRY.get(i) for i in ids]
@@ -264,15 +294,19 @@ def _setup(prob: Problem, ids: Sequence[str],
     sc = np.array([q.typical if i != NOMINAL else (abs(x) or q.typical)
                    for (i, _), q, x in zip(layout, specs, x_base, strict=True)])
 
-    def simulate(x: np.ndarray) -> dict[str, np.ndarray]:
+    def vector(x: np.ndarray) -> dict[str, float]:
         vals = _values(layout, x)
         base = dict(prob.base)
         base.update(vals.pop(NOMINAL, {}))
-        vec = compose(prob.model, effects, vals, base)
-        return prob.model.simulate(vec, prob.recording)
+        return compose(prob.model, effects, vals, base)
+
+    def simulate(x: np.ndarray) -> dict[str, np.ndarray]:
+        return prob.model.simulate(vector(x), prob.recording)
+
+    train_rec = training_recording(prob)
 
     def resid(x: np.ndarray) -> np.ndarray:
-        return _finite(prob.weighted(simulate(x), prob.train))
+        return _finite(prob.weighted(prob.model.simulate(vector(x), train_rec), prob.train))
 
     return _Setup(effects, layout, np.array([q.lo for q in specs]),
                   np.array([q.hi for q in specs]), x_base, sc, simulate, resid)

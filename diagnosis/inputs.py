@@ -248,6 +248,13 @@ class WithInputs:
         return getattr(self.inner, "entry_points", {}) or {}
 
     @property
+    def lookahead(self) -> float | None:
+        """The inner model's, plus the largest input delay a fit may try: a negative delay
+        reads an input that far ahead (None: the inner model declares none)."""
+        la = getattr(self.inner, "lookahead", None)
+        return None if la is None else float(la) + DELAY_BOUND
+
+    @property
     def input_slots(self) -> tuple[str, ...]:
         specs: Mapping[str, InputSuspect] = getattr(self.inner, "input_suspects", {}) or {}
         return (tuple(slot(k, ch) for ch, spec in specs.items() for k in spec.kinds())

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from types import MappingProxyType
 from typing import Any
 
@@ -37,6 +37,9 @@ class Recording:
     source: str
     constants: Mapping[str, float] = field(default_factory=dict)
     constant_units: Mapping[str, str] = field(default_factory=dict)
+    #: the sample period [s] where it is known better than from this time base: a slice
+    #: keeps its recording's (None: the mean period of this time base)
+    period: float | None = None
 
     @staticmethod
     def from_arrays(
@@ -114,7 +117,9 @@ class Recording:
 
     @property
     def dt(self) -> float:
-        """Mean sample period [s]."""
+        """Mean sample period [s] (of the whole recording, for a slice)."""
+        if self.period is not None:
+            return self.period
         return float(round((self.t[-1] - self.t[0]) / (self.n - 1), 12))
 
     @property
@@ -154,25 +159,30 @@ class Recording:
         ch.update(extra)
         un = dict(self.units)
         un.update(units)
-        return Recording.from_arrays(
+        rec = Recording.from_arrays(
             ch, un, source=self.source, time=self.time,
             constants=self.constants, constant_units=self.constant_units,
         )
+        return rec if self.period is None else replace(rec, period=self.period)
 
     def slice(self, start: int, stop: int) -> Recording:
-        """Samples ``start:stop`` as a new recording."""
-        return Recording.from_arrays(
+        """Samples ``start:stop`` as a new recording, with this recording's sample period
+        (a replay of a slice then steps exactly as one of the whole)."""
+        part = Recording.from_arrays(
             {k: v[start:stop] for k, v in self.channels.items()}, self.units,
             source=f"{self.source}[{start}:{stop}]", time=self.time,
             constants=self.constants, constant_units=self.constant_units,
         )
+        return replace(part, period=self.dt)
 
     def __reduce__(self) -> tuple[object, tuple[object, ...]]:
         return (_rebuild, (dict(self.channels), dict(self.units), self.time, self.source,
-                           dict(self.constants), dict(self.constant_units)))
+                           dict(self.constants), dict(self.constant_units), self.period))
 
 
 def _rebuild(channels: dict[str, np.ndarray], units: dict[str, str], time: str, source: str,
-             constants: dict[str, float], constant_units: dict[str, str]) -> Recording:
-    return Recording.from_arrays(channels, units, source=source, time=time,
-                                 constants=constants, constant_units=constant_units)
+             constants: dict[str, float], constant_units: dict[str, str],
+             period: float | None = None) -> Recording:
+    rec = Recording.from_arrays(channels, units, source=source, time=time,
+                                constants=constants, constant_units=constant_units)
+    return rec if period is None else replace(rec, period=period)

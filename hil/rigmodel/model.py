@@ -39,6 +39,7 @@ import os
 from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 from scipy.ndimage import binary_dilation
@@ -179,6 +180,9 @@ class RigModel:
     #: would offset the whole predicted p_acc; the accumulator changes slowly)
     init_window: float = 0.05
     drives: str = "measured"
+    #: how far past a sample [s] the replay reads the recording: none, the plant and the
+    #: valve dead time are causal (``diagnosis.fit.training_recording``)
+    lookahead: ClassVar[float] = 0.0
 
     def __post_init__(self) -> None:
         if self.drives not in DRIVES:

@@ -28,6 +28,7 @@ eha_ctrl.errors.ParamError: rig.toml: key 'length' [m]: expected 0.0 <= value <=
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import os
 import tempfile
@@ -66,7 +67,10 @@ def section(cls: type, *, doc: str = "") -> Any:
     return dataclasses.field(default_factory=cls, metadata={"doc": doc})
 
 
+@functools.cache
 def _hints(cls: type) -> dict[str, Any]:
+    """The resolved field types of a parameter class (resolved once: a fit builds
+    thousands of parameter trees, and resolving the annotations was half of each)."""
     return typing.get_type_hints(cls)
 
 
