@@ -28,7 +28,6 @@ eha_ctrl.errors.ParamError: rig.toml: key 'length' [m]: expected 0.0 <= value <=
 from __future__ import annotations
 
 import dataclasses
-import functools
 import math
 import os
 import tempfile
@@ -67,11 +66,16 @@ def section(cls: type, *, doc: str = "") -> Any:
     return dataclasses.field(default_factory=cls, metadata={"doc": doc})
 
 
-@functools.cache
+_HINTS: dict[type, dict[str, Any]] = {}
+
+
 def _hints(cls: type) -> dict[str, Any]:
     """The resolved field types of a parameter class (resolved once: a fit builds
     thousands of parameter trees, and resolving the annotations was half of each)."""
-    return typing.get_type_hints(cls)
+    got = _HINTS.get(cls)
+    if got is None:
+        got = _HINTS[cls] = typing.get_type_hints(cls)
+    return got
 
 
 def _describe(value: Any) -> str:
