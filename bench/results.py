@@ -114,9 +114,13 @@ BENCHES: dict[str, Bench] = {
     "closed_loop": Bench(
         "Closed loop in one process",
         "Controller + simulated rig at 1 kHz on three suite cases after a warm-up.",
-        goal="real-time factor ≥ 10",
+        goal="real-time factor ≥ 30 (controller in Python, one step per period)",
         rows=(("realtime_factor", "real-time factor (simulated / CPU time) [-]"),
               ("realtime_factor_wall", "real-time factor (simulated / wall time) [-]"),
+              ("period_cpu_us", "CPU time per period, instrumented run [µs]"),
+              ("controller_us", "of which the controller step [µs]"),
+              ("plant_us", "of which the plant step [µs]"),
+              ("harness_us", "of which the harness [µs]"),
               ("simulated_s", "simulated time [s]"), ("cpu_s", "CPU time [s]"),
               ("wall_s", "wall time [s]"), ("goal", "goal real-time factor [-]"),
               ("load_average_1min", "load average seen by the bench (1 min)")),
@@ -161,8 +165,10 @@ BENCHES: dict[str, Bench] = {
         "Diagnosis",
         "A full diagnosis of the real EMPS recording (calibrated nominal model, every "
         "effect, up to three combined, 2 workers) and of a 20 s synthetic rig recording "
-        "whose Coulomb friction is 300 N above the model's.",
-        goal="rig diagnosis of a 20 s recording ≤ 300 s",
+        "whose Coulomb friction is 300 N above the model's (the evaluation set is run "
+        "apart: `python bench/diagnose.py --evaluation-only`).",
+        args=("--no-evaluation",),
+        goal="rig diagnosis of a 20 s recording ≤ 120 s, EMPS ≤ 5 s, the same answers",
     ),
     "bus": Bench(
         "Bus I/O",
