@@ -100,6 +100,70 @@ def _latch(state: SupervisorState, f: int, reset: bool, t: float,
     return hold, latched, events
 
 
+def _bar(p: float) -> str:
+    return f"{p / 1e5:.1f} bar"
+
+
+def causes(f: int, s: Sensors, r: Request, params: ControllerParams, t_frozen: float = 0.0,
+           t_contra: float = 0.0) -> str:
+    """What each fault bit of ``f`` means, with the values measured (the HOLD event's
+    text): e.g. ``OVERPRESSURE: p_rod 251.3 bar above 250.0 bar for 5 ms``."""
+    sp = params.supervisor
+    out = []
+    ages = ((_STALE_P, "pressures", s.age_pressure, sp.age_pressure),
+            (_STALE_X, "position", s.age_position, sp.age_position),
+            (_STALE_D, "drive", s.age_drive, sp.age_drive),
+            (_STALE_V, "valve driver", s.age_valves, sp.age_valves),
+            (_STALE_R, "request", r.age, sp.age_request))
+    for bit, what, age, limit in ages:
+        if f & bit:
+            out.append(f"{Fault(bit).name}: the {what} stream is {age * 1e3:.0f} ms old, "
+                       f"its limit {limit * 1e3:.0f} ms")
+    if f & _IMPL:
+        p = {"p_pist": s.p_pist, "p_rod": s.p_rod, "p_A": s.p_a, "p_B": s.p_b,
+             "p_acc": s.p_acc}
+        bad = [k for k, v in p.items() if not _isfinite(v)]
+        if bad:
+            why = f"{', '.join(bad)} not a number"
+        elif not _isfinite(s.x):
+            why = "the position is not a number"
+        elif not _isfinite(r.v):
+            why = "the velocity request is not a number"
+        elif t_frozen > sp.frozen_time:
+            why = (f"all five pressures bit-identical for {t_frozen * 1e3:.0f} ms (a live "
+                   "stream of frozen values)")
+        else:
+            why = (f"a port pressure contradicts an open LH valve for {t_contra * 1e3:.0f} ms "
+                   f"(p_pist {_bar(s.p_pist)} / p_A {_bar(s.p_a)}, p_rod {_bar(s.p_rod)} / "
+                   f"p_B {_bar(s.p_b)}, allowed {_bar(sp.dp_open_max)})")
+        out.append(f"IMPLAUSIBLE: {why}")
+    if f & _OVERP:
+        name, p = max((("p_pist", s.p_pist), ("p_rod", s.p_rod), ("p_A", s.p_a),
+                       ("p_B", s.p_b)), key=lambda kv: kv[1])
+        out.append(f"OVERPRESSURE: {name} {_bar(p)} above {_bar(sp.p_max)} for "
+                   f"{sp.p_max_time * 1e3:.0f} ms")
+    if f & _ACC_LO:
+        out.append(f"ACC_LOW: the accumulator at {_bar(s.p_acc)}, below {_bar(sp.p_acc_min)} "
+                   f"for {sp.p_acc_time * 1e3:.0f} ms: the low-pressure side has lost its "
+                   "feed (run down by the differential flow or a leak, or its precharge)")
+    if f & _ACC_HI:
+        out.append(f"ACC_HIGH: the accumulator at {_bar(s.p_acc)}, above "
+                   f"{_bar(sp.p_acc_max)} for {sp.p_acc_time * 1e3:.0f} ms: over-filled")
+    if f & _DRIVE:
+        out.append(f"DRIVE_FAULT: the inverter reports state {s.inverter_state} "
+                   f"({'timeout stop' if s.inverter_state == 2 else 'fault'})")
+    if f & _VALVE:
+        out.append("VALVE_FAULT: the valve driver reports a coil fault")
+    if f & _TEMP:
+        out.append(f"OVERTEMPERATURE: oil at {s.oil_temp - 273.15:.0f} °C, above "
+                   f"{sp.t_oil_max - 273.15:.0f} °C")
+    known = (_STALE_P | _STALE_X | _STALE_D | _STALE_V | _STALE_R | _IMPL | _OVERP | _ACC_LO
+             | _ACC_HI | _DRIVE | _VALVE | _TEMP)
+    if f & ~known:
+        out.append(f"{Fault(f & ~known).name}: raised by its block (see its event)")
+    return "; ".join(out)
+
+
 def step(
     state: SupervisorState, inp: SupervisorInputs, params: ControllerParams, dt: float
 ) -> tuple[SupervisorState, SupervisorOutputs, tuple[Event, ...]]:
@@ -185,6 +249,8 @@ def step(
     if oil_temp > sp.t_oil_max:  # NaN (not fitted) compares False
         f |= _TEMP
     hold, latched, events = _latch(state, f, r.reset, t)
+    if events and hold:  # HOLD entered this period: why, with the values measured
+        events = (Event(t, "hold", f"HOLD: {causes(f, s, r, params, t_frz, t_con)}"),)
     v = 0.0 if hold else stroke_limit(r.v, x, params)
     return (
         new_record(SupervisorState, (hold, latched, t_over, t_lo, t_hi, p_last, t_frz, t_op,

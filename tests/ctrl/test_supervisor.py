@@ -177,3 +177,27 @@ def test_a_filling_chamber_fed_from_a_low_port_is_implausible() -> None:
     assert out.hold and Fault(out.faults) == Fault.IMPLAUSIBLE
     assert not _moving(n, 0.02, 150 * BAR, 3 * BAR, pdot=-5 * SP.dp_fall).hold
     assert not _moving(n, 0.5 * SP.v_fill, 150 * BAR, 3 * BAR).hold  # too slow to tell
+
+
+def _hold_text(sens, n: int, req=REQ) -> str:
+    state, texts = SupervisorState(), []
+    for k in range(n):
+        state, _, ev = sv.step(state, SupervisorInputs(_live(sens, k), req, k * DT, 0), P, DT)
+        texts += [e.detail for e in ev if e.kind == "hold"]
+    assert len(texts) == 1, texts
+    return texts[0]
+
+
+def test_the_hold_event_names_the_cause_with_the_values_measured() -> None:
+    n = int(max(SP.p_max_time, SP.p_acc_time) / DT) + 5
+    text = _hold_text(sensors(p_rod=SP.p_max + 3 * BAR), n)
+    assert text.startswith("HOLD: OVERPRESSURE: p_rod ")
+    assert f"{(SP.p_max + 3 * BAR) / BAR:.1f} bar above {SP.p_max / BAR:.1f} bar" in text
+    text = _hold_text(sensors(p_acc=1.0 * BAR), n)
+    assert "ACC_LOW: the accumulator at 1.0 bar" in text and "lost its feed" in text
+    text = _hold_text(sensors(age_position=1.0), 2)
+    assert "STALE_POSITION: the position stream is 1000 ms old" in text
+    text = _hold_text(sensors(p_b=math.nan), 2)
+    assert "IMPLAUSIBLE: p_B not a number" in text
+    text = _hold_text(sensors(inverter_state=3, age_pressure=1.0), 2)
+    assert "STALE_PRESSURE" in text and "DRIVE_FAULT: the inverter reports state 3" in text
