@@ -120,9 +120,9 @@ def _step(
         pos0, new_record(position.PositionInputs, (r.v, r.x_ref, x)), params, dt)
     v = 0.0 if hold else supervisor.stroke_limit(v, x, params)
     # power limit of the drive at the present pump pressure difference
-    live = sync0.live
-    area = a.area_piston if (live in (Q_Q1, Q_Q4) or
-                             (live == Q_NONE and v >= 0.0)) else a.area_annulus
+    live0 = sync0.live  # the quadrant live in the last period
+    area = a.area_piston if (live0 in (Q_Q1, Q_Q4) or
+                             (live0 == Q_NONE and v >= 0.0)) else a.area_annulus
     dp_pump = p_a - p_b
     margin = params.speed.power_margin
     w_pow = speed_max_power(a, dp_pump, margin)
@@ -134,7 +134,7 @@ def _step(
         elif v < -v_pow:
             v = -v_pow
     quad_st, requested, ev_q = quadrant.step(
-        quad0, new_record(quadrant.QuadrantInputs, (v, p_pist, p_rod, t, live)), params, dt)
+        quad0, new_record(quadrant.QuadrantInputs, (v, p_pist, p_rod, t, live0)), params, dt)
     sync_st, so, ev_s = sequencer.step(
         sync0, new_record(sequencer.SyncInputs, (requested, v, s, hold, t)), params, dt)
     (live, phase, lhp, lhr, peak_pist, peak_rod, diff_pist, diff_rod, motor, motor_q, v_motor,
