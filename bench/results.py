@@ -22,6 +22,7 @@ from __future__ import annotations
 import argparse
 import datetime as _dt
 import json
+import math
 import os
 import subprocess
 import sys
@@ -252,6 +253,26 @@ def revision() -> str:
     return out.stdout.strip() if out.returncode == 0 else ""
 
 
+def python_probe_ms() -> float:
+    """Best of five runs of a fixed pure-Python workload [ms] (tuples, unpacking, float
+    arithmetic, calls, as in the controller step): the machine's speed for interpreted
+    code at that moment. On a shared virtual machine it moves by up to 2x between minutes
+    with no load of one's own, and a bench's absolute times move with it."""
+    def work() -> float:
+        acc = 0.0
+        for i in range(20000):
+            a, b, c = (i * 0.5, i + 1.0, -float(i))
+            acc += max(a, b) - min(b, c) * 1e-3
+        return acc
+
+    best = math.inf
+    for _ in range(5):
+        t0 = time.perf_counter()
+        work()
+        best = min(best, time.perf_counter() - t0)
+    return round(best * 1e3, 2)
+
+
 def _load() -> float | None:
     return round(os.getloadavg()[0], 2) if hasattr(os, "getloadavg") else None
 
@@ -275,11 +296,11 @@ def run_bench(name: str, results_dir: Path = RESULTS_DIR) -> Path:
     cmd = [sys.executable, str(script), *bench.args]
     shown = " ".join(["python", f"bench/{name}.py", *bench.args])
     started = _dt.datetime.now(_dt.UTC).replace(microsecond=0)
-    load0 = _load()
+    load0, probe0 = _load(), python_probe_ms()
     t0 = time.perf_counter()
     proc = subprocess.run(cmd, cwd=ROOT, stdout=subprocess.PIPE, text=True)
     wall = time.perf_counter() - t0
-    load1 = _load()
+    load1, probe1 = _load(), python_probe_ms()
     result = last_json(proc.stdout)
     if result is None:
         tail = proc.stdout.strip().splitlines()[-1:] or ["(no output)"]
@@ -295,6 +316,8 @@ def run_bench(name: str, results_dir: Path = RESULTS_DIR) -> Path:
         "machine": machine(),
         "load_1min_before": load0,
         "load_1min_after": load1,
+        "python_probe_ms_before": probe0,
+        "python_probe_ms_after": probe1,
         "result": result,
     }
     results_dir.mkdir(parents=True, exist_ok=True)
@@ -395,6 +418,10 @@ def _context(rec: dict[str, Any]) -> list[str]:
         f"- machine: {mach}",
         f"- load average (1 min): {_fmt(rec.get('load_1min_before'))} before, "
         f"{_fmt(rec.get('load_1min_after'))} after",
+        *([f"- Python speed probe (`python_probe_ms`, lower is faster): "
+           f"{_fmt(rec.get('python_probe_ms_before'))} ms before, "
+           f"{_fmt(rec.get('python_probe_ms_after'))} ms after"]
+          if rec.get("python_probe_ms_before") is not None else []),
         f"- command: `{rec.get('command', '?')}`"
         + (f" at revision `{rec['revision']}`" if rec.get("revision") else ""),
     ]
@@ -414,7 +441,11 @@ def render(results_dir: Path = RESULTS_DIR) -> str:
         "machine, the load average and the command are saved beside it).",
         "",
         "Loads are the 1-minute load average of the whole machine before and after the "
-        "run; on a shared machine, timings follow that load.",
+        "run; on a shared machine, timings follow that load. The Python speed probe is the "
+        "best of five runs of a fixed pure-Python workload just before and after the bench: "
+        "a shared virtual machine can run the same interpreted code up to 2x slower for "
+        "minutes with no load of its own, and the probe shows in which state a figure was "
+        "taken.",
     ]
     for name in ORDER:
         bench = BENCHES[name]

@@ -39,6 +39,7 @@ def test_render_from_fixture(tmp_path: Path, results: ModuleType) -> None:
     plant = _record("plant", {"realtime_factor": 81.5,
                               "nrmse_pct": {"p_pist": 0.002, "p_rod": 0.0008}})
     plant["revision"] = "abc1234-dirty"
+    plant["python_probe_ms_before"], plant["python_probe_ms_after"] = 9.5, 18.25
     (tmp_path / "plant.json").write_text(json.dumps(plant))
     (tmp_path / "suite.json").write_text(json.dumps(_record(
         "suite", {"passed": 3, "total": 4, "groups": {
@@ -60,6 +61,9 @@ def test_render_from_fixture(tmp_path: Path, results: ModuleType) -> None:
     assert "2030-01-02T03:04:05+00:00" in text
     assert "Test CPU 9000, 2 cores, 3.5 GiB memory" in text
     assert "1.25 before, 2.5 after" in text
+    assert "Python speed probe (`python_probe_ms`, lower is faster): 9.5 ms before, 18.25 ms " \
+        "after" in text
+    assert text.count("Python speed probe (") == 1  # records without it show none
     assert "`python bench/plant.py` at revision `abc1234-dirty`" in text
     assert "`python bench/controller.py`\n" in text  # no revision recorded: none shown
     assert "Goal: p99 ≤ 50 µs." in text
@@ -90,3 +94,8 @@ def test_repo_doc_matches_saved_outputs(results: ModuleType) -> None:
     doc = ROOT / "docs" / "results.md"
     assert doc.read_text() == results.render(ROOT / "bench" / "results"), (
         "docs/results.md differs from the saved outputs: run `python bench/results.py`")
+
+
+def test_python_probe_is_a_positive_time(results: ModuleType) -> None:
+    ms = results.python_probe_ms()
+    assert isinstance(ms, float) and ms > 0.0
