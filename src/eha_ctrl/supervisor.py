@@ -120,9 +120,9 @@ def causes(f: int, s: Sensors, r: Request, params: ControllerParams, t_frozen: f
             out.append(f"{Fault(bit).name}: the {what} stream is {age * 1e3:.0f} ms old, "
                        f"its limit {limit * 1e3:.0f} ms")
     if f & _IMPL:
-        p = {"p_pist": s.p_pist, "p_rod": s.p_rod, "p_A": s.p_a, "p_B": s.p_b,
-             "p_acc": s.p_acc}
-        bad = [k for k, v in p.items() if not _isfinite(v)]
+        named = {"p_pist": s.p_pist, "p_rod": s.p_rod, "p_A": s.p_a, "p_B": s.p_b,
+                 "p_acc": s.p_acc}
+        bad = [k for k, v in named.items() if not _isfinite(v)]
         if bad:
             why = f"{', '.join(bad)} not a number"
         elif not _isfinite(s.x):
@@ -138,9 +138,9 @@ def causes(f: int, s: Sensors, r: Request, params: ControllerParams, t_frozen: f
                    f"p_B {_bar(s.p_b)}, allowed {_bar(sp.dp_open_max)})")
         out.append(f"IMPLAUSIBLE: {why}")
     if f & _OVERP:
-        name, p = max((("p_pist", s.p_pist), ("p_rod", s.p_rod), ("p_A", s.p_a),
-                       ("p_B", s.p_b)), key=lambda kv: kv[1])
-        out.append(f"OVERPRESSURE: {name} {_bar(p)} above {_bar(sp.p_max)} for "
+        name, p_hi = max((("p_pist", s.p_pist), ("p_rod", s.p_rod), ("p_A", s.p_a),
+                          ("p_B", s.p_b)), key=lambda kv: kv[1])
+        out.append(f"OVERPRESSURE: {name} {_bar(p_hi)} above {_bar(sp.p_max)} for "
                    f"{sp.p_max_time * 1e3:.0f} ms")
     if f & _ACC_LO:
         out.append(f"ACC_LOW: the accumulator at {_bar(s.p_acc)}, below {_bar(sp.p_acc_min)} "
