@@ -133,9 +133,10 @@ def causes(f: int, s: Sensors, r: Request, params: ControllerParams, t_frozen: f
             why = (f"all five pressures bit-identical for {t_frozen * 1e3:.0f} ms (a live "
                    "stream of frozen values)")
         else:
-            why = (f"a port pressure contradicts an open LH valve for {t_contra * 1e3:.0f} ms "
-                   f"(p_pist {_bar(s.p_pist)} / p_A {_bar(s.p_a)}, p_rod {_bar(s.p_rod)} / "
-                   f"p_B {_bar(s.p_b)}, allowed {_bar(sp.dp_open_max)})")
+            why = (f"a port pressure contradicts an open LH valve or a filling chamber for "
+                   f"{t_contra * 1e3:.0f} ms (p_pist {_bar(s.p_pist)} / p_A {_bar(s.p_a)}, "
+                   f"p_rod {_bar(s.p_rod)} / p_B {_bar(s.p_b)}, allowed "
+                   f"{_bar(sp.dp_open_max)})")
         out.append(f"IMPLAUSIBLE: {why}")
     if f & _OVERP:
         name, p_hi = max((("p_pist", s.p_pist), ("p_rod", s.p_rod), ("p_A", s.p_a),
