@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Any
 
@@ -50,8 +50,12 @@ class Recording:
         time: str = "t",
         constants: Mapping[str, float] | None = None,
         constant_units: Mapping[str, str] | None = None,
+        period: float | None = None,
     ) -> Recording:
-        """Validate and freeze channels; raise RecordingError naming ``source`` and the field."""
+        """Validate and freeze channels; raise RecordingError naming ``source`` and the field.
+
+        ``period``: the sample period [s] where it is known better than from this time base
+        (a slice passes its recording's); None: the mean period of the time base."""
         if time not in channels:
             raise RecordingError(
                 f"{source}: expected a time channel '{time}', but got channels {sorted(channels)}"
@@ -103,6 +107,7 @@ class Recording:
             source,
             MappingProxyType({k: float(v) for k, v in consts.items()}),
             MappingProxyType(cunits),
+            period,
         )
 
     @property
@@ -159,21 +164,19 @@ class Recording:
         ch.update(extra)
         un = dict(self.units)
         un.update(units)
-        rec = Recording.from_arrays(
+        return Recording.from_arrays(
             ch, un, source=self.source, time=self.time,
-            constants=self.constants, constant_units=self.constant_units,
+            constants=self.constants, constant_units=self.constant_units, period=self.period,
         )
-        return rec if self.period is None else replace(rec, period=self.period)
 
     def slice(self, start: int, stop: int) -> Recording:
         """Samples ``start:stop`` as a new recording, with this recording's sample period
         (a replay of a slice then steps exactly as one of the whole)."""
-        part = Recording.from_arrays(
+        return Recording.from_arrays(
             {k: v[start:stop] for k, v in self.channels.items()}, self.units,
             source=f"{self.source}[{start}:{stop}]", time=self.time,
-            constants=self.constants, constant_units=self.constant_units,
+            constants=self.constants, constant_units=self.constant_units, period=self.dt,
         )
-        return replace(part, period=self.dt)
 
     def __reduce__(self) -> tuple[object, tuple[object, ...]]:
         return (_rebuild, (dict(self.channels), dict(self.units), self.time, self.source,
@@ -183,6 +186,6 @@ class Recording:
 def _rebuild(channels: dict[str, np.ndarray], units: dict[str, str], time: str, source: str,
              constants: dict[str, float], constant_units: dict[str, str],
              period: float | None = None) -> Recording:
-    rec = Recording.from_arrays(channels, units, source=source, time=time,
-                                constants=constants, constant_units=constant_units)
-    return rec if period is None else replace(rec, period=period)
+    return Recording.from_arrays(channels, units, source=source, time=time,
+                                 constants=constants, constant_units=constant_units,
+                                 period=period)
