@@ -101,7 +101,7 @@ class EmpsModel:
     #: slots that only re-parameterise a nominal parameter (M, Fv)
     nominal_slots: frozenset[str] = frozenset({"mass", "viscous"})
     #: how far past a sample [s] the replay reads the recording: none, the closed loop
-    #: runs forward in time (``diagnosis.fit.training_recording``)
+    #: runs forward in time (``diagnosis.fit.Problem.train_recording``)
     lookahead: ClassVar[float] = 0.0
 
     @property

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
+from functools import cached_property
 
 import numpy as np
 from scipy.optimize import least_squares
@@ -64,7 +65,7 @@ class Problem:
         """Weighted residual per channel with the initial-state nuisances removed, and
         their least-squares values on the training part. ``sim`` is a replay of the whole
         recording or of its first samples (at least the training part,
-        :func:`training_recording`); the residual is as long."""
+        :attr:`train_recording`); the residual is as long."""
         n = len(sim[self.channels[0]])
         if n < self.recording.n and self.train[n:].any():
             raise ValueError(f"expected a replay of at least the training part, but got "
@@ -91,6 +92,25 @@ class Problem:
             raise ValueError(f"expected a replay of every masked sample, but got {n} of "
                              f"{mask.size} samples")
         return np.concatenate([r[c][mask[:n]] for c in self.channels])
+
+    @cached_property
+    def train_recording(self) -> Recording:
+        """What a training residual needs replayed: the training part and the model's
+        ``lookahead`` (how far past a sample [s] its replay reads the recorded inputs, an
+        optional attribute of the model), or the whole recording if it declares none.
+
+        A replay's sample depends on no input later than the lookahead, so the training
+        residual is the same as from a replay of the whole recording, at the training share
+        (1 - holdout) of the cost: the fits' residuals and Jacobian columns are most of the
+        diagnosis's time. Cut once per problem, for all its fits and screens.
+        """
+        rec = self.recording
+        la = getattr(self.model, "lookahead", None)
+        if la is None:
+            return rec
+        last = int(np.flatnonzero(self.train)[-1]) + 1 if self.train.any() else 0
+        stop = min(rec.n, last + int(np.ceil(float(la) / rec.dt)) + 1)
+        return rec if stop >= rec.n else rec.slice(0, stop)
 
     def with_initial(self, vec: Mapping[str, float]) -> dict[str, float]:
         """``vec`` with its initial-state slots at their fitted values (one simulation)."""
@@ -254,25 +274,6 @@ class _Setup:
     resid: Callable[[np.ndarray], np.ndarray]
 
 
-def training_recording(prob: Problem) -> Recording:
-    """What a training residual needs replayed: the training part and the model's
-    ``lookahead`` (how far past a sample [s] its replay reads the recorded inputs, an
-    optional attribute of the model), or the whole recording if it declares none.
-
-    A replay's sample depends on no input later than the lookahead, so the training
-    residual is the same as from a replay of the whole recording, at the training share
-    (1 - holdout) of the cost: the fits' residuals and Jacobian columns are most of the
-    diagnosis's time.
-    """
-    rec = prob.recording
-    la = getattr(prob.model, "lookahead", None)
-    if la is None:
-        return rec
-    last = int(np.flatnonzero(prob.train)[-1]) + 1 if prob.train.any() else 0
-    stop = min(rec.n, last + int(np.ceil(float(la) / rec.dt)) + 1)
-    return rec if stop >= rec.n else rec.slice(0, stop)
-
-
 def _setup(prob: Problem, ids: Sequence[str],
            warm: Mapping[str, Mapping[str, float]] | None) -> _Setup:
     effects = [REGISTRY.get(i) for i in ids]
@@ -303,10 +304,9 @@ def _setup(prob: Problem, ids: Sequence[str],
     def simulate(x: np.ndarray) -> dict[str, np.ndarray]:
         return prob.model.simulate(vector(x), prob.recording)
 
-    train_rec = training_recording(prob)
-
     def resid(x: np.ndarray) -> np.ndarray:
-        return _finite(prob.weighted(prob.model.simulate(vector(x), train_rec), prob.train))
+        return _finite(prob.weighted(prob.model.simulate(vector(x), prob.train_recording),
+                                     prob.train))
 
     return _Setup(effects, layout, np.array([q.lo for q in specs]),
                   np.array([q.hi for q in specs]), x_base, sc, simulate, resid)

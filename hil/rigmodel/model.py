@@ -181,7 +181,7 @@ class RigModel:
     init_window: float = 0.05
     drives: str = "measured"
     #: how far past a sample [s] the replay reads the recording: none, the plant and the
-    #: valve dead time are causal (``diagnosis.fit.training_recording``)
+    #: valve dead time are causal (``diagnosis.fit.Problem.train_recording``)
     lookahead: ClassVar[float] = 0.0
 
     def __post_init__(self) -> None:

@@ -1,4 +1,4 @@
-"""The fits replay only the training part (diagnosis.fit.training_recording): the same
+"""The fits replay only the training part (diagnosis.fit.Problem.train_recording): the same
 training residual as a replay of the whole recording, for every model that declares its
 lookahead, including a recorded input read ahead by a negative delay."""
 
@@ -11,7 +11,7 @@ import pytest
 
 from diagnosis import emps
 from diagnosis.effects import REGISTRY
-from diagnosis.fit import make_problem, training_recording
+from diagnosis.fit import make_problem
 from diagnosis.inputs import DELAY_BOUND, slot, with_inputs
 from diagnosis.model import compose, full_vector
 from diagnosis.synth import MoveProfile, synthesise
@@ -25,7 +25,7 @@ def _same_training_residual(model, rec, vec, free_nominal: bool = False) -> None
     prob = make_problem(model, rec, free_nominal=free_nominal)
     if free_nominal:
         vec = dict(prob.base)
-    part = training_recording(prob)
+    part = prob.train_recording
     assert part.n < rec.n  # the held-out part is not replayed
     assert part.n >= int(prob.train.sum()) + round(model.lookahead / rec.dt)
     short = prob.weighted(model.simulate(vec, part), prob.train)
@@ -76,4 +76,4 @@ def test_a_model_without_a_lookahead_replays_the_whole_recording() -> None:
             return getattr(self._inner, name)
 
     prob = make_problem(Opaque(emps.load_model()), rec)
-    assert training_recording(prob) is rec
+    assert prob.train_recording is rec
