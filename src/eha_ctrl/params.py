@@ -167,6 +167,9 @@ class SyncParams:
     valve_lead_filter: float = param("s", 1e-4, 0.2, doc="its filter time constant")
     speed_early: tuple[str, ...] = param(
         "-", doc="force switches whose pump speed changes at once (not before the make)")
+    rundown_time: float = param(
+        "s", 0.0, 2.0, default=0.0,
+        doc="stop: after close_time the make-up runs down over this (0: at once)")
 
     def rests(self, a: Quadrant, b: Quadrant) -> bool:
         """Whether the switch a -> b rests at v = 0 (standstill starts always rest)."""

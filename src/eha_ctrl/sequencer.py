@@ -49,6 +49,7 @@ from eha_ctrl.speed_lead import early_switches, speed_lead_for
 from eha_ctrl.types import (
     M_FOLLOW,
     M_PREPRESS,
+    M_RUNDOWN,
     M_ZERO,
     NO_EVENTS,
     P_BREAK,
@@ -140,7 +141,7 @@ class SyncOutputs(NamedTuple):
     diff_rod: bool
     motor: Motor
     motor_quadrant: Quadrant  # whose area formula the speed uses
-    v_motor: float  # [m/s]
+    v_motor: float  # [m/s]; RUNDOWN: the fraction of the make-up left [-]
     prepress_port_a: bool
     p_target: float  # [Pa] PREPRESS target
     meter_quadrant: Quadrant  # which pump quadrant's throttle set-point METER/PRESET use
@@ -318,7 +319,8 @@ TRANSITIONS: tuple[Transition, ...] = (
                _enter(lambda st, i, p: P_OPENING)),
     Transition(_one(P_OPENING), _opened, _enter(lambda st, i, p: _after_opening(st))),
     Transition(_one(P_MAKE), _diff_made, _enter(_after_make)),
-    Transition(_one(P_CLOSING), lambda st, i, p: st.t_phase >= p.sync.close_time,
+    Transition(_one(P_CLOSING),
+               lambda st, i, p: st.t_phase >= p.sync.close_time + p.sync.rundown_time,
                _enter(lambda st, i, p: P_IDLE)),
     Transition(TRANSIENT, lambda st, i, p: st.t_phase > p.sync.prepress_timeout, _timed_out),
 )
@@ -345,7 +347,9 @@ def _lh_modes(st: SyncState, i: SyncInputs, p: ControllerParams) -> tuple[Valve,
     """Commanded LH modes for the state's phase (before the opening interlock)."""
     ph = st.phase
     s = i.sensors
-    if ph in (P_IDLE, P_HOLD, P_CLOSING):
+    if ph == P_CLOSING:
+        return _closing_lh(st, i, p)
+    if ph in (P_IDLE, P_HOLD):
         return C, C
     if ph == P_LIVE:
         row = TABLE[st.live]
@@ -373,8 +377,26 @@ def _lh_modes(st: SyncState, i: SyncInputs, p: ControllerParams) -> tuple[Valve,
     return to.lh_pist, to.lh_rod
 
 
-def _diffs(st: SyncState) -> tuple[bool, bool]:
+def _closing_lh(st: SyncState, i: SyncInputs, p: ControllerParams) -> tuple[Valve, Valve]:
+    """A stop's LH modes: the valve of a loaded chamber closes at once. With a run-down
+    (``rundown_time`` > 0) and one chamber loaded, the other chamber's valve keeps its mode
+    until the make-up has run down: the rod is held by the loaded chamber's valve, and the
+    pump's speed falls to 0 without a step in what it is connected to."""
+    if p.sync.rundown_time <= 0.0:
+        return C, C
+    s = i.sensors
+    lp, lr = loaded(s, True, p), loaded(s, False, p)
+    if lp == lr:
+        return C, C
+    row = TABLE[st.live]
+    return (C, row.lh_rod) if lp else (row.lh_pist, C)
+
+
+def _diffs(st: SyncState, p: ControllerParams) -> tuple[bool, bool]:
     ph = st.phase
+    if ph == P_CLOSING and p.sync.rundown_time > 0.0:
+        row = TABLE[st.live]  # the low side stays on the accumulator while the pump runs down
+        return row.diff_pist, row.diff_rod
     if ph in (P_IDLE, P_HOLD, P_CLOSING):
         return False, False
     if ph == P_LIVE:
@@ -397,6 +419,10 @@ def _motor(st: SyncState, i: SyncInputs, p: ControllerParams,
            ) -> tuple[Motor, Quadrant, float, bool, float]:
     """(mode, area quadrant, velocity, prepress port A, prepress target)."""
     ph, s = st.phase, i.sensors
+    if ph == P_CLOSING and st.t_phase > p.sync.close_time:
+        # the loaded chamber is sealed: the make-up runs down over rundown_time
+        left = 1.0 - (st.t_phase - p.sync.close_time) / p.sync.rundown_time
+        return M_RUNDOWN, Q_NONE, left if left > 0.0 else 0.0, True, 0.0
     if ph in (P_IDLE, P_HOLD, P_CLOSING):
         return M_ZERO, Q_NONE, 0.0, True, 0.0
     if ph == P_LIVE:
@@ -458,7 +484,7 @@ def _interlocked(st: SyncState, i: SyncInputs, p: ControllerParams,
         lhp = C
     if st.lhr == C and lhr != C and not may_open(s, False, p):
         lhr = C
-    dp, dr = _diffs(st)
+    dp, dr = _diffs(st, p)
     if dp and dr:  # never both; keep the one that was already open
         dp, dr = st.diff_pist and not st.diff_rod, st.diff_rod
     if (dp and not st.diff_pist and st.diff_rod) or (dr and not st.diff_rod and st.diff_pist):

@@ -47,7 +47,7 @@ from typing import NamedTuple
 
 from eha_ctrl.boundaries import compression, pump_torque, speed_max_power
 from eha_ctrl.params import ControllerParams
-from eha_ctrl.types import M_FOLLOW, M_PREPRESS, Motor, new_record
+from eha_ctrl.types import M_FOLLOW, M_PREPRESS, M_RUNDOWN, Motor, new_record
 
 LIMIT_SPEED = 1
 LIMIT_POWER = 2
@@ -69,7 +69,7 @@ class SpeedState(NamedTuple):
 class SpeedInputs(NamedTuple):
     mode: Motor
     quadrant: int  # 1..4: which chamber area carries the pump flow
-    v: float  # velocity to realise [m/s]
+    v: float  # velocity to realise [m/s]; RUNDOWN: the fraction of the make-up left [-]
     p_a: float  # [Pa]
     p_b: float  # [Pa]
     p_load: float  # [Pa]
@@ -154,8 +154,8 @@ def step(
             w_pi = -sy.prepress_min_speed
         w = leak / d + w_pi
         w = min(PREPRESS_MAX_SPEED, max(-PREPRESS_MAX_SPEED, w))
-    else:
-        w = leak / d
+    else:  # ZERO: the leakage made up; RUNDOWN: the fraction ``v`` of it left
+        w = leak / d if mode != M_RUNDOWN else v * leak / d
         w = min(PREPRESS_MAX_SPEED, max(-PREPRESS_MAX_SPEED, w))
     # lead (1 + tau_d s)/(1 + tau_f s) on the speed command: the drive's lag is compensated,
     # so a mode switch's speed step (area ratio 1/alpha) arrives in a few ms, not ~40 ms

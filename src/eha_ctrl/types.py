@@ -42,6 +42,7 @@ class Motor(IntEnum):
     ZERO = 0  # speed request 0 (leakage compensation only)
     FOLLOW = 1  # displacement control of the velocity request in the given quadrant
     PREPRESS = 2  # speed from a pressure loop on the pump port to be pre-pressurised
+    RUNDOWN = 3  # the leakage make-up scaled by the fraction left (stop: 1 -> 0)
 
 
 class Phase(IntEnum):
@@ -64,7 +65,8 @@ Q_NONE, Q_Q1, Q_Q2, Q_Q3, Q_Q4 = (Quadrant.NONE, Quadrant.Q1, Quadrant.Q2, Quadr
                                   Quadrant.Q4)
 V_CLOSED, V_OPEN, V_METER, V_FIELD, V_PRESET = (Valve.CLOSED, Valve.OPEN, Valve.METER,
                                                 Valve.FIELD, Valve.PRESET)
-M_ZERO, M_FOLLOW, M_PREPRESS = Motor.ZERO, Motor.FOLLOW, Motor.PREPRESS
+M_ZERO, M_FOLLOW, M_PREPRESS, M_RUNDOWN = (Motor.ZERO, Motor.FOLLOW, Motor.PREPRESS,
+                                            Motor.RUNDOWN)
 P_IDLE, P_LIVE, P_PRESET, P_BREAK, P_MAKE = (Phase.IDLE, Phase.LIVE, Phase.PRESET, Phase.BREAK,
                                              Phase.MAKE)
 P_PREPRESS, P_OPENING, P_CLOSING, P_HOLD = (Phase.PREPRESS, Phase.OPENING, Phase.CLOSING,

@@ -124,10 +124,44 @@ def test_prepress_timeout_falls_back_to_hold() -> None:
 
 
 def test_stop_closes_the_lh_valves() -> None:
-    st, trace = run(live(Q.Q1), Q.NONE, 0.0, _fb(Q.Q1), 100)
+    st, trace = run(live(Q.Q1), Q.NONE, 0.0, _fb(Q.Q1), 200)
     assert st.phase == Phase.IDLE
     last = trace[-1][1]
     assert (last.lhp, last.lhr, last.diff_pist, last.diff_rod) == (C, C, False, False)
+
+
+def test_a_stop_under_load_seals_the_loaded_chamber_first_then_runs_the_make_up_down() -> None:
+    """Q2 at standstill under a pulling load (rod chamber at 200 bar): the loaded chamber's
+    LH valve closes at once, the other chamber keeps its valve and its Diff valve while
+    the make-up runs down linearly after ``close_time`` over ``rundown_time``; then IDLE,
+    everything closed."""
+    sy, row = P.sync, TABLE[Q.Q2]
+    assert sy.rundown_time > 0.0 and row.lh_pist != C and row.diff_pist
+    sens = _fb(Q.Q2, p_rod=200 * BAR, p_b=200 * BAR)
+    n_close, n_down = round(sy.close_time / DT), round(sy.rundown_time / DT)
+    st, trace = run(live(Q.Q2), Q.NONE, 0.0, sens, n_close + n_down + 5)
+    closing = [out for _, out, _ in trace if out.phase == Phase.CLOSING]
+    assert len(closing) == n_close + n_down
+    for out in closing:
+        assert (out.lhr, out.lhp, out.diff_pist, out.diff_rod) == (C, row.lh_pist, True, False)
+    assert {out.motor for out in closing[:n_close]} == {Motor.ZERO}
+    down = [out.v_motor for out in closing[n_close:] if out.motor == Motor.RUNDOWN]
+    assert len(down) >= n_down - 1
+    assert all(a > b for a, b in zip(down, down[1:], strict=False)) and down[0] <= 1.0 and down[-1] < 0.05
+    assert st.phase == Phase.IDLE
+    last = trace[-1][1]
+    assert (last.lhp, last.lhr, last.diff_pist, last.diff_rod) == (C, C, False, False)
+
+
+def test_a_stop_without_a_run_down_closes_everything_at_once() -> None:
+    import dataclasses
+
+    p0 = dataclasses.replace(P, sync=dataclasses.replace(P.sync, rundown_time=0.0))
+    st = live(Q.Q2)
+    sens = _fb(Q.Q2, p_rod=200 * BAR, p_b=200 * BAR)
+    st, out, _ = sq.step(st, SyncInputs(Q.NONE, 0.0, sens, False, 0.0), p0, DT)
+    assert out.phase == Phase.CLOSING
+    assert (out.lhp, out.lhr, out.diff_pist, out.diff_rod) == (C, C, False, False)
 
 
 def test_hold_everything_closed_motor_zero() -> None:

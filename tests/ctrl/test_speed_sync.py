@@ -125,6 +125,14 @@ def test_zero_mode_only_makes_up_leakage() -> None:
     assert out.speed == pytest.approx(A.pump_leakage * 97 * BAR / D)
 
 
+@pytest.mark.parametrize("left", [1.0, 0.4, 0.0])
+def test_rundown_mode_makes_up_the_fraction_of_the_leakage_left(left: float) -> None:
+    st = SpeedState(v_cmd=0.0)
+    out = ss.step(st, SpeedInputs(Motor.RUNDOWN, 0, left, 3 * BAR, 100 * BAR, 0.0, 0.0),
+                  P, DT)[1]
+    assert out.speed == pytest.approx(-left * A.pump_leakage * 97 * BAR / D)
+
+
 def _learn(k_true: float, mode: Motor, v: float, pa: float, pb: float, seconds: float,
            st: SpeedState | None = None) -> SpeedState:
     """Periods in which the drive turns the pump as a unit of leakage ``k_true`` needs:
