@@ -147,7 +147,8 @@ def test_a_stop_under_load_seals_the_loaded_chamber_first_then_runs_the_make_up_
     assert {out.motor for out in closing[:n_close]} == {Motor.ZERO}
     down = [out.v_motor for out in closing[n_close:] if out.motor == Motor.RUNDOWN]
     assert len(down) >= n_down - 1
-    assert all(a > b for a, b in zip(down, down[1:], strict=False)) and down[0] <= 1.0 and down[-1] < 0.05
+    assert all(a > b for a, b in zip(down, down[1:], strict=False))
+    assert down[0] <= 1.0 and down[-1] < 0.05
     assert st.phase == Phase.IDLE
     last = trace[-1][1]
     assert (last.lhp, last.lhr, last.diff_pist, last.diff_rod) == (C, C, False, False)
