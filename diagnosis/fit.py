@@ -15,6 +15,7 @@ are correlated in time, so they are lower bounds.
 
 from __future__ import annotations
 
+from collections import OrderedDict
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from functools import cached_property
@@ -32,14 +33,19 @@ HOLDOUT_FRACTION = 0.3
 START_INSET = 1e-2
 #: key of the model's own parameters in CandidateFit.values when they are fitted too
 NOMINAL = "nominal"
-#: relative tolerance on cost and step of each least-squares fit [-]
-FIT_TOL = 1e-6
+#: relative tolerance on cost and step of each least-squares fit [-]: a cost change below
+#: 1e-4 of the cost is far inside the selection's margins (``diagnosis.selection``: 2 %
+#: held-out, a BIC drop of 10) and a step below 1e-4 of a parameter far inside its
+#: standard error; tighter, the trust region only shrinks for several more replays
+FIT_TOL = 1e-4
 #: a combination is fitted only if its screening step gains this much held-out [%]
 SCREEN_GAIN_PCT = 0.5
 #: relative finite-difference step of the screen for models that do not set ``fd_step``
 SCREEN_FD_STEP = 1e-3
 #: most cost evaluations per start (the finite-difference Jacobian comes on top)
 MAX_NFEV = 60
+#: training residuals a problem remembers (:meth:`Problem.train_residual`)
+MEMO_SIZE = 16
 
 
 @dataclass(frozen=True)
@@ -111,6 +117,31 @@ class Problem:
         last = int(np.flatnonzero(self.train)[-1]) + 1 if self.train.any() else 0
         stop = min(rec.n, last + int(np.ceil(float(la) / rec.dt)) + 1)
         return rec if stop >= rec.n else rec.slice(0, stop)
+
+    @cached_property
+    def _memo(self) -> OrderedDict[tuple[tuple[str, float], ...], np.ndarray]:
+        return OrderedDict()
+
+    def train_residual(self, vec: Mapping[str, float]) -> np.ndarray:
+        """The weighted training residual (non-finite entries replaced) of the model at the
+        parameter vector ``vec``, replayed on :attr:`train_recording`.
+
+        Remembered for the last :data:`MEMO_SIZE` vectors: a replay is a pure function of
+        the vector, and the same vector comes back (the nominal model at the first point
+        of each single fit; a base at its optimum, with the added effect at its neutral
+        value, at the first point of each of its screens).
+        """
+        key = tuple(sorted(vec.items()))
+        got = self._memo.get(key)
+        if got is None:
+            got = _finite(self.weighted(self.model.simulate(vec, self.train_recording),
+                                        self.train))
+            self._memo[key] = got
+            if len(self._memo) > MEMO_SIZE:
+                self._memo.popitem(last=False)
+        else:
+            self._memo.move_to_end(key)
+        return got.copy()
 
     def with_initial(self, vec: Mapping[str, float]) -> dict[str, float]:
         """``vec`` with its initial-state slots at their fitted values (one simulation)."""
@@ -305,8 +336,7 @@ def _setup(prob: Problem, ids: Sequence[str],
         return prob.model.simulate(vector(x), prob.recording)
 
     def resid(x: np.ndarray) -> np.ndarray:
-        return _finite(prob.weighted(prob.model.simulate(vector(x), prob.train_recording),
-                                     prob.train))
+        return prob.train_residual(vector(x))
 
     return _Setup(effects, layout, np.array([q.lo for q in specs]),
                   np.array([q.hi for q in specs]), x_base, sc, simulate, resid)
@@ -322,7 +352,9 @@ def fit_candidate(prob: Problem, ids: Sequence[str],
 
     With ``prob.free_nominal`` the model's own parameters are fitted alongside (their
     values are reported under the key :data:`NOMINAL`). Warm-started fits use the warm
-    start only; cold fits also use each effect's extra ``starts``.
+    start only; cold fits also use each effect's extra ``starts``, each one that begins
+    with a training cost below the best optimum found so far (a start on the far side of
+    a local minimum of a delay or a lag; one that begins above it is not fitted).
     """
     su = _setup(prob, ids, warm)
     effects, layout, lo, hi, x_base = su.effects, su.layout, su.lo, su.hi, su.x_base
@@ -350,6 +382,12 @@ def fit_candidate(prob: Problem, ids: Sequence[str],
     fd_step = getattr(prob.model, "fd_step", None)
     for x0 in starts:
         x0 = np.clip(x0, lo + inset, hi - inset)
+        if best is not None:
+            # an extra start is pursued only if it begins below the best optimum found so
+            # far: one replay (remembered for the fit's first step) instead of a fit
+            nfev += 1
+            if 0.5 * float(np.sum(resid(x0) ** 2)) >= best.cost:
+                continue
         fun, jac = _scaled(resid, sc, hi / sc, fd_step)
         r = least_squares(fun, x0 / sc, jac=jac, bounds=(lo / sc, hi / sc),
                           x_scale="jac", method="trf", ftol=FIT_TOL, xtol=FIT_TOL,

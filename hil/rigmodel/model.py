@@ -180,6 +180,14 @@ class RigModel:
     #: would offset the whole predicted p_acc; the accumulator changes slowly)
     init_window: float = 0.05
     drives: str = "measured"
+    #: integration slots a period of a measured-drive replay takes (0: the rig file's
+    #: ``solver.device_slots``). No firmware runs in such a replay: speed, coil currents
+    #: and load-cell force are recorded inputs, the spools' response to them is exact
+    #: for any slot length, so the slots are only SDIRK2 substeps. Two (0.5 ms at 1 kHz)
+    #: replay 20 s of the bench recording 1.7 times as fast as four and differ from a
+    #: tight solve at four (Newton tolerance 0.01) by at most 0.0071 % NRMSE of a
+    #: channel's standard deviation, four by 0.0004 % (docs/diagnosis.md).
+    replay_slots: int = 2
     #: how far past a sample [s] the replay reads the recording: none, the plant and the
     #: valve dead time are causal (``diagnosis.fit.Problem.train_recording``)
     lookahead: ClassVar[float] = 0.0
@@ -239,6 +247,8 @@ class RigModel:
     def _rig_with(self, vec: Mapping[str, float]) -> RigParams:
         flat = paramfile.flatten(self.rig)
         changes: dict[str, float] = dict(_NOISELESS)
+        if self.replay_slots and not self.commanded:
+            changes["solver.device_slots"] = self.replay_slots
         for slot, key in self.slot_keys.items():
             d = float(vec[slot])
             if d != 0.0:
