@@ -161,6 +161,10 @@ def _plant_setup(args: argparse.Namespace) -> Any:
         raise EhaError("--rig: the rig file parametrises the built-in plant; with --plant-fmu "
                        "the FMU's parameters are set in --plant-map's [parameters]")
     if not args.plant_fmu:
+        if args.rig:
+            from hil.plant.params import load_rig
+
+            load_rig(args.rig)  # a bad file fails here, before any case runs
         return PlantSetup(rig=str(Path(args.rig).resolve()) if args.rig else "")
     if args.bus is None:
         raise EhaError("--plant-fmu: expected --bus (direct or INTERFACE:CHANNEL): the FMU "

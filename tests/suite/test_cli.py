@@ -20,6 +20,17 @@ def test_malformed_bus_is_a_usage_error(tmp_path: Path, capsys) -> None:
     assert not any(tmp_path.iterdir())
 
 
+def test_a_bad_rig_file_fails_before_any_case_runs(tmp_path: Path, capsys) -> None:
+    rig = tmp_path / "rig.toml"
+    rig.write_text("[pump]\nleakage = -1.0\n")
+    out = tmp_path / "out"
+    assert replay_main(["--suite", "synthetic", "--out", str(out), "--rig", str(rig),
+                        "--cases", "45kN", "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert str(rig) in err and "cases:" not in err
+    assert not out.exists()
+
+
 def test_unknown_cases_filter_is_a_usage_error(tmp_path: Path) -> None:
     assert replay_main(["--out", str(tmp_path), "--cases", "no_such_case"]) == 2
 
