@@ -379,9 +379,10 @@ def _lh_modes(st: SyncState, i: SyncInputs, p: ControllerParams) -> tuple[Valve,
 
 def _closing_lh(st: SyncState, i: SyncInputs, p: ControllerParams) -> tuple[Valve, Valve]:
     """A stop's LH modes: the valve of a loaded chamber closes at once. With a run-down
-    (``rundown_time`` > 0) and one chamber loaded, the other chamber's valve keeps its mode
-    until the make-up has run down: the rod is held by the loaded chamber's valve, and the
-    pump's speed falls to 0 without a step in what it is connected to."""
+    (``rundown_time`` > 0) and one chamber loaded, the other chamber's valve stays open
+    (if the live quadrant had it open or metering) until the make-up has run down: the rod
+    is held by the loaded chamber's valve, and the pump's speed falls to 0 without a step
+    in what it is connected to."""
     if p.sync.rundown_time <= 0.0:
         return C, C
     s = i.sensors
@@ -389,7 +390,9 @@ def _closing_lh(st: SyncState, i: SyncInputs, p: ControllerParams) -> tuple[Valv
     if lp == lr:
         return C, C
     row = TABLE[st.live]
-    return (C, row.lh_rod) if lp else (row.lh_pist, C)
+    if lp:
+        return C, (C if row.lh_rod == C else O)
+    return (C if row.lh_pist == C else O), C
 
 
 def _diffs(st: SyncState, p: ControllerParams) -> tuple[bool, bool]:
@@ -419,7 +422,7 @@ def _motor(st: SyncState, i: SyncInputs, p: ControllerParams,
            ) -> tuple[Motor, Quadrant, float, bool, float]:
     """(mode, area quadrant, velocity, prepress port A, prepress target)."""
     ph, s = st.phase, i.sensors
-    if ph == P_CLOSING and st.t_phase > p.sync.close_time:
+    if ph == P_CLOSING and st.t_phase > p.sync.close_time and p.sync.rundown_time > 0.0:
         # the loaded chamber is sealed: the make-up runs down over rundown_time
         left = 1.0 - (st.t_phase - p.sync.close_time) / p.sync.rundown_time
         return M_RUNDOWN, Q_NONE, left if left > 0.0 else 0.0, True, 0.0

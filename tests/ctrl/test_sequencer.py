@@ -134,7 +134,8 @@ def test_a_stop_under_load_seals_the_loaded_chamber_first_then_runs_the_make_up_
     """Q2 at standstill under a pulling load (rod chamber at 200 bar): the loaded chamber's
     LH valve closes at once, the other chamber keeps its valve and its Diff valve while
     the make-up runs down linearly after ``close_time`` over ``rundown_time``; then IDLE,
-    everything closed."""
+    everything closed. From Q1 with the piston chamber loaded, the outflow valve (metering
+    in Q1) is the one kept, fully open."""
     sy, row = P.sync, TABLE[Q.Q2]
     assert sy.rundown_time > 0.0 and row.lh_pist != C and row.diff_pist
     sens = _fb(Q.Q2, p_rod=200 * BAR, p_b=200 * BAR)
@@ -143,7 +144,7 @@ def test_a_stop_under_load_seals_the_loaded_chamber_first_then_runs_the_make_up_
     closing = [out for _, out, _ in trace if out.phase == Phase.CLOSING]
     assert len(closing) == n_close + n_down
     for out in closing:
-        assert (out.lhr, out.lhp, out.diff_pist, out.diff_rod) == (C, row.lh_pist, True, False)
+        assert (out.lhr, out.lhp, out.diff_pist, out.diff_rod) == (C, O, True, False)
     assert {out.motor for out in closing[:n_close]} == {Motor.ZERO}
     down = [out.v_motor for out in closing[n_close:] if out.motor == Motor.RUNDOWN]
     assert len(down) >= n_down - 1
@@ -152,6 +153,13 @@ def test_a_stop_under_load_seals_the_loaded_chamber_first_then_runs_the_make_up_
     assert st.phase == Phase.IDLE
     last = trace[-1][1]
     assert (last.lhp, last.lhr, last.diff_pist, last.diff_rod) == (C, C, False, False)
+
+
+def test_a_stop_in_q1_under_a_pushing_load_keeps_the_rod_side_open_while_running_down(
+) -> None:
+    sens = _fb(Q.Q1, p_pist=200 * BAR, p_a=200 * BAR)
+    st, trace = run(live(Q.Q1), Q.NONE, 0.0, sens, 20)
+    assert {(out.lhp, out.lhr) for _, out, _ in trace} == {(C, O)}
 
 
 def test_a_stop_without_a_run_down_closes_everything_at_once() -> None:
