@@ -16,7 +16,9 @@ leakage, bulk modulus, friction, mass, valve and speed-loop dynamics, precharge 
   (``nominal``, ``spread``);
 * ``worst_force_reversal_peak_mm_s``: the largest peak velocity deviation of a force
   reversal with 0 < dF <= 5 kN (the cases judged on their peak), per rig set;
-* ``hold_cases``: cases that went to HOLD, with the event that names the cause;
+* ``hold_cases``: cases that went to HOLD, with the event that names the cause and
+  whether the request needed more oil than the accumulator held (``beyond_accumulator``,
+  the oil needed and held [L], from the rig variant alone);
 * ``failed``: per rig set, each failing case with its reasons (and variant);
 * ``seeds``, ``n``, ``wall_s``, ``load_avg_1min``.
 
@@ -66,7 +68,10 @@ def _figures(ms: list[dict[str, Any]]) -> dict[str, Any]:
     for m in ms:
         if not m["checks"].get("no_hold", True):
             holds.append({"case": m["case"], "event": m.get("hold_cause"),
-                          "rig_variant": m.get("rig_variant")})
+                          "rig_variant": m.get("rig_variant"),
+                          "beyond_accumulator": m.get("beyond_accumulator"),
+                          "accumulator_oil_needed_l": m.get("accumulator_oil_needed_l"),
+                          "accumulator_oil_held_l": m.get("accumulator_oil_held_l")})
     return {
         "pass_pct": round(100.0 * sum(bool(m["passed"]) for m in ms) / len(ms), 2),
         "passed": sum(bool(m["passed"]) for m in ms), "total": len(ms),

@@ -19,7 +19,7 @@ from eha_ctrl.types import Q_Q1, Q_Q4, Phase
 from firmware_model import slots as L
 from hil.cycles.energy import eha_loss, rig_loss
 from hil.harness.closed_loop import Result, actuator_from_rig
-from hil.plant.params import RigParams
+from hil.plant.params import RigParams, load_rig
 from hil.suite.cases import Case
 
 #: a run the rig's drive cannot power must deliver at least the velocity the rig's
@@ -150,6 +150,30 @@ def _feasible(res: Result, w: _Windows, rig: RigParams | None
     return limited, float(np.mean(v_phys)), share, enough
 
 
+def _accumulator(res: Result, rig: RigParams | None, dt: float) -> tuple[bool, float, float]:
+    """(the case's extension needs more oil than the accumulator held at the start, the oil
+    it needs [m^3], the oil held [m^3]), from the rig's parameters and the request alone.
+
+    Extending, the accumulator gives the differential flow (A_pist - A_rod)*v whichever
+    quadrant is live, and retracting it takes it back, so the case needs that area times
+    the largest extension of its request beyond its start. The accumulator held the oil
+    above its precharge at the first sample's pressure, by the plant's own gas law (the
+    precharge at the oil temperature, the polytropic exponent of the rig file); below its
+    precharge it is empty, and the low-pressure side has nothing left to feed.
+    """
+    r = rig if rig is not None else load_rig()
+    c, acc = r.cylinder, r.accumulator
+    if not len(res.v_case):
+        return False, math.nan, math.nan
+    travel = float(max(0.0, np.max(np.cumsum(res.v_case)) * dt))
+    need = (c.area_piston - c.area_annulus) * travel
+    p_start = float(res.alg[0, L.A_P_LP])
+    p0 = r.gas_precharge
+    held = acc.gas_volume * (1.0 - (p0 / p_start) ** (1.0 / acc.polytropic)) \
+        if p_start > p0 else 0.0
+    return need >= held, need, held
+
+
 def _energies(e: dict[str, float]) -> dict[str, float | None]:
     """Boundary energies of the EHA [J] (electric input, into the accumulator, load work on
     the rod), its own losses, and apart from them the load rig's: its supply's energy and
@@ -195,6 +219,7 @@ def evaluate(case: Case, res: Result, rig: RigParams | None = None) -> dict[str,
     tr = _tracking(case, res, w)
     limited, late_feasible, shortfall = _power_limit(res, w)
     phys_limited, v_phys, delivered, enough = _feasible(res, w, rig)
+    short, oil_need, oil_held = _accumulator(res, rig, w.dt)
     seq = sequence_of(res.status_of("live"))
     exp = list(case.expected)
     checks = _checks(case, res, w, tr, seq, limited, late_feasible)
@@ -234,6 +259,11 @@ def evaluate(case: Case, res: Result, rig: RigParams | None = None) -> dict[str,
         "beyond_drive": phys_limited,
         "feasible_velocity_mm_s": _f(v_phys * 1e3),
         "feasible_delivered_pct": _f(delivered),
+        #: the same for the accumulator: the request's extension needs more oil than it
+        #: held at the start (informative; an ACC_LOW HOLD is then the physics' answer)
+        "beyond_accumulator": short,
+        "accumulator_oil_needed_l": _f(oil_need * 1e3),
+        "accumulator_oil_held_l": _f(oil_held * 1e3),
         **_energies(res.energy),
         "events": len(res.events),
         #: the first HOLD's event text (its cause), None without one

@@ -85,6 +85,10 @@ def markdown(metrics: list[dict[str, Any]], title: str,
             lines.append(f"- `{m['case']}`: {', '.join(m['fail_reasons'])}"
                          + (f" ({m['error']})" if m["error"] else "")
                          + (f"; HOLD at {m['hold_cause']}" if m.get("hold_cause") else "")
+                         + (f"; beyond the accumulator: the request needs "
+                            f"{m['accumulator_oil_needed_l']:.3f} L, it held "
+                            f"{m['accumulator_oil_held_l']:.3f} L"
+                            if m.get("beyond_accumulator") else "")
                          + (f"; rig {m['rig_variant']}" if m.get("rig_variant") else ""))
     cols = COLUMNS + ((("rig_variant", "rig variant"),)
                       if any(m.get("rig_variant") for m in metrics) else ())
