@@ -168,6 +168,8 @@ def _accumulator(res: Result, rig: RigParams | None, dt: float) -> tuple[bool, f
     travel = float(max(0.0, np.max(np.cumsum(res.v_case)) * dt))
     need = (c.area_piston - c.area_annulus) * travel
     p_start = float(res.alg[0, L.A_P_LP])
+    if not math.isfinite(p_start):  # not recorded (a bus run's first frame missing)
+        return False, need, math.nan
     p0 = r.gas_precharge
     held = acc.gas_volume * (1.0 - (p0 / p_start) ** (1.0 / acc.polytropic)) \
         if p_start > p0 else 0.0
