@@ -105,8 +105,7 @@ def initial_state(rig: RigParams, ic: InitialConditions) -> tuple[np.ndarray, np
     y[L.OIL_ROD] = _oil_for(p_rod, vr, rig)
     y[L.OIL_A] = _oil_for(ic.p_acc0, rig.pump.port_volume, rig)
     y[L.OIL_B] = _oil_for(ic.p_acc0, rig.pump.port_volume, rig)
-    vg = acc.gas_volume * (p0 / ic.p_acc0) ** (1.0 / acc.polytropic)
-    y[L.OIL_LP] = acc.gas_volume - vg
+    y[L.OIL_LP] = rig.accumulator_oil(ic.p_acc0)
     xl = ic.x0 + 0.5 * (r.load_stroke - c.stroke)
     v1 = r.load_dead_volume + r.area_piston * xl
     v2 = r.load_dead_volume + r.area_annulus * (r.load_stroke - xl)

@@ -286,6 +286,16 @@ class RigParams:
         acc = self.accumulator
         return acc.precharge * self.oil.temperature / acc.precharge_temperature
 
+    def accumulator_oil(self, p_acc: float) -> float:
+        """Oil [m^3] the accumulator holds above its precharge at pressure ``p_acc`` [Pa abs]
+        after a polytropic compression from the precharge (the plant's initial state); 0 at
+        or below the precharge (empty)."""
+        acc = self.accumulator
+        p0 = self.gas_precharge
+        if not p_acc > p0:
+            return 0.0
+        return acc.gas_volume - acc.gas_volume * (p0 / p_acc) ** (1.0 / acc.polytropic)
+
 
 def default_rig_path() -> Path:
     """The reference rig's parameter file shipped with the package."""

@@ -150,7 +150,7 @@ def _feasible(res: Result, w: _Windows, rig: RigParams | None
     return limited, float(np.mean(v_phys)), share, enough
 
 
-def _accumulator(res: Result, rig: RigParams | None, dt: float) -> tuple[bool, float, float]:
+def _accumulator(res: Result, rig: RigParams, dt: float) -> tuple[bool, float, float]:
     """(the case's extension needs more oil than the accumulator held at the start, the oil
     it needs [m^3], the oil held [m^3]), from the rig's parameters and the request alone.
 
@@ -161,18 +161,15 @@ def _accumulator(res: Result, rig: RigParams | None, dt: float) -> tuple[bool, f
     precharge at the oil temperature, the polytropic exponent of the rig file); below its
     precharge it is empty, and the low-pressure side has nothing left to feed.
     """
-    r = rig if rig is not None else load_rig()
-    c, acc = r.cylinder, r.accumulator
     if not len(res.v_case):
         return False, math.nan, math.nan
+    c = rig.cylinder
     travel = float(max(0.0, np.max(np.cumsum(res.v_case)) * dt))
     need = (c.area_piston - c.area_annulus) * travel
     p_start = float(res.alg[0, L.A_P_LP])
     if not math.isfinite(p_start):  # not recorded (a bus run's first frame missing)
         return False, need, math.nan
-    p0 = r.gas_precharge
-    held = acc.gas_volume * (1.0 - (p0 / p_start) ** (1.0 / acc.polytropic)) \
-        if p_start > p0 else 0.0
+    held = rig.accumulator_oil(p_start)
     return need >= held, need, held
 
 
@@ -217,6 +214,7 @@ def _checks(case: Case, res: Result, w: _Windows, tr: dict[str, float], seq: lis
 def evaluate(case: Case, res: Result, rig: RigParams | None = None) -> dict[str, Any]:
     """Metrics and verdict of one run on ``rig`` (default: the reference rig), a JSON-ready
     mapping."""
+    rig = rig if rig is not None else load_rig()  # read once for every figure below
     w = _windows(case, res)
     tr = _tracking(case, res, w)
     limited, late_feasible, shortfall = _power_limit(res, w)
