@@ -49,7 +49,7 @@ from eha_ctrl.io.codec import Codec
 from eha_ctrl.io.guard import GuardParams, RequestGuard
 from eha_ctrl.io.rx import Receiver
 from eha_ctrl.io.tx import Transmitter
-from eha_ctrl.period_sync import SyncStats, run_period_sync
+from eha_ctrl.period_sync import SyncStats, read_backlog, run_period_sync
 from eha_ctrl.speed_sync import LIMIT_POWER, LIMIT_SPEED
 from eha_ctrl.types import HOLD_TORQUE_LIMIT, Command, Fault, Request, Sensors, Status
 
@@ -249,12 +249,15 @@ class LoopStats:
     reaction_s: list[float] = field(default_factory=list)
     #: with ``period_sync``: steps on the complete set and at the deadline
     inputs: SyncStats | None = None
+    #: frames waiting when real time began, read before its first tick (read_backlog)
+    backlog_frames: int = 0
 
     def summary(self) -> dict[str, float]:
         """Counts and percentiles [us] for logs and benchmarks."""
         out: dict[str, float] = {"steps": self.steps, "overruns": self.overruns,
                                  "overrun_rate_pct": 100.0 * self.overruns / max(1, self.steps),
-                                 "max_lateness_us": 1e6 * self.max_lateness_s}
+                                 "max_lateness_us": 1e6 * self.max_lateness_s,
+                                 "backlog_frames": self.backlog_frames}
         if self.inputs is not None:
             out.update(self.inputs.summary())
         for name, data in (("step", self.step_time_s), ("reaction", self.reaction_s)):
@@ -334,6 +337,7 @@ class ControlLoop:
         if self.period_sync is not None:
             run_period_sync(self, INPUT_FRAMES, self.period_sync, duration)
             return self.stats
+        self.stats.backlog_frames += read_backlog(self)
         t0 = self.clock()
         due = t0 + self.period
         while not self.stop_event.is_set():

@@ -34,6 +34,8 @@ from eha_ctrl.drives.base import FrameSource
 DEFAULT_DEADLINE = 0.6
 #: frames read past a deadline when they are already waiting
 MAX_LATE_FRAMES = 256
+#: at most this long [s] is spent reading the frames that waited while the process started
+BACKLOG_MAX_S = 0.5
 
 
 @dataclass
@@ -92,6 +94,7 @@ class _Stats(Protocol):
     max_lateness_s: float
     reaction_s: list[float]
     inputs: SyncStats | None
+    backlog_frames: int
 
 
 class SyncLoop(Protocol):
@@ -150,6 +153,28 @@ def wait_until(loop: SyncLoop, end: float, pending: set[str] | None = None) -> f
     return now
 
 
+def read_backlog(loop: SyncLoop, max_s: float = BACKLOG_MAX_S) -> int:
+    """Feed the frames that are already waiting, before the loop's first tick is set;
+    returns how many (at most ``max_s`` [s] of reading, for a bus that never goes quiet).
+
+    Between opening its buses and starting its schedule the process loads its parameters
+    and controller; the nodes' frames of that time wait in the socket. Read inside the
+    first period they would hold it up by milliseconds (a few hundred frames), and the loop
+    would begin with a run of skipped ticks. They are fed as any frame (the E2E counters
+    and the stores stay continuous); nothing steps on them before the first period's own
+    frames have come (period_sync) or the first tick (on the clock tick).
+    """
+    io, clock = loop.io, loop.clock
+    end = clock() + max_s
+    n = 0
+    while (msg := io.reader.recv(timeout=0.0)) is not None:
+        io.feed(msg, clock())
+        n += 1
+        if clock() >= end:
+            break
+    return n
+
+
 def run_period_sync(loop: SyncLoop, frames: Sequence[str],
                     deadline: float = DEFAULT_DEADLINE, duration: float | None = None) -> None:
     """The loop of the module doc until ``loop.stop_event`` or ``duration`` [s]; ``frames``:
@@ -192,6 +217,7 @@ def _run(loop: SyncLoop, frames: Sequence[str], deadline: float,
     period = loop.period
     stats = loop.stats
     inputs = stats.inputs = stats.inputs or SyncStats()
+    stats.backlog_frames += read_backlog(loop)
     t0 = loop.clock()
     due = t0 + period
     k = 0

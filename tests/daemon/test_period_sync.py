@@ -41,11 +41,13 @@ class ScriptedBus:
     """Frames due at given times; ``respond(msg, t)`` schedules answers to sent frames.
 
     ``timeouts`` records every ``recv`` timeout; a poll (timeout 0) that finds nothing moves
-    the clock by ``poll_cost`` [s] (a busy-polling loop needs a poll that takes time)."""
+    the clock by ``poll_cost`` [s] (a busy-polling loop needs a poll that takes time), a
+    frame read by ``frame_cost`` [s] (the receive path's work)."""
 
-    def __init__(self, clock: Clock, poll_cost: float = 0.0) -> None:
+    def __init__(self, clock: Clock, poll_cost: float = 0.0, frame_cost: float = 0.0) -> None:
         self.clock = clock
         self.poll_cost = poll_cost
+        self.frame_cost = frame_cost
         self.due: list[tuple[float, can.Message]] = []
         self.sent: list[tuple[float, can.Message]] = []
         self.respond: Callable[[can.Message, float], None] | None = None
@@ -62,7 +64,7 @@ class ScriptedBus:
         self.due.sort(key=lambda x: x[0])
         if self.due and self.due[0][0] <= end:
             t, msg = self.due.pop(0)
-            self.clock.t = max(self.clock.t, t)
+            self.clock.t = max(self.clock.t, t) + self.frame_cost
             return msg
         self.clock.t = end if timeout else self.clock.t + self.poll_cost
         return None
@@ -222,6 +224,26 @@ def test_a_held_up_loop_skips_the_missed_ticks() -> None:
     assert max(s.age_pressure for _, s, _ in seen) < 0.2 * PERIOD  # every step on its set
 
 
+@pytest.mark.parametrize("sync", [0.6, None], ids=["period_sync", "tick"])
+def test_frames_waiting_at_the_start_are_read_before_the_first_tick(sync: float | None) -> None:
+    # 300 frames waited in the socket while the process started; each takes 30 us to read
+    # (9 ms in all). Read inside the first period, they skipped seven ticks.
+    loop, bus, seen = _loop(lambda k, name: 100e-6, sync=sync)
+    bus.frame_cost = 30e-6
+    nodes = RigNodes(None, rig_state_every=10**9)
+    t_start = loop.clock()
+    for _ in range(75):
+        bus.due.extend((t_start - 0.5, f) for f in nodes.frames(_meas(), 0.0))
+    loop.run_realtime(duration=20 * PERIOD)
+    assert loop.stats.backlog_frames == 300
+    assert loop.stats.overruns == 0 and loop.stats.max_lateness_s < 0.2 * PERIOD
+    if sync is not None:
+        assert loop.stats.inputs is not None and loop.stats.inputs.skipped_ticks == 0
+        first_sync = next(t for t, m in bus.sent if m.arbitration_id == SYNC_ID)
+        assert first_sync == pytest.approx(t_start + 300 * 30e-6 + PERIOD)
+    assert len(seen) >= 19
+
+
 def _make_step_5_late(loop: ControlLoop, seen: list[tuple[float, Sensors, Status]]) -> None:
     """The sixth step's commands go out 1.2 periods after it began."""
     step = loop.step
@@ -286,7 +308,9 @@ def test_busy_polling_never_sleeps_and_steps_as_the_sleeping_loop(sync: float | 
     assert any(t for t in bus_s.timeouts)  # the sleeping loop did wait inside recv
     assert len(seen_p) == len(seen_s) >= 11
     for (t_p, s_p, st_p), (t_s, s_s, st_s) in zip(seen_p, seen_s, strict=True):
-        assert t_p == pytest.approx(t_s, abs=2 * bus_p.poll_cost)
+        # within two polls, and one more: the start's look for waiting frames (an empty
+        # poll) sets the polling loop's grid one poll later
+        assert t_p == pytest.approx(t_s, abs=3 * bus_p.poll_cost)
         assert s_p.age_pressure == pytest.approx(s_s.age_pressure, abs=2 * bus_p.poll_cost)
         assert st_p.phase == st_s.phase and st_p.faults == st_s.faults
     assert polling.stats.overruns == sleeping.stats.overruns == 0
