@@ -37,10 +37,14 @@
   (``period_sync``, it sends the SYNC the rig's nodes answer); ``--loop-tick`` runs it
   on its clock tick instead (``period_sync = false``), for comparison. By default the daemon
   polls in its waits (``busy_poll = true``, docs/bus.md) pinned to the last CPU, with the rig
-  and this host process on the others (``set_up``); ``--loop-sleep`` lets it sleep in its waits
-  and ``--loop-no-pin`` pins nothing. ``machine_floor``, measured just before the run: how late
-  a 0.4 ms sleep wakes under SCHED_FIFO (p50/p99) and how often a thread that never sleeps is
-  held up for more than 0.3 ms (per second), i.e. what the machine does to any loop.
+  and this host process on the others, and every other task that may be moved kept off the
+  daemon's CPU (its ``isolate_cpu``) (``set_up``); ``--loop-sleep`` lets it sleep in its waits,
+  ``--loop-no-isolate`` leaves other tasks on its CPU and ``--loop-no-pin`` pins nothing.
+  ``machine_floor``, measured just before the run (on the daemon's CPU, isolated as for the
+  run): how late a 0.4 ms sleep wakes under SCHED_FIFO (p50/p99) and how often a thread that
+  never sleeps is held up for more than 0.3 ms (per second), i.e. what the machine does to
+  any loop. ``backlog_frames``: the frames that waited while the daemon started, read before
+  its first tick.
 
 * with ``--recording FILE``: the measured load of every bus in a recording (e.g. a
   ``replay --bus socketcan:vcan0 --drive-bus socketcan:vcan1 --valve-bus
@@ -82,6 +86,7 @@ from eha_ctrl.io.codec import Codec, si_unit
 from eha_ctrl.io.host import MOTION_REQ, motion_request_signals
 from eha_ctrl.io.rx import Receiver
 from eha_ctrl.io.tx import Transmitter
+from eha_ctrl.process import isolate_cpu, restore_affinity
 from eha_ctrl.types import Request
 
 STAND_IN = "trivial stand-in responder (valve current = f(p_pist)), not the controller"
@@ -278,13 +283,15 @@ def machine_floor(cpu: int | None) -> dict[str, object]:
 
 
 def loop_inner(seconds: float, tick: bool = False, profile: str | None = None,
-               sleep: bool = False, pin: bool = True, rig_poll: bool = False
-               ) -> dict[str, object]:
+               sleep: bool = False, pin: bool = True, rig_poll: bool = False,
+               isolate: bool = True) -> dict[str, object]:
     """In the private namespace: rig + daemon in real time on udp_multicast, we are the host
     (``tick``: the daemon steps on its clock tick, not on the period's inputs; ``profile``:
     run the daemon under cProfile and write its statistics to this file; ``sleep``: the
     daemon sleeps in its waits instead of polling (``busy_poll = false``); ``pin``: the
-    daemon on the last CPU, rig and host on the others; ``rig_poll``: the rig polls too)."""
+    daemon on the last CPU, rig and host on the others; ``rig_poll``: the rig polls too;
+    ``isolate``: with ``pin``, every other task that may be moved is kept off the daemon's
+    CPU, for the machine floor (here) and for the run (the daemon's ``isolate_cpu``))."""
     import math
     import tempfile
 
@@ -300,13 +307,20 @@ def loop_inner(seconds: float, tick: bool = False, profile: str | None = None,
     lines = [f"busy_poll = {'false' if sleep else 'true'}"]
     if tick:
         lines.append("period_sync = false")
+    isolate = isolate and daemon_cpu is not None
     if daemon_cpu is not None:
         lines.append(f"cpu = {daemon_cpu}")
         os.sched_setaffinity(0, others)  # the host
+        if isolate:
+            lines.append("isolate_cpu = true")
     with open(os.path.join(tmp, "daemon.toml"), "w") as fh:
         fh.write("\n".join(lines) + "\n")
     config = ["--config", fh.name]
-    floor = machine_floor(daemon_cpu)
+    moved = isolate_cpu(daemon_cpu) if isolate and daemon_cpu is not None else {}
+    try:
+        floor = machine_floor(daemon_cpu)
+    finally:
+        restore_affinity(moved)
     # the rig runs until the daemon is done (stopped by SIGTERM then; the duration only bounds
     # a rig left behind): the daemon's start-up takes seconds on a loaded machine
     rig_log = open(os.path.join(tmp, "rig.log"), "w")  # noqa: SIM115 - closed below
@@ -350,7 +364,8 @@ def loop_inner(seconds: float, tick: bool = False, profile: str | None = None,
         out["rig"] = {"periods": int(m[1]), "overruns": int(m[2]),
                       "overrun_rate_pct": 100.0 * int(m[2]) / max(1, int(m[1]))}
     out["set_up"] = {"busy_poll": not sleep, "rig_busy_poll": rig_poll, "daemon_cpu": daemon_cpu,
-                     "rig_and_host_cpus": sorted(others) if others else None}
+                     "rig_and_host_cpus": sorted(others) if others else None,
+                     "daemon_cpu_isolated": isolate, "tasks_moved_off_it": len(moved)}
     out["machine_floor"] = floor
     return out
 
@@ -432,6 +447,9 @@ def _parser() -> argparse.ArgumentParser:
     ap.add_argument("--loop-no-pin", action="store_true",
                     help="--loop: no CPU pinning (default: the daemon on the last CPU, rig "
                          "and host on the others)")
+    ap.add_argument("--loop-no-isolate", action="store_true",
+                    help="--loop: leave other tasks on the daemon's CPU (default: moved off it "
+                         "for the run, the daemon's isolate_cpu)")
     ap.add_argument("--loop-profile", metavar="FILE",
                     help="--loop: run the daemon under cProfile, its statistics to FILE "
                          "(the figures then include the profiler's cost)")
@@ -445,7 +463,7 @@ def _inner(args: argparse.Namespace) -> dict[str, object] | list[float] | None:
     """The result of a mode this script runs in a child process (None: the main run)."""
     if args.loop_inner:
         return loop_inner(args.loop_inner, args.loop_tick, args.loop_profile, args.loop_sleep,
-                          not args.loop_no_pin, args.loop_rig_poll)
+                          not args.loop_no_pin, args.loop_rig_poll, not args.loop_no_isolate)
     if args.udp_responder:
         react: list[float] = []
         bus = udp_bus()
@@ -522,13 +540,15 @@ def _cpu_times() -> tuple[int, int, int] | None:
 
 
 def _loop_result(seconds: float, tick: bool, profile: str | None = None, sleep: bool = False,
-                 pin: bool = True, rig_poll: bool = False) -> dict[str, object] | str:
+                 pin: bool = True, rig_poll: bool = False, isolate: bool = True
+                 ) -> dict[str, object] | str:
     """Daemon and rig in real time over udp_multicast for ``seconds`` (private netns)."""
     if os.geteuid() != 0 or shutil.which("unshare") is None:
         return "skipped: needs root and unshare for a private network namespace"
     cmd = (f"{NETNS_SETUP} && exec {sys.executable} {__file__} --loop-inner {seconds}"
            + (" --loop-tick" if tick else "") + (" --loop-sleep" if sleep else "")
            + ("" if pin else " --loop-no-pin") + (" --loop-rig-poll" if rig_poll else "")
+           + ("" if isolate else " --loop-no-isolate")
            + (f" --loop-profile {shlex.quote(os.path.abspath(profile))}" if profile else ""))
     load_before = os.getloadavg()[0]
     cpu_before = _cpu_times()
@@ -566,6 +586,8 @@ def _loop_result(seconds: float, tick: bool, profile: str | None = None, sleep: 
         "step_p99_us": round(lp.get("step_p99_us", float("nan")), 1),
         "steps": lp["steps"],
         "max_lateness_us": round(lp.get("max_lateness_us", float("nan")), 1),
+        # frames that waited while the daemon started, read before its first tick
+        "backlog_frames": lp.get("backlog_frames"),
         "drops": lp.get("drops", {}),
         "clock": "clock tick" if tick else
                  "period_sync: the daemon's SYNC, step on the period's inputs",
@@ -612,7 +634,7 @@ def main() -> int:
         result["udp_multicast"] = _udp_result(args.n)
     if args.loop > 0:
         loop = _loop_result(args.loop, args.loop_tick, args.loop_profile, args.loop_sleep,
-                            not args.loop_no_pin, args.loop_rig_poll)
+                            not args.loop_no_pin, args.loop_rig_poll, not args.loop_no_isolate)
         result["loop"] = loop
         if isinstance(loop, dict):
             for key in ("reaction_latency_p50_us", "reaction_latency_p99_us",

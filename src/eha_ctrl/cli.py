@@ -62,7 +62,13 @@ from eha_ctrl.io.guard import GuardParams
 from eha_ctrl.loop import BusIO, ControlLoop
 from eha_ctrl.paramfile import load, load_toml, param, write_atomic
 from eha_ctrl.params import load_params
-from eha_ctrl.process import polling_priority, realtime_setup, sd_notify
+from eha_ctrl.process import (
+    isolate_cpu,
+    polling_priority,
+    realtime_setup,
+    restore_affinity,
+    sd_notify,
+)
 from eha_ctrl.provenance import project_version
 from eha_ctrl.stepper import ControllerStep
 
@@ -101,6 +107,9 @@ class DaemonConfig:
                             "is then asked for only if the kernel's RT throttling is off",
                             default=False)
     cpu: int = param("-", -1, 1023, doc="pin to this CPU (-1: no pinning)", default=-1)
+    isolate_cpu: bool = param("-", doc="real time: also move every other task that may be "
+                              "moved off that CPU for the run, and back at exit (needs cpu; "
+                              "root for others' tasks; docs/bus.md)", default=False)
     priority: int = param("-", 1, 99, doc="SCHED_FIFO priority when permitted", default=50)
     log_format: str = param("-", doc="text or json", default="text")
     inverter: str = param("-", doc="inverter protocol: own (eha.dbc) or cia402", default="own")
@@ -121,6 +130,9 @@ class DaemonConfig:
                                    default=5.0)
 
     def validate(self) -> None:
+        if self.isolate_cpu and self.cpu < 0:
+            raise ParamError("key 'isolate_cpu' [-]: expected a CPU to isolate (key 'cpu' "
+                             f">= 0), but got cpu = {self.cpu}")
         if self.log_format not in ("text", "json"):
             raise ParamError(
                 f"key 'log_format' [-]: expected 'text' or 'json', but got {self.log_format!r}"
@@ -286,7 +298,12 @@ def _run(args: argparse.Namespace) -> int:
 
     # restored on return: an in-process caller (a test, a forked worker) keeps its own
     old_handlers = {s: signal.signal(s, _stop) for s in (signal.SIGTERM, signal.SIGINT)}
+    isolated: dict[int, set[int]] = {}
     if not cfg.lockstep:
+        if cfg.isolate_cpu:
+            isolated = isolate_cpu(cfg.cpu)
+            log.info("CPU %d isolated: %d other tasks moved off it for the run", cfg.cpu,
+                     len(isolated))
         realtime_setup(None if cfg.cpu < 0 else cfg.cpu,
                        polling_priority(cfg.priority, cfg.busy_poll))
     else:
@@ -314,6 +331,7 @@ def _run(args: argparse.Namespace) -> int:
             b.shutdown()
         for sig, h in old_handlers.items():
             signal.signal(sig, h)
+        restore_affinity(isolated)
         record = box.close() if box is not None else None
     log.info("stopped after %d steps in %.1f s: overruns=%d drops=%s", stats.steps,
              time.monotonic() - t0, stats.overruns, dict(io.rx.drops))

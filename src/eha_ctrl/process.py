@@ -3,7 +3,9 @@
 :func:`realtime_setup` asks for SCHED_FIFO, locked memory and CPU affinity and reports what
 was not granted (a warning each, the daemon runs on); :func:`rt_throttle` reads the kernel's
 real-time throttling, which decides whether a busy-polling loop may run as SCHED_FIFO;
-:func:`sd_notify` sends READY=1, WATCHDOG=1, STOPPING=1 to systemd (``Type=notify``).
+:func:`isolate_cpu` moves the other tasks off the loop's CPU for its run (:func:`restore_affinity`
+puts them back); :func:`sd_notify` sends READY=1, WATCHDOG=1, STOPPING=1 to systemd
+(``Type=notify``).
 """
 
 from __future__ import annotations
@@ -68,6 +70,51 @@ def realtime_setup(cpu: int | None = None, priority: int | None = 50) -> list[st
     except (PermissionError, OSError, AttributeError) as exc:
         missing.append(f"SCHED_FIFO({priority}): {exc}")
     return _warn(missing)
+
+
+def isolate_cpu(cpu: int, proc: str = "/proc") -> dict[int, set[int]]:
+    """Move every task (thread) that may run on ``cpu`` and on others too off ``cpu``;
+    returns the moved tasks' old affinities {tid: CPUs} for :func:`restore_affinity`.
+
+    Pinning the loop keeps it on its CPU, but not the others off it: a kernel thread or a
+    process the scheduler places there takes its slice from a polling loop that runs as a
+    normal task (on the 2-core VM of the benchmarks: the kernel's memory monitor
+    ``kdamond``, about 1.7 ms every 0.5 s, an overrun or two each time; docs/bus.md). Tasks
+    that may run on ``cpu`` alone (the per-CPU kernel threads) stay, as do those the
+    kernel will not move; tasks started later inherit their parent's CPUs. A boot-time
+    ``isolcpus=`` is the lasting way; this is the run-time one, undone at exit.
+    """
+    moved: dict[int, set[int]] = {}
+    try:
+        pids = [e for e in os.listdir(proc) if e.isdigit()]
+    except OSError:
+        return moved
+    for pid in pids:
+        try:
+            tids = [int(t) for t in os.listdir(os.path.join(proc, pid, "task"))]
+        except OSError:
+            continue  # gone
+        for tid in tids:
+            try:
+                cpus = os.sched_getaffinity(tid)
+                if cpu in cpus and len(cpus) > 1:
+                    os.sched_setaffinity(tid, cpus - {cpu})
+                    moved[tid] = cpus
+            except OSError:  # gone, or not movable (EINVAL), or not ours (EPERM)
+                continue
+    return moved
+
+
+def restore_affinity(moved: dict[int, set[int]]) -> int:
+    """Give the tasks :func:`isolate_cpu` moved their CPUs back; returns how many were."""
+    n = 0
+    for tid, cpus in moved.items():
+        try:
+            os.sched_setaffinity(tid, cpus)
+            n += 1
+        except OSError:  # ended meanwhile
+            continue
+    return n
 
 
 def _warn(missing: list[str]) -> list[str]:
