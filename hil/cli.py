@@ -106,7 +106,8 @@ COMMANDS: dict[str, tuple[Callable[[list[str]], int], str]] = {
     "energy-table": (_delegate("hil.cycles.cli", "energy_table_main"),
                      "energies and efficiencies per actuator and cycle (Table 4.1)"),
     "tune-leads": (_delegate("hil.suite.leads", "tune_leads_main"),
-                   "sweep the Diff-swap speed leads (sync.speed_lead_*) on a rig"),
+                   "sweep the Diff-swap speed leads on a rig and fit their lines "
+                   "(sync.speed_lead_*)"),
     "fmu": (_delegate("hil.plant_fmu", "fmu_main"),
             "build the simulated rig as an FMI 2.0 co-simulation FMU"),
 }

@@ -49,6 +49,7 @@ class Actuator:
     pump_pressure_torque: float = param("N*m/Pa", 0.0, 1e-5, doc="friction torque per |dp|")
     pump_viscous_torque: float = param("N*m*s/rad", 0.0, 1.0, doc="friction torque per |omega|")
     speed_time_constant: float = param("s", 1e-4, 1.0, doc="drive speed loop, first-order fit")
+    rotor_inertia: float = param("kg*m^2", 1e-6, 10.0, doc="motor rotor + pump (the speed ramp)")
     lh_rated_flow: float = param("m^3/s", 1e-6, 0.1, doc="LH valve fully open")
     lh_rated_dp: float = param("Pa", 1e3, 1e7, doc="at lh_rated_flow")
     lh_current_crack: float = param("A", 0.0, 5.0, doc="opening starts")
@@ -156,13 +157,11 @@ class SyncParams:
     diff_margin: float = param("s", 0.0, 0.5, doc="added to the Diff switch time")
     close_time: float = param("s", 0.0, 2.0, doc="LH valves closing before IDLE")
     anticipate_velocity: float = param("m/s", 0.0, 1.0, doc="pre-open unloaded inflow valve below")
-    lead_velocities: tuple[float, float, float] = param(
-        "m/s", 0.0, 1.0, doc="|v| of the speed-lead tables (increasing)")
-    speed_lead_q1_q2: tuple[float, float, float] = param(
-        "s", 0.0, 0.2, doc="Q1>Q2: speed change this early before the Diff make, per |v|")
-    speed_lead_q2_q1: tuple[float, float, float] = param("s", 0.0, 0.2, doc="Q2>Q1: same")
-    speed_lead_q3_q4: tuple[float, float, float] = param("s", 0.0, 0.2, doc="Q3>Q4: same")
-    speed_lead_q4_q3: tuple[float, float, float] = param("s", 0.0, 0.2, doc="Q4>Q3: same")
+    speed_lead_offset: tuple[float, float, float, float] = param(
+        "s", -0.2, 0.2, doc="speed lead of a Diff swap = offset + gain * the drive's speed-ramp "
+        "time, per switch Q1>Q2, Q2>Q1, Q3>Q4, Q4>Q3 (eha_ctrl.speed_lead)")
+    speed_lead_gain: tuple[float, float, float, float] = param(
+        "-", -10.0, 10.0, doc="the ramp time's factor, per switch as speed_lead_offset")
     valve_lead: float = param("s", 0.0, 0.2, doc="spool-lag lead on FIELD/PRESET moves (0: off)")
     valve_lead_filter: float = param("s", 1e-4, 0.2, doc="its filter time constant")
     speed_early: tuple[str, ...] = param(
@@ -176,12 +175,6 @@ class SyncParams:
         return a == Quadrant.NONE or f"Q{int(a)}>Q{int(b)}" in self.rest_transitions
 
     def validate(self) -> None:
-        v = self.lead_velocities
-        if not v[0] < v[1] < v[2]:
-            raise ParamError(
-                "key 'sync.lead_velocities' [m/s]: expected increasing values, but got "
-                f"{list(v)}"
-            )
         for key in ("rest_transitions", "speed_early"):
             for t in getattr(self, key):
                 if t not in TRANSITIONS:

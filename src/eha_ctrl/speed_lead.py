@@ -1,45 +1,72 @@
 """The speed lead of a force switch: when the pump speed starts to change before the Diff
-valves swap (a table over the velocity per switch, ``sync.speed_lead_*``)."""
+valves swap, from the drive's speed-ramp time (``sync.speed_lead_offset``, ``_gain``)."""
 
 from __future__ import annotations
 
 from eha_ctrl.params import ControllerParams
 from eha_ctrl.types import Q_Q1, Q_Q2, Q_Q3, Quadrant
 
+#: the force switches with a Diff swap, in the order of ``sync.speed_lead_offset``/``_gain``
+LEAD_SWITCHES: tuple[tuple[Quadrant, Quadrant], ...] = (
+    (Quadrant.Q1, Quadrant.Q2), (Quadrant.Q2, Quadrant.Q1),
+    (Quadrant.Q3, Quadrant.Q4), (Quadrant.Q4, Quadrant.Q3))
+
+
+def ramp_time(v: float, p: ControllerParams) -> float:
+    """How long [s] the drive needs for the speed step of a Diff swap at velocity ``v``.
+
+    At the same rod velocity the pump serves the other chamber after the swap, so its
+    speed moves between A_pist*|v|/D and A_ann*|v|/D. The drive accelerates the rotor
+    (``actuator.rotor_inertia`` J) with the torque reserve above the load torque
+    (``speed.torque_reserve``): J*dw/T_reserve. At high speed its shaft power bounds
+    the change of the rotor's kinetic energy first: J*(w_hi^2 - w_lo^2)/(2*P), with P
+    the power limit times ``speed.power_margin``. The larger of the two. At 0.05 / 0.10
+    / 0.15 m/s on the reference rig: 5.9 / 12.9 / 29.0 ms.
+
+    The request's velocity sets it, not the measured speed or pressures: those carry the
+    switch's own transient, and a lead that moved with them could trigger the swap twice.
+    """
+    a, sp = p.actuator, p.speed
+    av = v if v >= 0.0 else -v
+    w_hi = a.area_piston * av / a.disp_rad
+    w_lo = a.area_annulus * av / a.disp_rad
+    j = a.rotor_inertia
+    t_torque = j * (w_hi - w_lo) / sp.torque_reserve if sp.torque_reserve > 0.0 else 0.0
+    t_power = j * (w_hi * w_hi - w_lo * w_lo) / (2.0 * a.power_limit * sp.power_margin)
+    return t_torque if t_torque > t_power else t_power
+
+
+def switch_index(a: Quadrant, b: Quadrant) -> int:
+    """The entry of the force switch a -> b in ``sync.speed_lead_offset``/``_gain``."""
+    if a == Q_Q1:
+        return 0
+    if a == Q_Q2:
+        return 1
+    if a == Q_Q3:
+        return 2
+    return 3
+
 
 def speed_lead_for(a: Quadrant, b: Quadrant, v: float, p: ControllerParams) -> float:
     """How long [s] before the new Diff valve is commanded open the pump speed of a force
-    switch a -> b starts to change (at most the whole BREAK: the speed changes at once).
+    switch a -> b starts to change: offset + gain * :func:`ramp_time`, within 0 and the
+    whole BREAK (``actuator.diff_switch_time + sync.diff_margin``: the speed changes at
+    once).
 
     The Diff valves swap the chamber the pump serves: at the same velocity the speed must
-    change by the area ratio 1/alpha, which the drive (rotor inertia, 6 kW) needs tens of
-    ms for (J*|w1^2 - w0^2|/(2*P), ~28 ms at 0.15 m/s). Until the swap the velocity the
-    pump stands for is D*w/A_old, after it D*w/A_new: the swap should fall inside the speed
-    ramp so that neither error is the whole step. The ramp grows with the velocity; the
-    lead is a table over |v| (``lead_velocities``, linear in between, constant beyond)
-    per switch (``speed_lead_q1_q2`` ...), measured on the reference rig with its
-    force-controlled load.
+    change by the area ratio, which the drive needs :func:`ramp_time` for. Until the swap
+    the velocity the pump stands for is D*w/A_old, after it D*w/A_new: the swap should
+    fall inside the speed ramp so that neither error is the whole step. Where inside
+    differs per switch (with the load rig's force control, docs/control.md), so the line
+    offset + gain * T_ramp is fitted per switch on the tuning set by ``python -m hil
+    tune-leads``. Through the ramp time it follows the drive: another rotor inertia,
+    torque reserve, power limit, displacement or cylinder moves the lead with it.
     """
     sy = p.sync
-    if a == Q_Q1:
-        tab = sy.speed_lead_q1_q2
-    elif a == Q_Q2:
-        tab = sy.speed_lead_q2_q1
-    elif a == Q_Q3:
-        tab = sy.speed_lead_q3_q4
-    else:
-        tab = sy.speed_lead_q4_q3
-    vs = sy.lead_velocities
-    av = v if v >= 0.0 else -v
-    if av <= vs[0]:
-        lead = tab[0]
-    elif av >= vs[2]:
-        lead = tab[2]
-    else:
-        k = 0 if av < vs[1] else 1
-        lead = tab[k] + (av - vs[k]) / (vs[k + 1] - vs[k]) * (tab[k + 1] - tab[k])
+    k = switch_index(a, b)
+    lead = sy.speed_lead_offset[k] + sy.speed_lead_gain[k] * ramp_time(v, p)
     hi = p.actuator.diff_switch_time + sy.diff_margin
-    return hi if lead > hi else lead
+    return hi if lead > hi else (lead if lead > 0.0 else 0.0)
 
 
 _EARLY_CACHE: dict[tuple[str, ...], frozenset[tuple[Quadrant, Quadrant]]] = {}

@@ -180,23 +180,41 @@ def test_hold_everything_closed_motor_zero() -> None:
     assert out.motor == Motor.ZERO
 
 
-def test_speed_lead_table_interpolates_per_switch_and_is_bounded() -> None:
-    sy = P.sync
-    vs = sy.lead_velocities
-    tabs = {(Q.Q1, Q.Q2): sy.speed_lead_q1_q2, (Q.Q2, Q.Q1): sy.speed_lead_q2_q1,
-            (Q.Q3, Q.Q4): sy.speed_lead_q3_q4, (Q.Q4, Q.Q3): sy.speed_lead_q4_q3}
-    hi = P.actuator.diff_switch_time + sy.diff_margin
-    for (a, b), tab in tabs.items():
+def test_ramp_time_is_the_drive_bound_on_the_swap_speed_step() -> None:
+    from eha_ctrl.paramfile import replace as preplace
+    from eha_ctrl.speed_lead import ramp_time
+
+    a, sp = P.actuator, P.speed
+    for v in (0.05, 0.10, 0.15):
+        w_hi, w_lo = a.area_piston * v / a.disp_rad, a.area_annulus * v / a.disp_rad
+        by_torque = a.rotor_inertia * (w_hi - w_lo) / sp.torque_reserve
+        by_power = a.rotor_inertia * (w_hi**2 - w_lo**2) / (2 * a.power_limit * sp.power_margin)
+        assert ramp_time(v, P) == pytest.approx(max(by_torque, by_power))
+        assert ramp_time(-v, P) == ramp_time(v, P)
+    # the reference rig: torque-bound at 50 mm/s, power-bound at 150 mm/s
+    assert [round(1e3 * ramp_time(v, P), 1) for v in (0.05, 0.10, 0.15)] == [5.9, 12.9, 29.0]
+    heavy = preplace(P, {"actuator.rotor_inertia": 2 * a.rotor_inertia})
+    assert ramp_time(0.1, heavy) == pytest.approx(2 * ramp_time(0.1, P))
+    assert ramp_time(0.0, P) == 0.0
+
+
+def test_speed_lead_is_a_line_in_the_ramp_time_within_the_break() -> None:
+    from eha_ctrl.paramfile import replace as preplace
+    from eha_ctrl.speed_lead import LEAD_SWITCHES, ramp_time
+
+    p = preplace(P, {"sync.speed_lead_offset": [0.004, 0.031, -0.01, 0.0],
+                     "sync.speed_lead_gain": [0.5, 1.0, 0.8, -2.0]})
+    hi = P.actuator.diff_switch_time + P.sync.diff_margin
+    for k, (a, b) in enumerate(LEAD_SWITCHES):
         sign = 1.0 if a in (Q.Q1, Q.Q2) else -1.0
-        for v, lead in zip(vs, tab, strict=True):
-            assert sq.speed_lead_for(a, b, sign * v, P) == pytest.approx(min(hi, lead))
-        mid = 0.5 * (vs[1] + vs[2])
-        assert sq.speed_lead_for(a, b, sign * mid, P) == pytest.approx(
-            min(hi, 0.5 * (tab[1] + tab[2])))
-        assert sq.speed_lead_for(a, b, 0.0, P) == pytest.approx(min(hi, tab[0]))
-        assert sq.speed_lead_for(a, b, sign * 1.0, P) == pytest.approx(min(hi, tab[2]))
         for v in (0.0, 0.03, 0.07, 0.12, 0.2):
-            assert 0.0 <= sq.speed_lead_for(a, b, sign * v, P) <= hi
+            line = p.sync.speed_lead_offset[k] + p.sync.speed_lead_gain[k] * ramp_time(v, p)
+            assert sq.speed_lead_for(a, b, sign * v, p) == pytest.approx(min(hi, max(0.0, line)))
+    assert sq.speed_lead_for(Q.Q2, Q.Q1, 0.1, p) == hi  # beyond the BREAK: at once
+    assert sq.speed_lead_for(Q.Q4, Q.Q3, -0.1, p) == 0.0  # below 0: at the make
+    # a heavier rotor ramps longer: the lead of a rising line grows with it
+    heavy = preplace(p, {"actuator.rotor_inertia": 1.5 * P.actuator.rotor_inertia})
+    assert sq.speed_lead_for(Q.Q1, Q.Q2, 0.1, heavy) > sq.speed_lead_for(Q.Q1, Q.Q2, 0.1, p)
 
 
 @pytest.mark.parametrize(("a", "b", "v"), [(Q.Q1, Q.Q2, 0.15), (Q.Q2, Q.Q1, 0.15),
@@ -215,9 +233,3 @@ def test_force_switch_changes_the_speed_its_lead_before_the_diff_make(
     assert not any(o.diff_pist and o.diff_rod for o in outs)
 
 
-def test_lead_velocities_must_increase() -> None:
-    from eha_ctrl.errors import ParamError
-    from eha_ctrl.paramfile import replace as preplace
-
-    with pytest.raises(ParamError, match="lead_velocities"):
-        preplace(P, {"sync.lead_velocities": [0.1, 0.05, 0.15]})

@@ -137,10 +137,12 @@ def test_a_parameter_set_by_its_key_reaches_the_controller() -> None:
     slave = EhaController(instance_name="test", resources=None)
     assert slave.parameters(slave.base) is slave.base  # unchanged: the very same set
     slave.set_real([next(v.value_reference for v in slave.vars.values()
-                         if v.name == "sync.lead_velocities[2]")], [0.12])
+                         if v.name == "sync.speed_lead_gain[2]")], [0.5])
     slave.values["quadrant.ext_enter_q2"] = -12e5
     p = slave.parameters(slave.base)
-    assert p.quadrant.ext_enter_q2 == -12e5 and p.sync.lead_velocities == (0.05, 0.12, 0.15)
+    assert p.quadrant.ext_enter_q2 == -12e5
+    assert p.sync.speed_lead_gain == (slave.base.sync.speed_lead_gain[0], 0.5,
+                                      *slave.base.sync.speed_lead_gain[2:])
     slave.values["quadrant.ext_enter_q2"] = 1e9
     with pytest.raises(ValueError, match=r"key 'quadrant.ext_enter_q2' \[Pa\]: expected"):
         slave.parameters(slave.base)

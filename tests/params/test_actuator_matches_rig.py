@@ -36,6 +36,7 @@ RIG_OF: dict[str, tuple[tuple[str, ...], float]] = {
     "max_speed": (("inverter.max_speed",), 1.0),  # [rpm] the drive's limit (below the pump's)
     "peak_torque": (("inverter.peak_torque",), 1.0),  # [N*m]
     "power_limit": (("inverter.power_limit",), 1.0),  # [W]
+    "rotor_inertia": (("inverter.inertia",), 1.0),  # [kg*m^2] rotor + pump
     "pump_friction_torque": (("pump.friction_torque",), 1.0),  # [N*m]
     "pump_pressure_torque": (("pump.pressure_torque",), 1.0),  # [N*m/Pa]
     "pump_viscous_torque": (("pump.viscous_torque",), 1.0),  # [N*m*s/rad]
