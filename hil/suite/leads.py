@@ -234,7 +234,7 @@ def tune_leads_main(argv: list[str]) -> int:
         if len(cells) < len(speeds[s]):
             continue
         o, g, depth = fit_line([(t, w) for _, t, w in cells], cap, step)
-        if depth < 0.0:
+        if depth < -1e-9:  # inside, up to rounding
             failed.append(f"{s}: no line lies inside every window (best {1e3 * depth:.1f} ms "
                           "outside)")
             continue

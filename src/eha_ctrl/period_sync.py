@@ -160,9 +160,9 @@ def read_backlog(loop: SyncLoop, max_s: float = BACKLOG_MAX_S) -> int:
     Between opening its buses and starting its schedule the process loads its parameters
     and controller; the nodes' frames of that time wait in the socket. Read inside the
     first period they would hold it up by milliseconds (a few hundred frames), and the loop
-    would begin with a run of skipped ticks. They are fed as any frame (the E2E counters
-    and the stores stay continuous); nothing steps on them before the first period's own
-    frames have come (period_sync) or the first tick (on the clock tick).
+    would begin with a run of skipped ticks. They are fed as any frame, stamped when read,
+    as the first period would have read them (the E2E counters and the stores stay
+    continuous); with period_sync the first step then waits for that period's own set.
     """
     io, clock = loop.io, loop.clock
     end = clock() + max_s
