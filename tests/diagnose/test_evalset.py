@@ -26,11 +26,21 @@ def test_the_evaluation_set_is_apart_from_the_tuning_recordings() -> None:
         assert (e.kind in ("clean", "outside")) == (not e.expect), e.name
 
 
+def test_the_set_holds_every_effect_pairs_clean_and_outside_recordings() -> None:
+    # every effect of the library (with the recorded inputs' gain, offset and delay) once at
+    # least, but the Diff valves' command delays: no profile switches a Diff valve
+    supported = {e.id for e in REGISTRY.for_model(with_inputs(load_rig_model()))}
+    found = {k for e in EVALUATION for k in e.expect}
+    assert supported - found == {"input_delay:diff_pist", "input_delay:diff_rod"}
+    kinds = [e.kind for e in EVALUATION]
+    assert (kinds.count("pair"), kinds.count("clean"), kinds.count("outside")) == (10, 10, 5)
+    assert len(EVALUATION) == 70
+
+
 def test_every_kind_is_also_acquired_from_a_truth_that_is_not_the_model() -> None:
     acquired = [e for e in EVALUATION if e.acquisition is not None]
     assert {e.kind for e in acquired} == set(KINDS)
     assert all(e.name.startswith("acquired") for e in acquired)
-    assert len(EVALUATION) == 40
     model = load_rig_model()
     entry = next(e for e in acquired if e.kind == "clean")
     same = Concealed(entry.name, entry.kind, profile=entry.profile, duration=entry.duration,
