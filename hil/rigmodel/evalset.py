@@ -91,6 +91,20 @@ def _a(name: str, kind: str, **kw: Any) -> Concealed:
     return Concealed(name, kind, acquisition=Acquisition(), **kw)
 
 
+_INPUT_ERRORS = ("gain", "offset", "delay")
+
+
+def _input(name: str, channel: str, error: str, value: float, acquired: bool = False,
+           **kw: Any) -> Concealed:
+    """A single: the recorded input ``channel`` corrupted by one ``error`` of
+    :data:`_INPUT_ERRORS` of ``value`` (as :func:`diagnosis.inputs.shifted` undoes it), and
+    the effect ``input_<error>:<channel>`` with that value to find."""
+    corrupt = tuple(value if e == error else 0.0 for e in _INPUT_ERRORS)
+    make = _a if acquired else _c
+    return make(name, "single", expect={f"input_{error}:{channel}": value},
+                corrupt={channel: corrupt}, **kw)
+
+
 EVALUATION: tuple[Concealed, ...] = (
     # clean: nothing to find
     _c("clean, sine", "clean", seed=201),
@@ -123,8 +137,7 @@ EVALUATION: tuple[Concealed, ...] = (
        factors={"pump.displacement": 1.04}, seed=220),
     _c("bulk modulus x0.8", "single", expect={"bulk_modulus": -0.2},
        factors={"oil.bulk_modulus": 0.8}, seed=221),
-    _c("load cell 4 % low", "single", expect={"input_gain:f_lc": 0.04},
-       corrupt={"f_lc": (0.04, 0.0, 0.0)}, seed=222),
+    _input("load cell 4 % low", "f_lc", "gain", 0.04, seed=222),
     _c("position sensor lag 4 ms", "single", expect={"sensor_lag": 0.004},
        sensor=(0.0, 0.0, 0.004), seed=223),
     # two effects
@@ -152,8 +165,7 @@ EVALUATION: tuple[Concealed, ...] = (
        adds={"pump.leakage": 2e-12}, seed=256),
     _a("acquired, air 0.4 %", "single", expect={"entrained_air": 0.004},
        adds={"oil.air_fraction": 0.004}, seed=257),
-    _a("acquired, load cell 3 % high", "single", expect={"input_gain:f_lc": -0.03},
-       corrupt={"f_lc": (-0.03, 0.0, 0.0)}, seed=258),
+    _input("acquired, load cell 3 % high", "f_lc", "gain", -0.03, seed=258, acquired=True),
     _a("acquired, LH rated flow x0.75", "single", expect={"lh_valve_rated_flow": -0.25},
        factors={"lh_valve.rated_flow": 0.75}, seed=259),
     _a("acquired, viscous +2000", "single", expect={"viscous_friction": 2000.0},
@@ -198,30 +210,19 @@ EVALUATION: tuple[Concealed, ...] = (
        factors={"cylinder.dead_volume": 1.5}, profile=FAST_SINE, seed=280),
     _c("Diff valve rated flow x0.7", "single", expect={"diff_valve_rated_flow": -0.3},
        factors={"diff_valve.rated_flow": 0.7}, profile=DIFF_ROD, duration=5.0, seed=281),
-    _c("motor speed recorded 3 % high", "single", expect={"input_gain:speed": 0.03},
-       corrupt={"speed": (0.03, 0.0, 0.0)}, seed=282),
-    _c("motor speed offset 5 rad/s", "single", expect={"input_offset:speed": 5.0},
-       corrupt={"speed": (0.0, 5.0, 0.0)}, seed=283),
-    _c("motor speed recorded 5 ms late", "single", expect={"input_delay:speed": -0.005},
-       corrupt={"speed": (0.0, 0.0, -0.005)}, seed=284),
-    _c("load cell offset 200 N", "single", expect={"input_offset:f_lc": 200.0},
-       corrupt={"f_lc": (0.0, 200.0, 0.0)}, seed=285),
-    _c("load cell recorded 5 ms late", "single", expect={"input_delay:f_lc": -0.005},
-       corrupt={"f_lc": (0.0, 0.0, -0.005)}, seed=286),
-    _c("LH_pist current 10 % high", "single", expect={"input_gain:i_lh_pist": 0.1},
-       corrupt={"i_lh_pist": (0.1, 0.0, 0.0)}, profile=SWITCHING, seed=287),
-    _c("LH_pist current offset 0.1 A", "single", expect={"input_offset:i_lh_pist": 0.1},
-       corrupt={"i_lh_pist": (0.0, 0.1, 0.0)}, profile=SWITCHING, seed=288),
-    _c("LH_pist current recorded 10 ms late", "single",
-       expect={"input_delay:i_lh_pist": -0.01}, corrupt={"i_lh_pist": (0.0, 0.0, -0.01)},
-       profile=SWITCHING, seed=289),
-    _c("LH_rod current 10 % high", "single", expect={"input_gain:i_lh_rod": 0.1},
-       corrupt={"i_lh_rod": (0.1, 0.0, 0.0)}, profile=SWITCHING, seed=290),
-    _c("LH_rod current offset 0.1 A", "single", expect={"input_offset:i_lh_rod": 0.1},
-       corrupt={"i_lh_rod": (0.0, 0.1, 0.0)}, profile=SWITCHING, seed=291),
-    _c("LH_rod current recorded 10 ms late", "single",
-       expect={"input_delay:i_lh_rod": -0.01}, corrupt={"i_lh_rod": (0.0, 0.0, -0.01)},
-       profile=SWITCHING, seed=292),
+    _input("motor speed recorded 3 % high", "speed", "gain", 0.03, seed=282),
+    _input("motor speed offset 5 rad/s", "speed", "offset", 5.0, seed=283),
+    _input("motor speed recorded 5 ms late", "speed", "delay", -0.005, seed=284),
+    _input("load cell offset 200 N", "f_lc", "offset", 200.0, seed=285),
+    _input("load cell recorded 5 ms late", "f_lc", "delay", -0.005, seed=286),
+    _input("LH_pist current 10 % high", "i_lh_pist", "gain", 0.1, profile=SWITCHING, seed=287),
+    _input("LH_pist current offset 0.1 A", "i_lh_pist", "offset", 0.1, profile=SWITCHING, seed=288),
+    _input("LH_pist current recorded 10 ms late", "i_lh_pist", "delay", -0.01,
+           profile=SWITCHING, seed=289),
+    _input("LH_rod current 10 % high", "i_lh_rod", "gain", 0.1, profile=SWITCHING, seed=290),
+    _input("LH_rod current offset 0.1 A", "i_lh_rod", "offset", 0.1, profile=SWITCHING, seed=291),
+    _input("LH_rod current recorded 10 ms late", "i_lh_rod", "delay", -0.01,
+           profile=SWITCHING, seed=292),
     _c("viscous +1500 and extra mass +60 kg", "pair",
        expect={"viscous_friction": 1500.0, "extra_mass": 60.0},
        adds={"friction.viscous": 1500.0, "cylinder.piston_mass": 60.0}, profile=FAST_SINE,
