@@ -43,6 +43,8 @@ import numpy as np
 
 from eha_ctrl.errors import ParamError
 from eha_ctrl.params import ControllerParams, load_params
+from eha_ctrl.speed_lead import ramp_time, switch_index
+from eha_ctrl.types import Quadrant
 
 #: switch key of the ``speed_lead_<key>`` tables -> the force-reversal group of the suite
 SWITCHES = {"q1_q2": "fr_Q1-Q2", "q2_q1": "fr_Q2-Q1", "q3_q4": "fr_Q3-Q4", "q4_q3": "fr_Q4-Q3"}
@@ -53,10 +55,15 @@ GAINS = np.round(np.arange(-3.0, 3.0 + 1e-9, 0.01), 4)
 OFFSETS = np.round(np.arange(-0.06, 0.1 + 1e-9, 0.0005), 6)
 
 
+def lead_index(switch: str) -> int:
+    """The entry of ``switch`` (``q1_q2`` ...) in ``sync.speed_lead_offset``/``_gain``."""
+    return switch_index(Quadrant(int(switch[1])), Quadrant(int(switch[4])))
+
+
 def with_lead(p: ControllerParams, switch: str, lead: float) -> ControllerParams:
     """``p`` with the lead of ``switch`` fixed at ``lead`` [s] for every velocity (offset
     ``lead``, gain 0)."""
-    k = list(SWITCHES).index(switch)
+    k = lead_index(switch)
     off, gain = list(p.sync.speed_lead_offset), list(p.sync.speed_lead_gain)
     off[k], gain[k] = lead, 0.0
     change: dict[str, Any] = {"speed_lead_offset": tuple(off), "speed_lead_gain": tuple(gain)}
@@ -163,7 +170,6 @@ def _leads(text: str) -> list[float]:
 
 
 def tune_leads_main(argv: list[str]) -> int:
-    from eha_ctrl.speed_lead import ramp_time
     from hil.harness.sweep import sweep
 
     ap = argparse.ArgumentParser(prog="python -m hil tune-leads",
@@ -223,7 +229,7 @@ def tune_leads_main(argv: list[str]) -> int:
     off, gain = list(base.sync.speed_lead_offset), list(base.sync.speed_lead_gain)
     notes = []
     for s in switches:
-        k = list(SWITCHES).index(s)
+        k = lead_index(s)
         cells = []
         for v in speeds[s]:
             w = window([r for r in results if r["switch"] == s and r["speed"] == v], cap)

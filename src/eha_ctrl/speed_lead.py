@@ -4,7 +4,7 @@ valves swap, from the drive's speed-ramp time (``sync.speed_lead_offset``, ``_ga
 from __future__ import annotations
 
 from eha_ctrl.params import ControllerParams
-from eha_ctrl.types import Q_Q1, Q_Q2, Q_Q3, Quadrant
+from eha_ctrl.types import Quadrant
 
 #: the force switches with a Diff swap, in the order of ``sync.speed_lead_offset``/``_gain``
 LEAD_SWITCHES: tuple[tuple[Quadrant, Quadrant], ...] = (
@@ -36,15 +36,13 @@ def ramp_time(v: float, p: ControllerParams) -> float:
     return t_torque if t_torque > t_power else t_power
 
 
+#: the entry of each switch, by the quadrant it leaves (each leaves to one quadrant only)
+_ENTRY = {a: k for k, (a, _) in enumerate(LEAD_SWITCHES)}
+
+
 def switch_index(a: Quadrant, b: Quadrant) -> int:
     """The entry of the force switch a -> b in ``sync.speed_lead_offset``/``_gain``."""
-    if a == Q_Q1:
-        return 0
-    if a == Q_Q2:
-        return 1
-    if a == Q_Q3:
-        return 2
-    return 3
+    return _ENTRY[a]
 
 
 def speed_lead_for(a: Quadrant, b: Quadrant, v: float, p: ControllerParams) -> float:
