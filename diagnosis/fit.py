@@ -193,6 +193,8 @@ class CandidateFit:
     #: every member's main parameter at or above its effect's resolution floor and
     #: material (:func:`material`)
     resolved: bool = True
+    #: held-out rms of each channel's weighted residual, by channel
+    heldout_channels: Mapping[str, float] = field(default_factory=dict)
 
     @property
     def rank(self) -> int:
@@ -374,7 +376,8 @@ def fit_candidate(prob: Problem, ids: Sequence[str],
         ho = prob.weighted(sim, prob.heldout)
         bic, aic = _info(float(np.sum(tr**2)), tr.size, 0)
         return CandidateFit((), {}, {}, float(np.sqrt(np.mean(tr**2))),
-                            float(np.sqrt(np.mean(ho**2))), bic, aic, 0, 1, True)
+                            float(np.sqrt(np.mean(ho**2))), bic, aic, 0, 1, True,
+                            heldout_channels=_per_channel(prob, ho))
     # start strictly inside the bounds: a start on a bound may stall the trust region
     inset = np.minimum(START_INSET * sc, 0.25 * (hi - lo))
     best = None
@@ -412,7 +415,14 @@ def fit_candidate(prob: Problem, ids: Sequence[str],
                    and material(e, vals[e.id][e.main]) for e in effects)
     return CandidateFit(tuple(ids), vals, _values(layout, se),
                         float(np.sqrt(rss / m)), float(np.sqrt(np.mean(ho**2))), bic, aic, k,
-                        nfev, bool(best.success), str(best.message), resolved=resolved)
+                        nfev, bool(best.success), str(best.message), resolved=resolved,
+                        heldout_channels=_per_channel(prob, ho))
+
+
+def _per_channel(prob: Problem, ho: np.ndarray) -> dict[str, float]:
+    """rms per channel of a held-out residual as :meth:`Problem.weighted` concatenates it."""
+    parts = np.split(_finite(ho), len(prob.channels))
+    return {c: float(np.sqrt(np.mean(r**2))) for c, r in zip(prob.channels, parts, strict=True)}
 
 
 def _scaled(resid: Callable[[np.ndarray], np.ndarray], sc: np.ndarray, u_hi: np.ndarray,

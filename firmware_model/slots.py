@@ -44,7 +44,9 @@ REPLAY_F_PREV = 18  # replay mode: load-cell force input of the previous period 
 CMD_AGE_VALVES = 19  # time since the valve driver saw a valid command [s]
 W_FILT = 20  # speed request after the drive's request filter [rad/s]
 DELAY_IDX = 21  # write index of the valve-command delay line
-NAUX = 22
+REPLAY_ILHP_PREV = 22  # replay mode: LH_pist coil-current input of the previous period [A]
+REPLAY_ILHR_PREV = 23  # replay mode: LH_rod coil-current input of the previous period [A]
+NAUX = 24
 
 # --- command, zero-order hold over one control period --------------------------------------
 C_SPEED = 0  # motor speed request [rad/s]

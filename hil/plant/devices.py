@@ -164,14 +164,20 @@ def devices(aux: np.ndarray, y: np.ndarray, dev: np.ndarray, p: np.ndarray, hs: 
     """One device slot of length hs: inverter, valve driver and spools, rig controller.
 
     Fills ``ub`` with the inputs the implicit states see over the slot. In replay mode
-    the measured coil currents drive the spools directly; speed and load-cell force are
-    interpolated linearly over the period from the previous sample to this one. (One
+    the measured coil currents drive the spools directly; they, speed and load-cell force
+    are interpolated linearly over the period from the previous sample to this one (each
+    sample is the signal at the period's end: held over the period, it would act half a
+    period early). (One
     function: a call per slot to a helper would cost more than the slot's arithmetic.)
     """
     replay = p[K_MODE] > 0.5 and p[K_MODE] < 1.5
     drives = p[K_MODE] > 1.5
-    if replay:
-        i_lhp, i_lhr = dev[D_ILHP], dev[D_ILHR]
+    i_setp, i_setr = dev[D_ILHP], dev[D_ILHR]
+    if replay:  # the measured currents at the slot's start and end, as speed and force
+        a = aux[L.REPLAY_SLOT]
+        b = a + 1.0 / p[K_NSLOT]
+        i_lhp, i_setp = _over_slot(aux[L.REPLAY_ILHP_PREV], i_setp, a, b)
+        i_lhr, i_setr = _over_slot(aux[L.REPLAY_ILHR_PREV], i_setr, a, b)
     else:  # the inverter: speed-request filter, speed loop, current loop as a lag
         enable = dev[D_ENABLE] > 0.5
         w_ref = dev[D_WREF]
@@ -191,9 +197,9 @@ def devices(aux: np.ndarray, y: np.ndarray, dev: np.ndarray, p: np.ndarray, hs: 
     ub[U.DP0] = aux[L.S_DP]
     ub[U.DR0] = aux[L.S_DR]
     dc, ds = dev[D_DECAY_COIL], dev[D_DECAY_SPOOL]
-    aux[L.I_LHP], aux[L.S_LHP] = lh_spool(dev[D_ILHP], i_lhp, aux[L.S_LHP], dc, ds,
+    aux[L.I_LHP], aux[L.S_LHP] = lh_spool(i_setp, i_lhp, aux[L.S_LHP], dc, ds,
                                           p[K_ICR], p[K_IFULL], p[K_IMAX])
-    aux[L.I_LHR], aux[L.S_LHR] = lh_spool(dev[D_ILHR], i_lhr, aux[L.S_LHR], dc, ds,
+    aux[L.I_LHR], aux[L.S_LHR] = lh_spool(i_setr, i_lhr, aux[L.S_LHR], dc, ds,
                                           p[K_ICR], p[K_IFULL], p[K_IMAX])
     aux[L.S_DP] = switching_valve(dev[D_DP], aux[L.S_DP], hs, p[K_TSW])
     aux[L.S_DR] = switching_valve(dev[D_DR], aux[L.S_DR], hs, p[K_TSW])

@@ -17,7 +17,7 @@ import numpy as np
 from numba import njit
 
 from firmware_model import slots as L
-from hil.plant.devices import D_FSET, D_WREF, ND, begin_period, devices
+from hil.plant.devices import D_FSET, D_ILHP, D_ILHR, D_WREF, ND, begin_period, devices
 from hil.plant.inputs import NU, openings_between
 from hil.plant.integrator import NSCRATCH, keep_newton, newton_rows, start_newton, substep
 from hil.plant.pack import K_JREUSE, K_NSLOT, K_NSUB
@@ -81,6 +81,8 @@ def advance(
         aux[L.F_LC] = alg[L.A_F_LC]
     aux[L.REPLAY_W_PREV] = dev[D_WREF]
     aux[L.REPLAY_F_PREV] = dev[D_FSET]
+    aux[L.REPLAY_ILHP_PREV] = dev[D_ILHP]
+    aux[L.REPLAY_ILHR_PREV] = dev[D_ILHR]
     keep_newton(work, piv, h, iters)
     for i in range(L.NY):
         if not math.isfinite(y[i]):

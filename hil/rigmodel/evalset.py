@@ -2,7 +2,8 @@
 threshold of the selection rule was chosen on.
 
 The selection rule's margins were set looking at the test recordings (seeds 3, 4, 11-13,
-21 and the profiles of ``tests/diagnose``): that is the *tuning* set. The recordings here
+21 and the profiles of ``tests/diagnose``) and at :data:`TUNING` (the recordings below on
+seeds 101-200, every effect 25 % larger): that is the *tuning* set. The recordings here
 use other seeds (201 and up), other sizes of every effect and pairs no test has, and the
 diagnosis runs with the whole library (every supported effect, up to pairs): that is the
 *evaluation* set, run by ``bench/diagnose.py`` and reported as measured, never tuned on.
@@ -24,7 +25,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 from diagnosis.diagnosis import diagnose
@@ -250,6 +251,31 @@ EVALUATION: tuple[Concealed, ...] = (
     _a("acquired, accumulator gas volume x0.6", "outside",
        factors={"accumulator.gas_volume": 0.6}, profile=DIFF_ROD, duration=5.0, seed=300),
 )
+
+
+#: how much larger every concealed effect is in the tuning set than in the evaluation set
+TUNING_SCALE = 1.25
+#: the tuning set's seeds are the evaluation set's less this (seeds 101-200)
+TUNING_SEED_SHIFT = 100
+
+
+def _tuning_copy(entry: Concealed) -> Concealed:
+    """``entry`` on another seed with every concealed effect ``TUNING_SCALE`` times as large
+    (a factor f becomes 1 + s (f - 1)); what to find scales with it."""
+    s = TUNING_SCALE
+    return replace(
+        entry, name=f"{entry.name}, x{s:g} (tuning)", seed=entry.seed - TUNING_SEED_SHIFT,
+        expect={k: s * v for k, v in entry.expect.items()},
+        factors={k: 1.0 + s * (f - 1.0) for k, f in entry.factors.items()},
+        adds={k: s * a for k, a in entry.adds.items()},
+        sensor=(s * entry.sensor[0], s * entry.sensor[1], s * entry.sensor[2]),
+        corrupt={k: (s * g, s * o, s * d) for k, (g, o, d) in entry.corrupt.items()})
+
+
+#: The tuning set of the selection rule: the evaluation set's recordings on other seeds
+#: (101-200, the spent seeds among them) with every effect 25 % larger. Rules and margins
+#: are chosen on these; the evaluation set is only measured.
+TUNING: tuple[Concealed, ...] = tuple(_tuning_copy(e) for e in EVALUATION)
 
 
 def run(entry: Concealed, model: RigModel, workers: int | None = None) -> dict[str, Any]:

@@ -66,3 +66,18 @@ def test_a_parts_per_million_data_sheet_error_is_no_finding() -> None:
     assert material(disp, -0.0005) and material(disp, 0.04)
     leak = REGISTRY.get("pump_leakage")  # the evaluation set's smallest true effect
     assert material(leak, 2e-12)
+
+
+@pytest.mark.slow
+def test_a_clean_recording_with_valves_switching_names_no_valve_lag() -> None:
+    """The replay interpolates the measured coil currents within a period; held, each
+    sample acted half a period early, and a 0.4 ms valve lag paid 16 % held-out on this
+    clean recording (the tuning set's, seed 105)."""
+    from hil.rigmodel.evalset import TUNING
+
+    entry = next(e for e in TUNING if e.name.startswith("clean, valves switching"))
+    assert entry.kind == "clean" and entry.seed == 105
+    d = diagnose(load_rig_model(), entry.recording(load_rig_model()), max_effects=2)
+    assert d.selection.nothing_missing, d.selection.chosen.ids
+    lag = next(f for f in d.selection.singles if f.ids == ("valve_lag",))
+    assert lag.heldout_gain_pct < 2.0, lag.heldout_gain_pct

@@ -132,6 +132,30 @@ def test_replay_mode_reproduces_the_rig() -> None:
         assert np.sqrt(np.mean((a - b) ** 2)) / (a.max() - a.min()) < 0.02
 
 
+def test_a_replayed_coil_current_acts_when_it_was_measured() -> None:
+    """A measured current is the coil's at the end of its period: the replay interpolates
+    it within the period, so the replayed spool follows the rig's. Held over the period,
+    each sample acted half a period early: the opening was up to 0.020 off (0.0017 now)."""
+    n = 600
+    cmds = np.zeros((n, L.NC))
+    for c in (L.C_ENABLE, L.C_VALID, L.C_VALID_VALVES):
+        cmds[:, c] = 1.0
+    cmds[:, L.C_TORQUE_LIMIT] = RIG.inverter.peak_torque
+    cmds[100:300, L.C_I_LHP] = 1.0  # LH_pist opens for 0.2 s; the coil takes ms to follow
+    cmds[:, L.C_FORCE] = -5000.0
+    tr = Plant(RIG, x0=0.1, force0=-5000.0, seed=1).run(cmds)
+    r = np.zeros_like(cmds)
+    for c, i in ((L.C_SPEED, L.M_SPEED), (L.C_I_LHP, L.M_I_LHP), (L.C_I_LHR, L.M_I_LHR),
+                 (L.C_DIFF_PIST, L.M_DIFF_PIST), (L.C_DIFF_ROD, L.M_DIFF_ROD),
+                 (L.C_FORCE, L.M_F_LC)):
+        r[:, c] = tr.meas[:, i]
+    assert 0.3 < r[101, L.C_I_LHP] < 0.8  # the samples catch the coil mid-rise
+    rp = Plant(RIG, x0=0.1, force0=-5000.0, mode="replay").run(r)
+    truth, replay = tr.aux[:, L.S_LHP], rp.aux[:, L.S_LHP]
+    assert truth.max() > 0.5
+    assert np.abs(truth - replay).max() < 0.005
+
+
 def test_drives_mode_reproduces_the_rig_from_commands_and_measured_force() -> None:
     """Drives mode: the commands drive the simulated drives as in rig mode, the measured
     load-cell force replaces the load rig; pressures, position and speed follow the rig,
