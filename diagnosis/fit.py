@@ -34,7 +34,7 @@ START_INSET = 1e-2
 #: key of the model's own parameters in CandidateFit.values when they are fitted too
 NOMINAL = "nominal"
 #: relative tolerance on cost and step of each least-squares fit [-]: a cost change below
-#: 1e-4 of the cost is far inside the selection's margins (``diagnosis.selection``: 2 %
+#: 1e-4 of the cost is far inside the selection's margins (``diagnosis.selection``: 4 %
 #: held-out, a BIC drop of 10) and a step below 1e-4 of a parameter far inside its
 #: standard error; tighter, the trust region only shrinks for several more replays
 FIT_TOL = 1e-4

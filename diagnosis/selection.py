@@ -51,7 +51,12 @@ from diagnosis.effects import REGISTRY
 from diagnosis.fit import SCREEN_GAIN_PCT, CandidateFit, Problem, fit_candidate, nominal_fit, screen
 from diagnosis.inputs import recorded
 
-MIN_GAIN_PCT = 2.0
+#: held-out gain a set must make over its reference [%]. At 2 % a clean recording from a
+#: truth that is not the model (a finer step, pressure sensors of 1.5 kHz bandwidth,
+#: sampling jitter) was credited with a dead volume at 3.6 % (tuning set,
+#: ``hil.rigmodel.evalset.TUNING``); its smallest true single gains 8 %, which at the
+#: evaluation set's 0.8 times the size is about 5 %
+MIN_GAIN_PCT = 4.0
 MIN_BIC_DROP = 10.0
 TIE_BAND_PCT = 2.0
 TOP_BASES = 3

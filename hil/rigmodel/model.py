@@ -102,8 +102,9 @@ COMMANDED_INPUTS = {"cmd_speed": "rad/s", "cmd_i_lh_pist": "A", "cmd_i_lh_rod": 
 OUTPUTS = {"p_pist": "Pa", "p_rod": "Pa", "p_A": "Pa", "p_B": "Pa", "p_acc": "Pa", "x": "m"}
 DRIVES = ("measured", "commanded")
 # the recorded inputs as suspects (diagnosis.inputs): a gain error, an offset (bound in the
-# channel's unit) and a delay of each analogue input, a delay of each on/off valve state
-_ANALOGUE = {"speed": 20.0, "i_lh_pist": 0.1, "i_lh_rod": 0.1, "f_lc": 2000.0}
+# channel's unit) and a delay of each analogue input, a delay of each on/off valve state;
+# a current offset up to a quarter of the LH valves' 1.2 A, about their cracking current
+_ANALOGUE = {"speed": 20.0, "i_lh_pist": 0.3, "i_lh_rod": 0.3, "f_lc": 2000.0}
 _ON_OFF = ("diff_pist", "diff_rod")
 INPUT_SUSPECTS = {**{c: InputSuspect(offset=o) for c, o in _ANALOGUE.items()},
                   **{c: InputSuspect(gain=False) for c in _ON_OFF}}
