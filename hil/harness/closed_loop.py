@@ -132,12 +132,11 @@ def run(
     t = dt * np.arange(1, n + 1)
     v_case = np.zeros(n)
     f_case = np.zeros(n)
-    vv = np.zeros(n)
-    xx = np.zeros(n)
+    ys = np.zeros((n, L.NY))
     alg = np.zeros((n, L.NALG))
     meas = np.zeros((n, L.NM))
     cmds = np.zeros((n, L.NC))
-    status = np.zeros((n, len(STATUS_NAMES)))
+    stats: list[Status] = []  # one array at the end: a tuple into a row costs more
     events: list[Event] = []
     st = ctl.initial_state()
     cmd = PlantCommand(enable=True, force=f_profile(0.0)).to_array()  # all streams fresh
@@ -163,13 +162,14 @@ def run(
             error = f"{type(exc).__name__}: {exc}"[:400]
             break
         v_case[k], f_case[k] = vr, fk
-        vv[k], xx[k] = plant.y[L.V], plant.y[L.X]
+        ys[k] = plant.y
         alg[k] = plant.alg
         meas[k] = m
         cmds[k] = cmd
-        status[k] = stat
+        stats.append(stat)
     else:
         k = n
     sl = slice(0, k)
-    return Result(t[sl], v_case[sl], f_case[sl], vv[sl], xx[sl], alg[sl], meas[sl], cmds[sl],
-                  status[sl], plant.energies(), events, error)
+    status = np.array(stats, dtype=float).reshape(len(stats), len(STATUS_NAMES))
+    return Result(t[sl], v_case[sl], f_case[sl], ys[sl, L.V].copy(), ys[sl, L.X].copy(),
+                  alg[sl], meas[sl], cmds[sl], status, plant.energies(), events, error)

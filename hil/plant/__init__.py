@@ -21,7 +21,18 @@ from hil.plant.devices import NAUX_ALL
 from hil.plant.integrator import NWORK
 from hil.plant.pack import MODE_DRIVES, MODE_REPLAY, MODE_RIG, pack
 from hil.plant.params import RigParams, load_rig
-from hil.plant.period import advance, run_profile
+from hil.plant.period import (
+    B_ALG,
+    B_AUX,
+    B_ENERGY,
+    B_MEAS,
+    B_P,
+    B_WORK,
+    B_Y,
+    NBUF,
+    advance_buffer,
+    run_profile,
+)
 from hil.plant.state import pressures, stored_energy
 
 __all__ = ["Command", "InitialConditions", "Plant", "Trace", "L"]
@@ -201,15 +212,21 @@ class Plant:
         if mode not in modes:
             raise ParamError(f"mode: expected one of {sorted(modes)}, but got {mode!r}")
         self.mode = mode
-        self.params = pack(self.rig, modes[mode])
-        self.y, self.aux = initial_state(self.rig, self.initial)
+        # the arrays the compiled step works on: views of one buffer (hil.plant.period.B_*)
+        self._buf = np.zeros(NBUF)
+        buf = self._buf
+        self.params = buf[B_P : B_WORK]
+        self.params[:] = pack(self.rig, modes[mode])
+        self.y, self.aux = buf[B_Y : B_AUX], buf[B_AUX : B_ENERGY]
+        y0, aux0 = initial_state(self.rig, self.initial)
+        self.y[:], self.aux[:] = y0, aux0
         self.aux[L.REPLAY_F_PREV] = self.initial.force0
-        self.energy = np.zeros(L.NPOW)
+        self.energy = buf[B_ENERGY : B_MEAS]
         self.energy0 = 0.0
         self.rng = np.array([(seed * 0x9E3779B97F4A7C15 + 1) % 2**64], dtype=np.uint64)
-        self.meas = np.zeros(L.NM)
-        self.alg = np.zeros(L.NALG)
-        self._work = np.zeros((NWORK, L.NY))
+        self.meas = buf[B_MEAS : B_ALG]
+        self.alg = buf[B_ALG : B_P]
+        self._work = buf[B_WORK :].reshape(NWORK, L.NY)
         #: Newton iterations the last :meth:`step` needed (all stages of all substeps)
         self.last_newton_iterations = 0
         self.time = 0.0
@@ -220,8 +237,7 @@ class Plant:
 
         Returns the sensor array (see ``layout.M_*``); a view valid until the next step.
         """
-        it = advance(self.y, self.aux, self.energy, cmd, self.params, self.period, self.rng,
-                     self.meas, self.alg, self._work)
+        it = advance_buffer(self._buf, cmd, self.period, self.rng)
         if it < 0:
             raise SimulationError(
                 f"plant integrator failed at t = {self.time:.4f} s: expected a converged "

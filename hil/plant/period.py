@@ -17,10 +17,26 @@ import numpy as np
 from numba import njit
 
 from firmware_model import slots as L
-from hil.plant.devices import D_FSET, D_ILHP, D_ILHR, D_WREF, ND, begin_period, devices
+from hil.plant.devices import (
+    D_FSET,
+    D_ILHP,
+    D_ILHR,
+    D_WREF,
+    NAUX_ALL,
+    ND,
+    begin_period,
+    devices,
+)
 from hil.plant.inputs import NU, openings_between
-from hil.plant.integrator import NSCRATCH, keep_newton, newton_rows, start_newton, substep
-from hil.plant.pack import K_JREUSE, K_NSLOT, K_NSUB
+from hil.plant.integrator import (
+    NSCRATCH,
+    NWORK,
+    keep_newton,
+    newton_rows,
+    start_newton,
+    substep,
+)
+from hil.plant.pack import K_JREUSE, K_NSLOT, K_NSUB, NP
 from hil.plant.sensors import measure
 from hil.plant.state import pressures
 
@@ -90,6 +106,28 @@ def advance(
     pressures(y, p, alg)
     measure(y, aux, alg, p, rng, meas)
     return iters
+
+
+# A plant's arrays in one float buffer (state, auxiliary state, energies, sensors, algebraic
+# outputs, packed parameters, Newton workspace; :class:`hil.plant.Plant` keeps views of
+# it): a call a period then passes four arguments instead of ten, and the compiled
+# function's dispatcher checks the type of each argument it is given.
+B_Y = 0
+B_AUX = B_Y + L.NY
+B_ENERGY = B_AUX + NAUX_ALL
+B_MEAS = B_ENERGY + L.NPOW
+B_ALG = B_MEAS + L.NM
+B_P = B_ALG + L.NALG
+B_WORK = B_P + NP
+NBUF = B_WORK + NWORK * L.NY
+
+
+@njit(cache=True)
+def advance_buffer(buf: np.ndarray, cmd: np.ndarray, period: float, rng: np.ndarray) -> int:
+    """:func:`advance` on the arrays laid out in ``buf`` (``B_*``, :data:`NBUF` long)."""
+    return advance(buf[B_Y:B_AUX], buf[B_AUX:B_ENERGY], buf[B_ENERGY:B_MEAS], cmd,
+                   buf[B_P:B_WORK], period, rng, buf[B_MEAS:B_ALG], buf[B_ALG:B_P],
+                   buf[B_WORK:NBUF].reshape((NWORK, L.NY)))
 
 
 @njit(cache=True)
