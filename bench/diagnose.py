@@ -18,6 +18,10 @@ goes to stderr. ``--no-evaluation`` skips it; ``--evaluation-only`` runs nothing
 ``--evaluation-match TEXT`` runs only the recordings whose name holds TEXT (e.g.
 ``acquired``). The same figures over the acquired recordings alone (a truth that is not
 the model's run) are given as ``eval_acquired_*``.
+``--tuning-only`` runs the tuning set instead (:data:`hil.rigmodel.evalset.TUNING`: the
+same recordings on other seeds with every effect 25 % larger, the set the selection rule's
+margins are chosen on) and reports the same figures as ``tune_*``; ``--evaluation-match``
+applies to it too.
 """
 
 from __future__ import annotations
@@ -47,6 +51,9 @@ def main(argv: list[str]) -> int:
         del argv[i:i + 2]
     if "--evaluation-only" in argv:
         print(json.dumps(_evaluation(match)))
+        return 0
+    if "--tuning-only" in argv:
+        print(json.dumps(_evaluation(match, tuning=True)))
         return 0
     argv = [a for a in argv if a not in ("--no-rig", "--no-evaluation")]
     rig_seconds = 20.0
@@ -107,25 +114,26 @@ def _rig(seconds: float) -> dict[str, object]:
             "rig_p_pist_nrmse_after_pct": d.after.errors["p_pist"]}
 
 
-def _evaluation(match: str = "") -> dict[str, object]:
-    from hil.rigmodel.evalset import EVALUATION, rates, run
+def _evaluation(match: str = "", tuning: bool = False) -> dict[str, object]:
+    from hil.rigmodel.evalset import EVALUATION, TUNING, rates, run
     from hil.rigmodel.model import load_rig_model
 
     model = load_rig_model()
     results = []
-    for entry in EVALUATION:
+    prefix = "tune" if tuning else "eval"
+    for entry in TUNING if tuning else EVALUATION:
         if match not in entry.name:
             continue
         r = run(entry, model)
         results.append(r)
-        print(f"eval: {r['kind']:7s} {r['name']} (seed {r['seed']}): expected "
+        print(f"{prefix}: {r['kind']:7s} {r['name']} (seed {r['seed']}): expected "
               f"{r['expected']}, named {r['named']}, alternatives {r['alternatives']}, "
               f"params {r['params']}, unexplained {r['unexplained']}, {r['wall_s']} s",
               file=sys.stderr, flush=True)
-    out = {f"eval_{k}": v for k, v in rates(results).items()}
+    out = {f"{prefix}_{k}": v for k, v in rates(results).items()}
     acquired = [r for r in results if r["acquired"]]
     if acquired:
-        out.update({f"eval_acquired_{k}": v for k, v in rates(acquired).items()})
+        out.update({f"{prefix}_acquired_{k}": v for k, v in rates(acquired).items()})
     return out
 
 
