@@ -8,7 +8,15 @@ import pytest
 
 from diagnosis.effects import REGISTRY
 from diagnosis.inputs import with_inputs
-from hil.rigmodel.evalset import EVALUATION, KINDS, SPENT_SEEDS, Concealed, rates
+from hil.rigmodel.evalset import (
+    EVALUATION,
+    KINDS,
+    SPENT_SEEDS,
+    TUNING,
+    TUNING_SCALE,
+    Concealed,
+    rates,
+)
 from hil.rigmodel.model import load_rig_model
 
 #: the seeds of the test recordings the selection rule was tuned on (tests/diagnose)
@@ -24,6 +32,22 @@ def test_the_evaluation_set_is_apart_from_the_tuning_recordings() -> None:
         assert set(e.expect) <= supported, e.name
         assert (e.kind == "pair") == (len(e.expect) == 2), e.name
         assert (e.kind in ("clean", "outside")) == (not e.expect), e.name
+
+
+def test_the_tuning_set_is_the_evaluation_set_larger_on_other_seeds() -> None:
+    assert len(TUNING) == len(EVALUATION)
+    assert not {e.seed for e in TUNING} & {e.seed for e in EVALUATION}
+    assert not {e.seed for e in TUNING} & TUNING_SEEDS
+    s = TUNING_SCALE
+    for t, e in zip(TUNING, EVALUATION, strict=True):
+        assert (t.kind, t.profile, t.duration, t.acquisition) == (
+            e.kind, e.profile, e.duration, e.acquisition)
+        assert t.expect == pytest.approx({k: s * v for k, v in e.expect.items()})
+        assert t.adds == pytest.approx({k: s * v for k, v in e.adds.items()})
+        assert t.factors == pytest.approx({k: 1 + s * (f - 1) for k, f in e.factors.items()})
+        assert t.sensor == pytest.approx(tuple(s * v for v in e.sensor))
+    big = next(t for t in TUNING if t.expect.get("coulomb_friction") and t.kind == "single")
+    assert big.adds["friction.coulomb_pos"] == big.expect["coulomb_friction"]
 
 
 def test_the_set_holds_every_effect_pairs_clean_and_outside_recordings() -> None:
