@@ -57,7 +57,8 @@ def summary(d: Diagnosis) -> dict[str, Any]:
     cands = [
         {"ids": list(f.ids), "heldout_gain_pct": f.heldout_gain_pct, "bic": f.bic,
          "aic": f.aic, "n_params": f.n_params, "values": {k: dict(v) for k, v in f.values.items()},
-         "resolved": f.resolved, "success": f.success}
+         "resolved": f.resolved, "success": f.success,
+         "heldout_rms_by_channel": dict(f.heldout_channels)}
         for f in (*sel.singles, *sel.combos)
     ]
     return {

@@ -167,8 +167,8 @@ def devices(aux: np.ndarray, y: np.ndarray, dev: np.ndarray, p: np.ndarray, hs: 
     the measured coil currents drive the spools directly; they, speed and load-cell force
     are interpolated linearly over the period from the previous sample to this one (each
     sample is the signal at the period's end: held over the period, it would act half a
-    period early). (One
-    function: a call per slot to a helper would cost more than the slot's arithmetic.)
+    period early). (One function: a call per slot to a helper would cost more than the
+    slot's arithmetic.)
     """
     replay = p[K_MODE] > 0.5 and p[K_MODE] < 1.5
     drives = p[K_MODE] > 1.5
