@@ -151,6 +151,16 @@ def begin_period(aux: np.ndarray, cmd: np.ndarray, y: np.ndarray, p: np.ndarray,
         aux[L.REPLAY_SLOT] = 0.0
 
 
+@njit(cache=True)
+def end_period(aux: np.ndarray, dev: np.ndarray) -> None:
+    """After a period's slots: its measured inputs become the previous samples that the
+    replay interpolates from in the next period."""
+    aux[L.REPLAY_W_PREV] = dev[D_WREF]
+    aux[L.REPLAY_F_PREV] = dev[D_FSET]
+    aux[L.REPLAY_ILHP_PREV] = dev[D_ILHP]
+    aux[L.REPLAY_ILHR_PREV] = dev[D_ILHR]
+
+
 @njit(cache=True, inline="always")
 def _over_slot(prev: float, now: float, a: float, b: float) -> tuple[float, float]:
     """A measured input at the slot's start and end, the fractions a and b of the period,
@@ -172,10 +182,10 @@ def devices(aux: np.ndarray, y: np.ndarray, dev: np.ndarray, p: np.ndarray, hs: 
     """
     replay = p[K_MODE] > 0.5 and p[K_MODE] < 1.5
     drives = p[K_MODE] > 1.5
+    a = aux[L.REPLAY_SLOT]  # the slot's start and end, as fractions of the period
+    b = a + 1.0 / p[K_NSLOT]
     i_setp, i_setr = dev[D_ILHP], dev[D_ILHR]
     if replay:  # the measured currents at the slot's start and end, as speed and force
-        a = aux[L.REPLAY_SLOT]
-        b = a + 1.0 / p[K_NSLOT]
         i_lhp, i_setp = _over_slot(aux[L.REPLAY_ILHP_PREV], i_setp, a, b)
         i_lhr, i_setr = _over_slot(aux[L.REPLAY_ILHR_PREV], i_setr, a, b)
     else:  # the inverter: speed-request filter, speed loop, current loop as a lag
@@ -208,8 +218,6 @@ def devices(aux: np.ndarray, y: np.ndarray, dev: np.ndarray, p: np.ndarray, hs: 
     ub[U.DP1] = aux[L.S_DP]
     ub[U.DR1] = aux[L.S_DR]
     if replay or drives:  # the measured load-cell force replaces the load rig
-        a = aux[L.REPLAY_SLOT]
-        b = a + 1.0 / p[K_NSLOT]
         ub[U.F0], ub[U.F1] = _over_slot(aux[L.REPLAY_F_PREV], dev[D_FSET], a, b)
         aux[L.REPLAY_SLOT] = b
     if replay:  # the measured speed, its slope fed forward; the torque is implied

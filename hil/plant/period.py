@@ -17,16 +17,7 @@ import numpy as np
 from numba import njit
 
 from firmware_model import slots as L
-from hil.plant.devices import (
-    D_FSET,
-    D_ILHP,
-    D_ILHR,
-    D_WREF,
-    NAUX_ALL,
-    ND,
-    begin_period,
-    devices,
-)
+from hil.plant.devices import NAUX_ALL, ND, begin_period, devices, end_period
 from hil.plant.inputs import NU, openings_between
 from hil.plant.integrator import (
     NSCRATCH,
@@ -95,10 +86,7 @@ def advance(
             iters += it
         aux[L.TIME] += hs
         aux[L.F_LC] = alg[L.A_F_LC]
-    aux[L.REPLAY_W_PREV] = dev[D_WREF]
-    aux[L.REPLAY_F_PREV] = dev[D_FSET]
-    aux[L.REPLAY_ILHP_PREV] = dev[D_ILHP]
-    aux[L.REPLAY_ILHR_PREV] = dev[D_ILHR]
+    end_period(aux, dev)
     keep_newton(work, piv, h, iters)
     for i in range(L.NY):
         if not math.isfinite(y[i]):

@@ -16,7 +16,7 @@ from scipy.integrate import solve_ivp
 from eha_ctrl.errors import SimulationError
 from firmware_model import slots as L
 from hil.plant import InitialConditions, initial_state
-from hil.plant.devices import D_FSET, D_ILHP, D_ILHR, D_WREF, ND, begin_period, devices
+from hil.plant.devices import ND, begin_period, devices, end_period
 from hil.plant.inputs import NU
 from hil.plant.integrator import jacobian
 from hil.plant.pack import K_NSLOT, SCALE0, pack
@@ -80,10 +80,7 @@ def reference_run(
             rhs(y, 1.0, ub, p, f, pw, alg)
             aux[L.F_LC] = alg[L.A_F_LC]
             aux[L.TIME] += hs
-        aux[L.REPLAY_W_PREV] = dev[D_WREF]
-        aux[L.REPLAY_F_PREV] = dev[D_FSET]
-        aux[L.REPLAY_ILHP_PREV] = dev[D_ILHP]
-        aux[L.REPLAY_ILHR_PREV] = dev[D_ILHR]
+        end_period(aux, dev)
         pressures(y, p, alg)
         ys[k] = y
         algs[k] = alg
