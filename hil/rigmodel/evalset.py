@@ -92,6 +92,32 @@ def _a(name: str, kind: str, **kw: Any) -> Concealed:
     return Concealed(name, kind, acquisition=Acquisition(), **kw)
 
 
+#: both directions of the Coulomb friction: an added value raises it alike
+_COULOMB = ("friction.coulomb_pos", "friction.coulomb_neg")
+
+
+def _added(name: str, effect: str, keys: str | tuple[str, ...], value: float,
+           acquired: bool = False, **kw: Any) -> Concealed:
+    """A single: ``value`` added to the truth's rig key(s) ``keys``, and ``effect`` with
+    that main parameter to find."""
+    make = _a if acquired else _c
+    names = (keys,) if isinstance(keys, str) else keys
+    return make(name, "single", expect={effect: value}, adds=dict.fromkeys(names, value), **kw)
+
+
+#: the position sensor's (offset, gain error, lag) and the effect of each
+_SENSOR_EFFECTS = ("sensor_offset", "sensor_gain", "sensor_lag")
+
+
+def _sensed(name: str, effect: str, value: float, acquired: bool = False,
+            **kw: Any) -> Concealed:
+    """A single: the position sensor with ``value`` of one of its errors
+    (:data:`_SENSOR_EFFECTS`), and ``effect`` with that value to find."""
+    make = _a if acquired else _c
+    sensor = tuple(value if e == effect else 0.0 for e in _SENSOR_EFFECTS)
+    return make(name, "single", expect={effect: value}, sensor=sensor, **kw)
+
+
 _INPUT_ERRORS = ("gain", "offset", "delay")
 
 
@@ -116,22 +142,17 @@ EVALUATION: tuple[Concealed, ...] = (
     _c("clean, fast sine", "clean", profile=RigProfile(speed=300.0, speed_frequency=0.8),
        seed=206),
     # one effect each
-    _c("Coulomb +200 N", "single", expect={"coulomb_friction": 200.0},
-       adds={"friction.coulomb_pos": 200.0, "friction.coulomb_neg": 200.0}, seed=211),
-    _c("force offset 150 N", "single", expect={"force_offset": 150.0},
-       adds={"cylinder.force_offset": 150.0}, seed=212),
-    _c("viscous +1500", "single", expect={"viscous_friction": 1500.0},
-       adds={"friction.viscous": 1500.0}, seed=213),
-    _c("pump leakage +2.5e-12", "single", expect={"pump_leakage": 2.5e-12},
-       adds={"pump.leakage": 2.5e-12}, seed=214),
-    _c("air 0.3 %", "single", expect={"entrained_air": 0.003},
-       adds={"oil.air_fraction": 0.003}, seed=215),
-    _c("valve lag +15 ms", "single", expect={"valve_lag": 0.015},
-       adds={"lh_valve.time_constant": 0.015}, profile=SWITCHING, seed=216),
-    _c("precharge +0.4 bar", "single", expect={"accumulator_precharge": 0.4e5},
-       adds={"accumulator.precharge": 0.4e5}, profile=DIFF_ROD, duration=5.0, seed=217),
-    _c("compliance 25 N/um", "single", expect={"rig_compliance": 4e-8},
-       adds={"rig.compliance": 4e-8}, profile=LOAD_SWING, duration=5.0, seed=218),
+    _added("Coulomb +200 N", "coulomb_friction", _COULOMB, 200.0, seed=211),
+    _added("force offset 150 N", "force_offset", "cylinder.force_offset", 150.0, seed=212),
+    _added("viscous +1500", "viscous_friction", "friction.viscous", 1500.0, seed=213),
+    _added("pump leakage +2.5e-12", "pump_leakage", "pump.leakage", 2.5e-12, seed=214),
+    _added("air 0.3 %", "entrained_air", "oil.air_fraction", 0.003, seed=215),
+    _added("valve lag +15 ms", "valve_lag", "lh_valve.time_constant", 0.015, profile=SWITCHING,
+           seed=216),
+    _added("precharge +0.4 bar", "accumulator_precharge", "accumulator.precharge", 0.4e5,
+           profile=DIFF_ROD, duration=5.0, seed=217),
+    _added("compliance 25 N/um", "rig_compliance", "rig.compliance", 4e-8, profile=LOAD_SWING,
+           duration=5.0, seed=218),
     _c("LH rated flow x0.8", "single", expect={"lh_valve_rated_flow": -0.2},
        factors={"lh_valve.rated_flow": 0.8}, seed=219),
     _c("displacement x1.04", "single", expect={"pump_displacement": 0.04},
@@ -139,8 +160,7 @@ EVALUATION: tuple[Concealed, ...] = (
     _c("bulk modulus x0.8", "single", expect={"bulk_modulus": -0.2},
        factors={"oil.bulk_modulus": 0.8}, seed=221),
     _input("load cell 4 % low", "f_lc", "gain", 0.04, seed=222),
-    _c("position sensor lag 4 ms", "single", expect={"sensor_lag": 0.004},
-       sensor=(0.0, 0.0, 0.004), seed=223),
+    _sensed("position sensor lag 4 ms", "sensor_lag", 0.004, seed=223),
     # two effects
     _c("Coulomb +200 N and pump leakage", "pair",
        expect={"coulomb_friction": 200.0, "pump_leakage": 2.5e-12},
@@ -160,25 +180,24 @@ EVALUATION: tuple[Concealed, ...] = (
     _a("acquired, clean, valves switching", "clean", profile=SWITCHING, seed=253),
     _a("acquired, clean, fast sine", "clean",
        profile=RigProfile(speed=300.0, speed_frequency=0.8), seed=254),
-    _a("acquired, Coulomb +150 N", "single", expect={"coulomb_friction": 150.0},
-       adds={"friction.coulomb_pos": 150.0, "friction.coulomb_neg": 150.0}, seed=255),
-    _a("acquired, pump leakage +2e-12", "single", expect={"pump_leakage": 2e-12},
-       adds={"pump.leakage": 2e-12}, seed=256),
-    _a("acquired, air 0.4 %", "single", expect={"entrained_air": 0.004},
-       adds={"oil.air_fraction": 0.004}, seed=257),
+    _added("acquired, Coulomb +150 N", "coulomb_friction", _COULOMB, 150.0, acquired=True,
+           seed=255),
+    _added("acquired, pump leakage +2e-12", "pump_leakage", "pump.leakage", 2e-12, acquired=True,
+           seed=256),
+    _added("acquired, air 0.4 %", "entrained_air", "oil.air_fraction", 0.004, acquired=True,
+           seed=257),
     _input("acquired, load cell 3 % high", "f_lc", "gain", -0.03, seed=258, acquired=True),
     _a("acquired, LH rated flow x0.75", "single", expect={"lh_valve_rated_flow": -0.25},
        factors={"lh_valve.rated_flow": 0.75}, seed=259),
-    _a("acquired, viscous +2000", "single", expect={"viscous_friction": 2000.0},
-       adds={"friction.viscous": 2000.0}, seed=260),
-    _a("acquired, force offset -120 N", "single", expect={"force_offset": -120.0},
-       adds={"cylinder.force_offset": -120.0}, seed=261),
+    _added("acquired, viscous +2000", "viscous_friction", "friction.viscous", 2000.0,
+           acquired=True, seed=260),
+    _added("acquired, force offset -120 N", "force_offset", "cylinder.force_offset", -120.0,
+           acquired=True, seed=261),
     _a("acquired, bulk modulus x0.75", "single", expect={"bulk_modulus": -0.25},
        factors={"oil.bulk_modulus": 0.75}, seed=262),
-    _a("acquired, valve lag +20 ms", "single", expect={"valve_lag": 0.02},
-       adds={"lh_valve.time_constant": 0.02}, profile=SWITCHING, seed=263),
-    _a("acquired, position sensor lag 5 ms", "single", expect={"sensor_lag": 0.005},
-       sensor=(0.0, 0.0, 0.005), seed=264),
+    _added("acquired, valve lag +20 ms", "valve_lag", "lh_valve.time_constant", 0.02,
+           acquired=True, profile=SWITCHING, seed=263),
+    _sensed("acquired, position sensor lag 5 ms", "sensor_lag", 0.005, acquired=True, seed=264),
     _a("acquired, Coulomb +150 N and air 0.4 %", "pair",
        expect={"coulomb_friction": 150.0, "entrained_air": 0.004},
        adds={"friction.coulomb_pos": 150.0, "friction.coulomb_neg": 150.0,
@@ -189,24 +208,19 @@ EVALUATION: tuple[Concealed, ...] = (
     _a("acquired, pump external leakage 4e-13", "outside",
        adds={"pump.leakage_external": 4e-13}, seed=267),
     # the rest of the library once each, more pairs and truths outside it (seeds 271-299)
-    _c("Stribeck peak +300 N", "single", expect={"stribeck_friction": 300.0},
-       adds={"friction.stribeck": 300.0}, seed=271),
-    _c("Coulomb +250 N extending only", "single", expect={"asymmetric_friction": 250.0},
-       adds={"friction.coulomb_pos": 250.0}, seed=272),
-    _c("extra mass +60 kg", "single", expect={"extra_mass": 60.0},
-       adds={"cylinder.piston_mass": 60.0}, profile=FAST_SINE, seed=273),
-    _c("position sensor offset +2 mm", "single", expect={"sensor_offset": 0.002},
-       sensor=(0.002, 0.0, 0.0), seed=274),
-    _c("position sensor gain +3 %", "single", expect={"sensor_gain": 0.03},
-       sensor=(0.0, 0.03, 0.0), seed=275),
-    _c("cylinder leakage 2e-12", "single", expect={"cylinder_leakage": 2e-12},
-       adds={"cylinder.leakage": 2e-12}, seed=276),
-    _c("check-valve cracking +0.5 bar", "single", expect={"check_valve_cracking": 0.5e5},
-       adds={"check_valve.cracking": 0.5e5}, seed=277),
-    _c("pipe loss 3e13", "single", expect={"pipe_loss": 3e13},
-       adds={"cylinder.hose_c2": 3e13}, profile=FAST_SINE, seed=278),
-    _c("polytropic exponent -0.2", "single", expect={"accumulator_polytropic": -0.2},
-       adds={"accumulator.polytropic": -0.2}, profile=DIFF_ROD, duration=5.0, seed=279),
+    _added("Stribeck peak +300 N", "stribeck_friction", "friction.stribeck", 300.0, seed=271),
+    _added("Coulomb +250 N extending only", "asymmetric_friction", "friction.coulomb_pos", 250.0,
+           seed=272),
+    _added("extra mass +60 kg", "extra_mass", "cylinder.piston_mass", 60.0, profile=FAST_SINE,
+           seed=273),
+    _sensed("position sensor offset +2 mm", "sensor_offset", 0.002, seed=274),
+    _sensed("position sensor gain +3 %", "sensor_gain", 0.03, seed=275),
+    _added("cylinder leakage 2e-12", "cylinder_leakage", "cylinder.leakage", 2e-12, seed=276),
+    _added("check-valve cracking +0.5 bar", "check_valve_cracking", "check_valve.cracking", 0.5e5,
+           seed=277),
+    _added("pipe loss 3e13", "pipe_loss", "cylinder.hose_c2", 3e13, profile=FAST_SINE, seed=278),
+    _added("polytropic exponent -0.2", "accumulator_polytropic", "accumulator.polytropic", -0.2,
+           profile=DIFF_ROD, duration=5.0, seed=279),
     _c("dead volume x1.5", "single", expect={"dead_volume": 0.5},
        factors={"cylinder.dead_volume": 1.5}, profile=FAST_SINE, seed=280),
     _c("Diff valve rated flow x0.7", "single", expect={"diff_valve_rated_flow": -0.3},
