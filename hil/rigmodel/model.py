@@ -189,6 +189,14 @@ class RigModel:
     #: tight solve at four (Newton tolerance 0.01) by at most 0.0071 % NRMSE of a
     #: channel's standard deviation, four by 0.0004 % (docs/diagnosis.md).
     replay_slots: int = 2
+    #: Newton tolerance and Jacobian reuse of every replay, whatever the rig file says:
+    #: the fits' finite differences need outputs smooth in the parameters, and the Newton
+    #: error moves an output by up to the tolerance (in state scales, 10 Pa per unit) when
+    #: a parameter step changes the iterations. The rig file's 3 (the plant's speed) would
+    #: put that floor at 30 Pa, against the 320 Pa of a 1 N step of a friction (the
+    #: smallest step of a Coulomb level) on the 63 mm piston
+    replay_newton_tol: float = 0.3
+    replay_jacobian_reuse: float = 4.5
     #: how far past a sample [s] the replay reads the recording: none, the plant and the
     #: valve dead time are causal (``diagnosis.fit.Problem.train_recording``)
     lookahead: ClassVar[float] = 0.0
@@ -248,6 +256,8 @@ class RigModel:
     def _rig_with(self, vec: Mapping[str, float]) -> RigParams:
         flat = paramfile.flatten(self.rig)
         changes: dict[str, float] = dict(_NOISELESS)
+        changes["solver.newton_tol"] = self.replay_newton_tol
+        changes["solver.jacobian_reuse"] = self.replay_jacobian_reuse
         if self.replay_slots and not self.commanded:
             changes["solver.device_slots"] = self.replay_slots
         for slot, key in self.slot_keys.items():
