@@ -63,11 +63,14 @@ class Diagnosis:
     unexplained: tuple[dict[str, Any], ...] = ()
 
     @property
-    def unused_channels(self) -> list[dict[str, str]]:
-        """The recording's channels the model uses neither as input nor as output: name, unit."""
+    def unused_channels(self) -> list[dict[str, str | bool]]:
+        """The recording's channels the model uses neither as input nor as output: name,
+        unit, and whether the model computes it without comparing it (``response``: never
+        a point of entry, see :mod:`diagnosis.inputs`)."""
         used = set(self.model.inputs) | set(self.model.outputs) | {self.recording.time}
-        return [{"name": n, "unit": self.recording.units[n]} for n in self.recording.names
-                if n not in used]
+        responses = set(getattr(self.model, "responses", {}) or {})
+        return [{"name": n, "unit": self.recording.units[n], "response": n in responses}
+                for n in self.recording.names if n not in used]
 
     @property
     def effects(self) -> list[dict[str, Any]]:

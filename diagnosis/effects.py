@@ -115,8 +115,12 @@ REGISTRY.register(Effect(
 _simple("viscous_friction", "viscous friction error", "viscous", "dFv", "N*s/m", -1e4, 1e5,
         "force -= dFv*v", "high speed band", "v", doc="viscous coefficient change",
         scale=100.0)
+# the cost over dM need not be convex: a replay whose moving mass is a few times its own
+# passes a resonance (the rig's tuning recordings of +75 kg: a local minimum at 15 kg,
+# a ridge at 45 kg), so the fit also starts from larger masses
 _simple("extra_mass", "extra moving mass", "mass", "dM", "kg", -50.0, 5000.0,
-        "(M + dM)*a", "accelerating / decelerating", "a", doc="mass change")
+        "(M + dM)*a", "accelerating / decelerating", "a", doc="mass change",
+        starts=(20.0, 100.0, 500.0))
 _simple("force_offset", "force offset", "force_offset", "F0", "N", -5000.0, 5000.0,
         "force -= F0 (also at standstill)", "all, including standstill", "1",
         doc="constant force opposing +x", scale=10.0)

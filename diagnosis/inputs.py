@@ -35,6 +35,14 @@ unused analogue channel CH of the recording (:func:`unused_channels`) and every 
 is a candidate (rms over the recording the wrapper was made for, kept with it, so a found
 entry is a fixed gain amplitude/rms(CH) on any later recording). These candidates are
 screened before they are fitted (``Effect.screen_first``).
+
+A channel the model itself computes without comparing it, declared as ``responses``
+(channel -> unit: the motor torque and the DC-link current of a drive whose speed the
+model replays), is the system's own response to what the model already has. It is never
+offered as a point of entry: fed back into the model it would carry the recording's
+deviation from the model back in and could stand in for any effect that changes the
+pressures (a mass, a friction). It is still an unused channel, and its correlation with
+the residual is still reported.
 """
 
 from __future__ import annotations
@@ -337,7 +345,9 @@ def with_inputs(model: Model, rec: Recording | None = None) -> Model:
     if isinstance(model, WithInputs):
         return model
     points: Mapping[str, EntryPoint] = getattr(model, "entry_points", {}) or {}
-    entries = unused_channels(model, rec) if rec is not None and points else {}
+    responses = set(getattr(model, "responses", {}) or {})
+    entries = ({ch: rms for ch, rms in unused_channels(model, rec).items()
+                if ch not in responses} if rec is not None and points else {})
     if not getattr(model, "input_suspects", None) and not entries:
         return model
     from diagnosis.effects import REGISTRY

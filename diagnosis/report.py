@@ -174,7 +174,9 @@ def markdown(d: Diagnosis, s: dict[str, Any]) -> str:
                if d.before.unused else "none recorded"), ""]
     unused = d.unused_channels
     out += [f"Recorded channels the model does not use ({len(unused)}): "
-            + (", ".join(f"{u['name']} [{u['unit']}]" for u in unused) if unused else "none"),
+            + (", ".join(f"{u['name']} [{u['unit']}]"
+                         + (" (a response the model computes)" if u["response"] else "")
+                         for u in unused) if unused else "none"),
             ""]
     out += ["## 2-3. What was left out, fitted", ""]
     if sel.nothing_missing:

@@ -15,13 +15,14 @@ from scipy.integrate import solve_ivp
 
 from eha_ctrl.errors import SimulationError
 from firmware_model import slots as L
-from hil.plant import InitialConditions, initial_state
+from hil.plant import InitialConditions, Trace, initial_state
 from hil.plant.devices import ND, begin_period, devices, end_period
 from hil.plant.inputs import NU
 from hil.plant.integrator import jacobian
 from hil.plant.pack import K_NSLOT, SCALE0, pack
 from hil.plant.params import RigParams
 from hil.plant.rhs import rhs
+from hil.plant.sensors import measure
 from hil.plant.state import pressures
 
 
@@ -42,6 +43,26 @@ def reference_run(
     (10 Pa of pressure per volume, 10 nm, 0.1 um/s, 1e-4 rad/s). ``method`` is one of
     scipy's implicit methods ("Radau", "BDF", "LSODA"), all given the same Jacobian.
     """
+    tr = reference_trace(rig, initial, cmds, period=period, rtol=rtol, atol_factor=atol_factor,
+                         mode=mode, method=method)
+    return tr.y, tr.alg
+
+
+def reference_trace(
+    rig: RigParams,
+    initial: InitialConditions,
+    cmds: np.ndarray,
+    *,
+    period: float = 1e-3,
+    rtol: float = 1e-9,
+    atol_factor: float = 1e-2,
+    mode: float = 0.0,
+    method: str = "Radau",
+    seed: int = 0,
+) -> Trace:
+    """The whole :class:`hil.plant.Trace` of :func:`reference_run`: also the auxiliary
+    state and the sensors (:func:`hil.plant.sensors.measure`, their noise drawn from
+    ``seed`` as the plant does) at the end of every period; no energies (zeros)."""
     p = pack(rig, mode)
     y, aux = initial_state(rig, initial)
     aux[L.REPLAY_F_PREV] = initial.force0
@@ -51,6 +72,9 @@ def reference_run(
     n = cmds.shape[0]
     ys = np.zeros((n, L.NY))
     algs = np.zeros((n, L.NALG))
+    auxs = np.zeros((n, L.NAUX))
+    meas = np.zeros((n, L.NM))
+    rng = np.array([(seed * 0x9E3779B97F4A7C15 + 1) % 2**64], dtype=np.uint64)
     dev = np.zeros(ND)
     ub = np.zeros(NU)
     alg = np.zeros(L.NALG)
@@ -82,6 +106,9 @@ def reference_run(
             aux[L.TIME] += hs
         end_period(aux, dev)
         pressures(y, p, alg)
+        measure(y, aux, alg, p, rng, meas[k])
         ys[k] = y
         algs[k] = alg
-    return ys, algs
+        auxs[k] = aux[: L.NAUX]
+    t = period * np.arange(1, n + 1)
+    return Trace(period, t, meas, algs, ys, auxs, np.zeros(L.NPOW))

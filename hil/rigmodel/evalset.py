@@ -16,9 +16,10 @@ The truth is the rig plant in full rig mode (:func:`hil.rigmodel.model.synthesis
 drives, load rig and its force control, sensor noise and quantisation), replayed by the
 diagnosis in ``measured`` mode. In the first 23 recordings it is the same plant code,
 step and integrator as the model. The ``acquired`` ones (seeds 251 and up) come from a
-truth that is not the model's run (:class:`hil.rigmodel.model.Acquisition`: the plant at
-a 4x finer step, pressure sensors of 1.5 kHz bandwidth, +-50 us sampling jitter, then
-the sensors' noise and quantisation).
+truth that is not the model's run (:class:`hil.rigmodel.model.Acquisition`: the plant's
+equations integrated by scipy's Radau at rtol 1e-6 at four times the recording's rate,
+pressure sensors of 1.5 kHz bandwidth, +-50 us sampling jitter, then the sensors' noise
+and quantisation).
 """
 
 from __future__ import annotations
@@ -312,6 +313,8 @@ def run(entry: Concealed, model: RigModel, workers: int | None = None) -> dict[s
         "expected": sorted(entry.expect), "named": sorted(named),
         "alternatives": [sorted(a.ids) for a in d.selection.alternatives],
         "right_set": named == set(entry.expect),
+        "right_set_among_equals": named == set(entry.expect) or any(
+            set(a.ids) == set(entry.expect) for a in d.selection.alternatives),
         "params": params,
         "unexplained": [u["channel"] for u in d.unexplained],
         "before": dict(d.before.errors), "after": dict(d.after.errors),
@@ -320,7 +323,13 @@ def run(entry: Concealed, model: RigModel, workers: int | None = None) -> dict[s
 
 
 def rates(results: list[dict[str, Any]]) -> dict[str, Any]:
-    """The figures of the evaluation set: right set, parameters, clean claims, outside."""
+    """The figures of the evaluation set: right set, parameters, clean claims, outside.
+
+    ``right_set_among_equals_pct`` counts a recording whose true set is named or listed as
+    an equally supported alternative (the recording cannot tell the two apart, e.g.
+    friction when extending only and a Coulomb level plus a constant force while moving):
+    a user reads both. ``right_set_pct`` is the strict figure, the named set alone.
+    """
     inside = [r for r in results if r["kind"] != "outside"]
     params = [p for r in inside for p in r["params"].values()]
     expected = sum(len(r["expected"]) for r in inside)
@@ -328,6 +337,9 @@ def rates(results: list[dict[str, Any]]) -> dict[str, Any]:
     return {
         "recordings": len(results),
         "right_set_pct": 100.0 * sum(r["right_set"] for r in inside) / max(len(inside), 1),
+        "right_set_among_equals_pct": 100.0 * sum(
+            r.get("right_set_among_equals", r["right_set"]) for r in inside)
+        / max(len(inside), 1),
         "param_within_15_pct": 100.0 * sum(p["within_15_pct"] for p in params)
         / max(expected, 1),
         "clean_claims": sum(bool(r["named"]) for r in results if r["kind"] == "clean"),

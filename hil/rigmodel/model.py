@@ -51,8 +51,9 @@ from diagnosis.regimes import MotionThresholds, motion_regimes
 from eha_ctrl import paramfile
 from eha_ctrl.errors import ParamError, RecordingError, SimulationError
 from firmware_model import slots as L
-from hil.plant import Plant
+from hil.plant import InitialConditions, Plant
 from hil.plant.params import RigParams, load_rig
+from hil.plant.reference import reference_trace
 from recordings import Recording
 
 SLOT_KEYS: dict[str, str] = {
@@ -100,6 +101,9 @@ INPUTS = {"speed": "rad/s", "i_lh_pist": "A", "i_lh_rod": "A", "diff_pist": "-",
 COMMANDED_INPUTS = {"cmd_speed": "rad/s", "cmd_i_lh_pist": "A", "cmd_i_lh_rod": "A",
                     "cmd_diff_pist": "-", "cmd_diff_rod": "-", "f_lc": "N"}
 OUTPUTS = {"p_pist": "Pa", "p_rod": "Pa", "p_A": "Pa", "p_B": "Pa", "p_acc": "Pa", "x": "m"}
+#: channels the replay computes but the fit does not compare: the drive's torque and
+#: DC-link current, its response to the speed it follows against the pump's pressures
+RESPONSES = {"torque": "N*m", "i_dc": "A"}
 DRIVES = ("measured", "commanded")
 # the recorded inputs as suspects (diagnosis.inputs): a gain error, an offset (bound in the
 # channel's unit) and a delay of each analogue input, a delay of each on/off valve state;
@@ -232,6 +236,12 @@ class RigModel:
     def entry_points(self) -> dict[str, EntryPoint]:
         """Where an unused channel may enter (see :mod:`diagnosis.inputs`)."""
         return dict(COMMANDED_ENTRY_POINTS if self.commanded else ENTRY_POINTS)
+
+    @property
+    def responses(self) -> dict[str, str]:
+        """Channels the replay computes without comparing them: never a point of entry
+        (see :mod:`diagnosis.inputs`)."""
+        return dict(RESPONSES)
 
     @property
     def params(self) -> tuple[Param, ...]:
@@ -427,22 +437,29 @@ class RigProfile:
 class Acquisition:
     """A truth that differs from the diagnosis model as a real rig and its data logger do.
 
-    The plant runs at ``substeps`` times the recording's rate (the drives and the rig's
-    force control stay at their 4 kHz: fewer device slots per period), noiseless; the
-    pressure sensors are first-order low-passes of ``pressure_bandwidth`` [Hz]; every
-    sample is taken at its nominal time plus a uniform jitter of +-``jitter`` [s]
-    (interpolated on the fine run) but stamped at the nominal time; then the sensors'
-    noise and quantisation of the rig file are added (pressures, position, load force).
+    The plant's equations run at ``substeps`` times the recording's rate (the drives and
+    the rig's force control stay at their 4 kHz: fewer device slots per period),
+    noiseless, integrated by the tight-tolerance reference (scipy's Radau at ``rtol``,
+    :func:`hil.plant.reference.reference_trace`), not by the fixed-step plant the model
+    replays with; the pressure sensors are first-order low-passes of
+    ``pressure_bandwidth`` [Hz]; every sample is taken at its nominal time plus a uniform
+    jitter of +-``jitter`` [s] (interpolated on the fine run) but stamped at the nominal
+    time; then the sensors' noise and quantisation of the rig file are added (pressures,
+    position, load force).
     """
 
     substeps: int = 4
     pressure_bandwidth: float = 1500.0
     jitter: float = 5e-5
+    rtol: float = 1e-6
 
     def __post_init__(self) -> None:
         if not 1 <= self.substeps <= 16:
             raise ParamError(f"acquisition substeps: expected 1 <= value <= 16, but got "
                              f"{self.substeps}")
+        if not 1e-12 <= self.rtol <= 1e-3:
+            raise ParamError(f"acquisition rtol: expected 1e-12 <= value <= 1e-3, but got "
+                             f"{self.rtol}")
         if self.pressure_bandwidth <= 0.0 or not 0.0 <= self.jitter < 5e-4:
             raise ParamError("acquisition: expected pressure_bandwidth > 0 Hz and "
                              f"0 <= jitter < 0.5 ms, but got {self.pressure_bandwidth} Hz "
@@ -460,9 +477,9 @@ def _acquired(truth: RigParams, prof: RigProfile, cmds: np.ndarray, dt: float, s
     quiet = paramfile.replace(truth, {
         **{k: 0.0 for k in _NOISELESS},
         "solver.device_slots": max(1, slots // s)}, source="<truth, acquired>")
-    plant = Plant(quiet, period=dt / s, x0=prof.x0, force0=prof.force, p_acc0=prof.p_acc0,
-                  seed=seed)
-    trace = plant.run(np.repeat(cmds, s, axis=0))
+    trace = reference_trace(
+        quiet, InitialConditions(x0=prof.x0, force0=prof.force, p_acc0=prof.p_acc0),
+        np.repeat(cmds, s, axis=0), period=dt / s, rtol=acq.rtol, seed=seed)
     n = cmds.shape[0]
     h = dt / s
     tf = trace.t - trace.t[0] + h  # the fine run's sample times from its start [s]

@@ -97,3 +97,24 @@ def test_a_channel_that_does_not_act_is_not_claimed() -> None:
     assert d.selection.nothing_missing, d.selection.chosen.ids
     eid = entry_slot("pulses", "force")
     assert (eid,) in d.selection.screened  # it was a candidate and was screened
+
+
+def test_a_response_the_model_computes_is_listed_but_never_offered_as_an_entry() -> None:
+    # The rig's measured replay computes the drive's torque and DC-link current (to
+    # follow the recorded speed against the pump's pressures) without comparing them:
+    # fed back as a force they would carry the recording's deviation back in.
+    from diagnosis.report import summary
+    from hil.rigmodel.model import load_rig_model, synthesise_rig
+
+    rec = synthesise_rig({}, duration=1.0, seed=2)
+    model = load_rig_model()
+    assert set(model.responses) == {"torque", "i_dc"}
+    offered = unused_channels(model, rec)
+    assert {"torque", "i_dc"} <= set(offered)  # analogue, and no copy of one channel
+    wrapped = with_inputs(model, rec)
+    assert not {"torque", "i_dc"} & set(wrapped.entries)
+    ids = {e.id for e in REGISTRY.for_model(wrapped)}
+    assert entry_slot("torque", "force") not in ids
+    d = diagnose(model, rec, candidates=["coulomb_friction"], max_effects=1, workers=1)
+    listed = {u["name"]: u["response"] for u in summary(d)["unused_channels"]}
+    assert listed["torque"] is True and listed["i_dc"] is True

@@ -87,19 +87,23 @@ def test_a_corrupted_input_is_what_its_correction_undoes() -> None:
 
 def test_rates_count_sets_parameters_clean_claims_and_outside_reports() -> None:
     def r(kind: str, expected: list[str], named: list[str], ok: list[bool],
-          unexplained: list[str]) -> dict:
+          unexplained: list[str], equal: bool = False) -> dict:
         return {"kind": kind, "expected": expected, "named": named,
                 "right_set": set(named) == set(expected),
+                "right_set_among_equals": set(named) == set(expected) or equal,
                 "params": {e: {"within_15_pct": o} for e, o in zip(expected, ok, strict=False)
                            if e in named},
                 "unexplained": unexplained, "wall_s": 1.0}
 
     got = rates([r("clean", [], [], [], []), r("clean", [], ["extra_mass"], [], []),
                  r("single", ["a"], ["a"], [True], []), r("pair", ["a", "b"], ["a"], [False], []),
+                 r("single", ["c"], ["d"], [], [], equal=True),
                  r("outside", [], ["x"], [], ["p_A"]), r("outside", [], [], [], [])])
-    assert got["recordings"] == 6
-    assert got["right_set_pct"] == pytest.approx(50.0)  # 2 of the 4 inside
-    assert got["param_within_15_pct"] == pytest.approx(100.0 / 3)  # 1 of 3 expected
+    assert got["recordings"] == 7
+    assert got["right_set_pct"] == pytest.approx(40.0)  # 2 of the 5 inside
+    # the true set of the last single is an equally supported alternative
+    assert got["right_set_among_equals_pct"] == pytest.approx(60.0)
+    assert got["param_within_15_pct"] == pytest.approx(100.0 / 4)  # 1 of 4 expected
     assert got["clean_claims"] == 1
     assert got["unexplained_reported_pct"] == pytest.approx(50.0)
-    assert got["wall_s"] == 6.0
+    assert got["wall_s"] == 7.0

@@ -260,5 +260,5 @@ def test_unused_channels_of_an_emps_diagnosis(tmp_path: Path) -> None:
     rec = rec.with_channels({"temp": 20.0 + 0 * rec.t}, {"temp": "degC"})
     d = diagnose(load_model(), rec, candidates=["coulomb_friction"], max_effects=1, workers=1)
     s = summary(d)
-    assert {"name": "temp", "unit": "degC"} in s["unused_channels"]
+    assert {"name": "temp", "unit": "degC", "response": False} in s["unused_channels"]
     assert all(u["name"] not in ("qm", "qg", "vir") for u in s["unused_channels"])

@@ -1,7 +1,9 @@
 """The rig diagnosis against a truth that is not the diagnosis model's own run.
 
-The truth (:class:`hil.rigmodel.model.Acquisition`) runs the plant four times finer than
-the recording with the drives and the rig's force control at their own rate, low-passes the
+The truth (:class:`hil.rigmodel.model.Acquisition`) integrates the plant's equations with
+scipy's Radau at a tight tolerance (not the fixed-step plant the model replays with), four
+times finer than the recording, with the drives and the rig's force control at their own
+rate, low-passes the
 pressure sensors at 1.5 kHz, samples every channel with +-50 us of jitter but stamps it on
 the nominal grid, then adds the sensors' noise and quantisation. The diagnosis replays it at
 the recording's rate with its noiseless sensors, with the whole library (37 candidates and
