@@ -33,6 +33,7 @@ from hil.plant.period import (
     advance_buffer,
     run_profile,
 )
+from hil.plant.sensors import noise_state
 from hil.plant.state import pressures, stored_energy
 
 __all__ = ["Command", "InitialConditions", "Plant", "Trace", "L"]
@@ -223,7 +224,7 @@ class Plant:
         self.aux[L.REPLAY_F_PREV] = self.initial.force0
         self.energy = buf[B_ENERGY : B_MEAS]
         self.energy0 = 0.0
-        self.rng = np.array([(seed * 0x9E3779B97F4A7C15 + 1) % 2**64], dtype=np.uint64)
+        self.rng = noise_state(seed)
         self.meas = buf[B_MEAS : B_ALG]
         self.alg = buf[B_ALG : B_P]
         self._work = buf[B_WORK :].reshape(NWORK, L.NY)

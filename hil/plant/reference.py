@@ -22,7 +22,7 @@ from hil.plant.integrator import jacobian
 from hil.plant.pack import K_NSLOT, SCALE0, pack
 from hil.plant.params import RigParams
 from hil.plant.rhs import rhs
-from hil.plant.sensors import measure
+from hil.plant.sensors import measure, noise_state
 from hil.plant.state import pressures
 
 
@@ -74,7 +74,7 @@ def reference_trace(
     algs = np.zeros((n, L.NALG))
     auxs = np.zeros((n, L.NAUX))
     meas = np.zeros((n, L.NM))
-    rng = np.array([(seed * 0x9E3779B97F4A7C15 + 1) % 2**64], dtype=np.uint64)
+    rng = noise_state(seed)
     dev = np.zeros(ND)
     ub = np.zeros(NU)
     alg = np.zeros(L.NALG)

@@ -38,6 +38,11 @@ from hil.plant.pack import (
 )
 
 
+def noise_state(seed: int) -> np.ndarray:
+    """The state of the sensors' splitmix64 generator for ``seed`` (one uint64)."""
+    return np.array([(seed * 0x9E3779B97F4A7C15 + 1) % 2**64], dtype=np.uint64)
+
+
 @njit(cache=True)
 def _splitmix(rng: np.ndarray) -> float:
     """The next uniform number in (0, 1) of the splitmix64 generator whose state is rng[0]."""
