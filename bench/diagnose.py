@@ -13,7 +13,9 @@ than the model's.
 The evaluation set (:mod:`hil.rigmodel.evalset`: clean recordings, single effects, pairs
 and truths outside the library, seeds no test uses) is diagnosed with the whole library,
 up to pairs; ``eval_right_set_pct``, ``eval_param_within_15_pct``, ``eval_clean_claims``,
-``eval_unexplained_reported_pct`` and ``eval_wall_s`` report it, each recording's verdict
+``eval_unexplained_reported_pct`` and ``eval_wall_s`` report it (and
+``eval_right_set_among_equals_pct``: the true set named or listed as equally supported,
+see :func:`hil.rigmodel.evalset.rates`), each recording's verdict
 goes to stderr. ``--no-evaluation`` skips it; ``--evaluation-only`` runs nothing else;
 ``--evaluation-match TEXT`` runs only the recordings whose name holds TEXT (e.g.
 ``acquired``). The same figures over the acquired recordings alone (a truth that is not
