@@ -337,8 +337,7 @@ def rates(results: list[dict[str, Any]]) -> dict[str, Any]:
     return {
         "recordings": len(results),
         "right_set_pct": 100.0 * sum(r["right_set"] for r in inside) / max(len(inside), 1),
-        "right_set_among_equals_pct": 100.0 * sum(
-            r.get("right_set_among_equals", r["right_set"]) for r in inside)
+        "right_set_among_equals_pct": 100.0 * sum(r["right_set_among_equals"] for r in inside)
         / max(len(inside), 1),
         "param_within_15_pct": 100.0 * sum(p["within_15_pct"] for p in params)
         / max(expected, 1),
