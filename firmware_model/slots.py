@@ -46,7 +46,10 @@ W_FILT = 20  # speed request after the drive's request filter [rad/s]
 DELAY_IDX = 21  # write index of the valve-command delay line
 REPLAY_ILHP_PREV = 22  # replay mode: LH_pist coil-current input of the previous period [A]
 REPLAY_ILHR_PREV = 23  # replay mode: LH_rod coil-current input of the previous period [A]
-NAUX = 24
+P_SENSED0 = 24  # the five pressure sensors' filtered readings (M_P_PIST order) [Pa]
+P_TRUE_PREV0 = 29  # the five true pressures at the previous sample [Pa]
+P_SENSOR_READY = 34  # 1 once the pressure sensors' filters hold a sample
+NAUX = 35
 
 # --- command, zero-order hold over one control period --------------------------------------
 C_SPEED = 0  # motor speed request [rad/s]

@@ -24,7 +24,7 @@ MRIG ALP ALA LSTROKE VL0 FCL FVL PS PT KSV WSV ZSV KSVL
 FKP FKI FKD FTAU FFF
 SPR SPN SPQ SXR SXN SXQ SFR SFN SFQ SWQ STQ
 NSUB NSLOT NTOL NMAX MODE JREUSE
-F0 HC1 HC2 VDEAD WLAG COMP
+F0 HC1 HC2 VDEAD WLAG COMP SPB
 """.split()
 
 #: name -> index into the packed parameter array
@@ -137,6 +137,7 @@ K_HC2 = 99
 K_VDEAD = 100
 K_WLAG = 101
 K_COMP = 102
+K_SPB = 103
 
 assert all(globals()[f"K_{n}"] == i for n, i in IDX.items())
 
@@ -284,6 +285,7 @@ def _sensors(rig: RigParams) -> dict[str, float]:
         "SFQ": s.force_resolution,
         "SWQ": s.speed_resolution * RPM,
         "STQ": s.torque_resolution,
+        "SPB": s.pressure_bandwidth,
     }
 
 

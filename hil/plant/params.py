@@ -244,6 +244,9 @@ class Sensors:
     force_resolution: float = param("N", 0.0, 1e3)
     speed_resolution: float = param("rpm", 0.0, 100.0)
     torque_resolution: float = param("N*m", 0.0, 10.0)
+    pressure_bandwidth: float = param(
+        "Hz", 0.0, 1e6, default=0.0,
+        doc="first-order bandwidth of the pressure transmitters (data sheet), 0 = ideal")
 
 
 @dataclass(frozen=True)

@@ -92,7 +92,7 @@ def advance(
         if not math.isfinite(y[i]):
             return -1
     pressures(y, p, alg)
-    measure(y, aux, alg, p, rng, meas)
+    measure(y, aux, alg, p, rng, meas, period)
     return iters
 
 

@@ -106,7 +106,7 @@ def reference_trace(
             aux[L.TIME] += hs
         end_period(aux, dev)
         pressures(y, p, alg)
-        measure(y, aux, alg, p, rng, meas[k])
+        measure(y, aux, alg, p, rng, meas[k], period)
         ys[k] = y
         algs[k] = alg
         auxs[k] = aux[: L.NAUX]

@@ -1,10 +1,13 @@
 """The rig's sensor nodes and the drives' feedback, sampled once a control period.
 
-Each channel is the true value with Gaussian noise (a seeded splitmix64 generator per
-plant, so runs repeat bit for bit), quantised to the sensor's resolution and clipped to
-its range: pressures [Pa], rod position on the crossbeam [m], load-cell force [N], motor
-speed [rad/s] and torque [N*m], DC-link voltage [V] and current [A], coil currents [A],
-valve and inverter states.
+With ``sensors.pressure_bandwidth`` > 0 each pressure transmitter is a first-order
+low-pass of that bandwidth, discretised exactly for a true pressure that is linear
+between samples (first-order hold); 0 is an ideal transmitter. Each channel is the true
+value (a pressure: its transmitter's output) with Gaussian noise (a seeded splitmix64
+generator per plant, so runs repeat bit for bit), quantised to the sensor's resolution
+and clipped to its range: pressures [Pa], rod position on the crossbeam [m], load-cell
+force [N], motor speed [rad/s] and torque [N*m], DC-link voltage [V] and current [A],
+coil currents [A], valve and inverter states.
 """
 
 from __future__ import annotations
@@ -13,6 +16,7 @@ import math
 
 import numpy as np
 from numba import njit
+from scipy.signal import cont2discrete
 
 from firmware_model import slots as L
 from hil.plant.devices import HELD0
@@ -25,6 +29,7 @@ from hil.plant.pack import (
     K_SFN,
     K_SFQ,
     K_SFR,
+    K_SPB,
     K_SPN,
     K_SPQ,
     K_SPR,
@@ -41,6 +46,15 @@ from hil.plant.pack import (
 def noise_state(seed: int) -> np.ndarray:
     """The state of the sensors' splitmix64 generator for ``seed`` (one uint64)."""
     return np.array([(seed * 0x9E3779B97F4A7C15 + 1) % 2**64], dtype=np.uint64)
+
+
+def sensor_filter(bandwidth: float, h: float) -> tuple[np.ndarray, np.ndarray]:
+    """The first-order low-pass of ``bandwidth`` [Hz] as a filter on samples every ``h``
+    [s], exact for a signal linear between samples (scipy's first-order hold): the
+    (numerator, denominator) of :func:`scipy.signal.lfilter`."""
+    tau = 1.0 / (2.0 * np.pi * bandwidth)
+    num, den, _ = cont2discrete(([1.0], [tau, 1.0]), h, method="foh")
+    return np.ravel(num), np.asarray(den, dtype=float)
 
 
 @njit(cache=True)
@@ -73,16 +87,46 @@ def _sense(value: float, noise: float, res: float, lo: float, hi: float, rng: np
     return min(hi, max(lo, v))
 
 
+#: the true pressures in the pressure sensors' order (M_P_PIST, M_P_ROD, M_P_A, M_P_B, M_P_ACC)
+_P_TRUE = (L.A_P_PIST, L.A_P_ROD, L.A_P_A, L.A_P_B, L.A_P_LP)
+
+
+@njit(cache=True)
+def transmit(alg: np.ndarray, aux: np.ndarray, bandwidth: float, period: float) -> None:
+    """Advance the five pressure transmitters by a sample: the true pressures of ``alg``
+    through a first-order low-pass of ``bandwidth`` [Hz] sampled every ``period`` [s].
+    Their outputs are kept in ``aux`` (``P_SENSED0``, sensors' order); the first sample
+    starts them at rest."""
+    if aux[L.P_SENSOR_READY] < 0.5:
+        for i in range(5):
+            u = alg[_P_TRUE[i]]
+            aux[L.P_SENSED0 + i] = u
+            aux[L.P_TRUE_PREV0 + i] = u
+        aux[L.P_SENSOR_READY] = 1.0
+        return
+    r = 2.0 * math.pi * bandwidth * period  # the sample interval in time constants
+    a = math.exp(-r)
+    b1 = (1.0 - a) / r - a
+    b0 = 1.0 - a - b1
+    for i in range(5):
+        u = alg[_P_TRUE[i]]
+        aux[L.P_SENSED0 + i] = a * aux[L.P_SENSED0 + i] + b0 * u + b1 * aux[L.P_TRUE_PREV0 + i]
+        aux[L.P_TRUE_PREV0 + i] = u
+
+
 @njit(cache=True)
 def measure(y: np.ndarray, aux: np.ndarray, alg: np.ndarray, p: np.ndarray, rng: np.ndarray,
-            meas: np.ndarray) -> None:
-    """Sensor nodes and drive feedback: range, noise, quantisation (sampled once a period)."""
+            meas: np.ndarray, period: float) -> None:
+    """Sensor nodes and drive feedback: range, noise, quantisation (sampled once a period
+    of ``period`` [s]; the pressure transmitters' bandwidth, :func:`transmit`)."""
     pr_, pn, pq = p[K_SPR], p[K_SPN], p[K_SPQ]
-    meas[L.M_P_PIST] = _sense(alg[L.A_P_PIST], pn, pq, 0.0, pr_, rng)
-    meas[L.M_P_ROD] = _sense(alg[L.A_P_ROD], pn, pq, 0.0, pr_, rng)
-    meas[L.M_P_A] = _sense(alg[L.A_P_A], pn, pq, 0.0, pr_, rng)
-    meas[L.M_P_B] = _sense(alg[L.A_P_B], pn, pq, 0.0, pr_, rng)
-    meas[L.M_P_ACC] = _sense(alg[L.A_P_LP], pn, pq, 0.0, pr_, rng)
+    if p[K_SPB] > 0.0:
+        transmit(alg, aux, p[K_SPB], period)
+        for i in range(5):
+            meas[L.M_P_PIST + i] = _sense(aux[L.P_SENSED0 + i], pn, pq, 0.0, pr_, rng)
+    else:
+        for i in range(5):
+            meas[L.M_P_PIST + i] = _sense(alg[_P_TRUE[i]], pn, pq, 0.0, pr_, rng)
     # the position sensor sits on the crossbeam: the coupling's deflection adds to x
     x_beam = y[L.X] + p[K_COMP] * alg[L.A_F_LC] if p[K_COMP] > 0.0 else y[L.X]
     meas[L.M_X] = _sense(x_beam, p[K_SXN], p[K_SXQ], 0.0, p[K_SXR], rng)

@@ -294,8 +294,14 @@ TUNING: tuple[Concealed, ...] = tuple(_tuning_copy(e) for e in EVALUATION)
 
 
 def run(entry: Concealed, model: RigModel, workers: int | None = None) -> dict[str, Any]:
-    """Diagnose one recording with the whole library (up to pairs); the verdict."""
+    """Diagnose one recording with the whole library (up to pairs); the verdict.
+
+    An acquired recording is diagnosed with the rig file its rig's data sheet gives: the
+    pressure transmitters' bandwidth of its acquisition (``sensors.pressure_bandwidth``).
+    """
     rec = entry.recording(model)
+    if entry.acquisition is not None:
+        model = replace(model, rig=entry.acquisition.rig_file(model.rig))
     t0 = time.perf_counter()
     d = diagnose(model, rec, max_effects=2, workers=workers)
     wall = time.perf_counter() - t0

@@ -43,7 +43,7 @@ from typing import ClassVar
 
 import numpy as np
 from scipy.ndimage import binary_dilation
-from scipy.signal import lfilter
+from scipy.signal import lfilter, lfiltic
 
 from diagnosis.inputs import EntryPoint, InputSuspect
 from diagnosis.model import Param, check_vector
@@ -54,6 +54,7 @@ from firmware_model import slots as L
 from hil.plant import InitialConditions, Plant
 from hil.plant.params import RigParams, load_rig
 from hil.plant.reference import reference_trace
+from hil.plant.sensors import sensor_filter
 from recordings import Recording
 
 SLOT_KEYS: dict[str, str] = {
@@ -442,10 +443,11 @@ class Acquisition:
     noiseless, integrated by the tight-tolerance reference (scipy's Radau at ``rtol``,
     :func:`hil.plant.reference.reference_trace`), not by the fixed-step plant the model
     replays with; the pressure sensors are first-order low-passes of
-    ``pressure_bandwidth`` [Hz]; every sample is taken at its nominal time plus a uniform
-    jitter of +-``jitter`` [s] (interpolated on the fine run) but stamped at the nominal
-    time; then the sensors' noise and quantisation of the rig file are added (pressures,
-    position, load force).
+    ``pressure_bandwidth`` [Hz] (exact for a pressure linear between the fine samples;
+    :meth:`rig_file` is the rig file that states it); every sample is taken at its
+    nominal time plus a uniform jitter of +-``jitter`` [s] (interpolated on the fine run)
+    but stamped at the nominal time; then the sensors' noise and quantisation of the rig
+    file are added (pressures, position, load force).
     """
 
     substeps: int = 4
@@ -465,6 +467,12 @@ class Acquisition:
                              f"0 <= jitter < 0.5 ms, but got {self.pressure_bandwidth} Hz "
                              f"and {self.jitter} s")
 
+    def rig_file(self, rig: RigParams) -> RigParams:
+        """``rig`` as the rig file of this acquisition's rig states it: with its pressure
+        transmitters' data-sheet bandwidth (``sensors.pressure_bandwidth``)."""
+        return paramfile.replace(rig, {"sensors.pressure_bandwidth": self.pressure_bandwidth},
+                                 source="<rig file of an acquisition>")
+
 
 _PRESSURES = ("p_pist", "p_rod", "p_A", "p_B", "p_acc")
 
@@ -476,6 +484,7 @@ def _acquired(truth: RigParams, prof: RigProfile, cmds: np.ndarray, dt: float, s
     slots = int(truth.solver.device_slots)
     quiet = paramfile.replace(truth, {
         **{k: 0.0 for k in _NOISELESS},
+        "sensors.pressure_bandwidth": 0.0,  # the acquisition's transmitters filter below
         "solver.device_slots": max(1, slots // s)}, source="<truth, acquired>")
     trace = reference_trace(
         quiet, InitialConditions(x0=prof.x0, force0=prof.force, p_acc0=prof.p_acc0),
@@ -486,13 +495,13 @@ def _acquired(truth: RigParams, prof: RigProfile, cmds: np.ndarray, dt: float, s
     rng = np.random.default_rng(seed + 11)
     at = dt * np.arange(1, n + 1) + rng.uniform(-acq.jitter, acq.jitter, n)
     at = np.clip(at, tf[0], tf[-1])
-    a = np.exp(-2.0 * np.pi * acq.pressure_bandwidth * h)
+    num, den = sensor_filter(acq.pressure_bandwidth, h)
     sn = truth.sensors
     out: dict[str, np.ndarray] = {}
     for name in L.MEAS_NAMES:
         y = trace.channel(name)
         if name in _PRESSURES:
-            y, _ = lfilter([1.0 - a], [1.0, -a], y, zi=[a * y[0]])
+            y, _ = lfilter(num, den, y, zi=lfiltic(num, den, [y[0]], [y[0]]))
         if name in ("diff_pist", "diff_rod", "inverter_state", "valve_fault"):
             out[name] = y[s - 1::s].copy()  # states: the value at the nominal time
             continue

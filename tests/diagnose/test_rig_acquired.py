@@ -6,25 +6,35 @@ times finer than the recording, with the drives and the rig's force control at t
 rate, low-passes the
 pressure sensors at 1.5 kHz, samples every channel with +-50 us of jitter but stamps it on
 the nominal grid, then adds the sensors' noise and quantisation. The diagnosis replays it at
-the recording's rate with its noiseless sensors, with the whole library (37 candidates and
-the unused channels' points of entry), up to pairs. Nothing may be claimed on the clean
+the recording's rate with its noiseless sensors, given the transmitters' data-sheet
+bandwidth as the rig file would state it, with the whole library (the candidates and the
+unused channels' points of entry), up to pairs. Nothing may be claimed on the clean
 recording; a hidden Coulomb friction must be named alone and recovered within 15 %.
 """
 
 from __future__ import annotations
+
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
 from diagnosis.diagnosis import diagnose
 from eha_ctrl import paramfile
-from hil.rigmodel.model import Acquisition, load_rig_model, synthesise_rig
+from hil.rigmodel.evalset import FAST_SINE
+from hil.rigmodel.model import Acquisition, RigModel, load_rig_model, synthesise_rig
 
 SEED = 52  # no other test or the evaluation set uses it
 
 
 def _recording(changes: dict[str, float]):
     return synthesise_rig(changes, duration=3.0, seed=SEED, acquisition=Acquisition())
+
+
+def _model() -> RigModel:
+    """The reference rig as the acquired rig's file states it (its transmitters' bandwidth)."""
+    base = load_rig_model()
+    return replace(base, rig=Acquisition().rig_file(base.rig))
 
 
 def test_the_acquired_truth_differs_from_the_plant_s_own_recording() -> None:
@@ -41,7 +51,7 @@ def test_the_acquired_truth_differs_from_the_plant_s_own_recording() -> None:
 
 @pytest.mark.slow
 def test_a_clean_acquired_recording_names_nothing() -> None:
-    d = diagnose(load_rig_model(), _recording({}), max_effects=2)
+    d = diagnose(_model(), _recording({}), max_effects=2)
     assert d.selection.nothing_missing, d.selection.chosen.ids
     # what the replay cannot follow (the sensors' bandwidth, the jitter) may be reported as
     # unexplained, but only as short windows holding little of a channel's residual
@@ -52,11 +62,26 @@ def test_a_clean_acquired_recording_names_nothing() -> None:
 def test_coulomb_friction_is_found_in_an_acquired_recording() -> None:
     flat = paramfile.flatten(load_rig_model().rig)
     keys = ("friction.coulomb_pos", "friction.coulomb_neg")
-    d = diagnose(load_rig_model(), _recording({k: flat[k] + 200.0 for k in keys}),
-                 max_effects=2)
+    d = diagnose(_model(), _recording({k: flat[k] + 200.0 for k in keys}), max_effects=2)
     assert d.selection.chosen.ids == ("coulomb_friction",), d.selection.chosen.ids
     assert d.selection.chosen.values["coulomb_friction"]["Fc"] == pytest.approx(200.0, rel=0.15)
     assert d.after.errors["x"] < 0.2 * d.before.errors["x"]
+
+
+def test_the_transmitters_data_sheet_bandwidth_predicts_the_acquired_pressures() -> None:
+    """The replay with the rig file's 1.5 kHz transmitters follows the acquired pressures
+    of a fast sine closer than with ideal ones, within twice the sensors' noise (what is
+    left is mostly the sampling jitter)."""
+    rec = synthesise_rig({}, duration=1.0, seed=SEED, profile=FAST_SINE,
+                         acquisition=Acquisition())
+    params = load_rig_model().slots
+    noise = load_rig_model().rig.sensors.pressure_noise
+    ideal = load_rig_model().simulate(params, rec)
+    sheet = _model().simulate(params, rec)
+    for c in ("p_pist", "p_rod", "p_A", "p_B"):
+        e_ideal = np.sqrt(np.mean((ideal[c] - rec[c]) ** 2))
+        e_sheet = np.sqrt(np.mean((sheet[c] - rec[c]) ** 2))
+        assert e_sheet < 0.7 * e_ideal and e_sheet < 2.0 * noise, (c, e_sheet, e_ideal)
 
 
 def test_a_parts_per_million_data_sheet_error_is_no_finding() -> None:

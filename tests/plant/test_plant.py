@@ -8,12 +8,14 @@ import numpy as np
 import pytest
 from hypothesis import given
 from hypothesis import strategies as st
+from scipy.signal import lfilter, lfiltic
 
 from eha_ctrl.errors import ParamError
 from eha_ctrl.paramfile import replace
 from hil.plant import Command, InitialConditions, L, Plant
 from hil.plant.params import load_rig
 from hil.plant.scenarios import bench_profile
+from hil.plant.sensors import sensor_filter
 from hil.plant.state import stored_energy
 
 RIG = load_rig()
@@ -311,3 +313,35 @@ def test_injected_device_faults() -> None:
     f = Command(enable=True, fault=L.FAULT_LP_LEAK).to_array()
     tr = leak.run(np.tile(f, (4000, 1)))
     assert tr.alg[-1, L.A_P_LP] < RIG.accumulator.min_pressure  # drained below 1.2 bar
+
+
+def test_a_transmitter_of_finite_bandwidth_lags_a_ramp_by_its_time_constant() -> None:
+    """The first-order low-pass on samples (first-order hold) is exact for a ramp: from
+    rest at t = 0 its output is t - tau (1 - exp(-t/tau))."""
+    bw, h = 1500.0, 2.5e-4
+    tau = 1.0 / (2.0 * math.pi * bw)
+    num, den = sensor_filter(bw, h)
+    t = h * np.arange(40)
+    got = lfilter(num, den, t)
+    assert np.allclose(got, t - tau * (1.0 - np.exp(-t / tau)), rtol=0.0, atol=1e-15)
+
+
+def test_the_plant_s_pressure_transmitters_low_pass_the_true_pressures() -> None:
+    """With ``sensors.pressure_bandwidth`` the measured pressures are the ideal ones
+    through that filter (scipy's first-order-hold discretisation, at rest at the first
+    sample); the states and every other channel stay as they were."""
+    quiet = replace(RIG, {"sensors.pressure_noise": 0.0, "sensors.pressure_resolution": 0.0})
+    cmds, ic = bench_profile(quiet, duration=1.0)
+    ideal = Plant(quiet, initial=ic).run(cmds)
+    lagged = Plant(replace(quiet, {"sensors.pressure_bandwidth": 1500.0}), initial=ic).run(cmds)
+    assert np.array_equal(lagged.y, ideal.y)
+    num, den = sensor_filter(1500.0, ideal.period)
+    pressures = [L.M_P_PIST, L.M_P_ROD, L.M_P_A, L.M_P_B, L.M_P_ACC]
+    for ch in pressures:
+        u = ideal.meas[:, ch]
+        want, _ = lfilter(num, den, u, zi=lfiltic(num, den, [u[0]], [u[0]]))
+        assert np.allclose(lagged.meas[:, ch], want, rtol=1e-12, atol=1e-6)
+        # the lag shows: about tau/period (0.11) of the largest step between samples
+        assert np.abs(lagged.meas[:, ch] - u).max() > 0.05 * np.abs(np.diff(u)).max()
+    others = [c for c in range(L.NM) if c not in pressures]
+    assert np.array_equal(lagged.meas[:, others], ideal.meas[:, others])
