@@ -46,6 +46,7 @@ def _simple(
     rank: int = 0,
     doc: str = "",
     scale: float = 0.0,
+    restart_in_sets: bool = False,
 ) -> Effect:
     """An effect of one parameter that adds itself to one slot."""
 
@@ -58,6 +59,7 @@ def _simple(
         slots=frozenset({slot}), contribute=contribute, enters=enters,
         signature=Signature(regime, regressor), main=pname,
         starts=tuple({pname: s} for s in starts), rank=rank,
+        restart_in_sets=restart_in_sets,
     ))
 
 
@@ -117,10 +119,13 @@ _simple("viscous_friction", "viscous friction error", "viscous", "dFv", "N*s/m",
         scale=100.0)
 # the cost over dM need not be convex: a replay whose moving mass is a few times its own
 # passes a resonance (the rig's tuning recordings of +75 kg: a local minimum at 15 kg,
-# a ridge at 45 kg), so the fit also starts from larger masses
+# a ridge at 45 kg), so the fit also starts from larger masses; in a combination too,
+# where the warm start from the single fits lies near that local minimum (the tuning
+# recording of viscous friction +1875 N*s/m and +75 kg: from the singles' (282, -0.8) the
+# pair ends at (984, 27 kg), held-out 0.595; from 100 kg at the truth, 0.355)
 _simple("extra_mass", "extra moving mass", "mass", "dM", "kg", -50.0, 5000.0,
         "(M + dM)*a", "accelerating / decelerating", "a", doc="mass change",
-        starts=(20.0, 100.0, 500.0))
+        starts=(20.0, 100.0, 500.0), restart_in_sets=True)
 _simple("force_offset", "force offset", "force_offset", "F0", "N", -5000.0, 5000.0,
         "force -= F0 (also at standstill)", "all, including standstill", "1",
         doc="constant force opposing +x", scale=10.0)

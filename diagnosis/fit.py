@@ -356,19 +356,23 @@ def fit_candidate(prob: Problem, ids: Sequence[str],
     values are reported under the key :data:`NOMINAL`). Warm-started fits use the warm
     start only; cold fits also use each effect's extra ``starts``, each one that begins
     with a training cost below the best optimum found so far (a start on the far side of
-    a local minimum of a delay or a lag; one that begins above it is not fitted).
+    a local minimum of a delay or a lag; one that begins above it is not fitted). An
+    effect marked ``restart_in_sets`` has its extra starts fitted in a warm-started set
+    too, the other parameters at the warm start, whatever cost they begin at.
     """
     su = _setup(prob, ids, warm)
     effects, layout, lo, hi, x_base = su.effects, su.layout, su.lo, su.hi, su.x_base
     simulate, resid, sc = su.simulate, su.resid, su.scale
-    starts = [x_base]
-    for e in effects if not warm else []:
+    starts = [(x_base, False)]  # (start, fitted whatever cost it begins at)
+    for e in effects:
+        if warm and not e.restart_in_sets:
+            continue
         for st in e.starts:
             x = x_base.copy()
             for j, (i, p) in enumerate(layout):
                 if i == e.id and p in st:
                     x[j] = st[p]
-            starts.append(x)
+            starts.append((x, bool(warm)))
 
     if not layout:
         sim = simulate(x_base)
@@ -383,9 +387,9 @@ def fit_candidate(prob: Problem, ids: Sequence[str],
     best = None
     nfev = 0
     fd_step = getattr(prob.model, "fd_step", None)
-    for x0 in starts:
+    for x0, always in starts:
         x0 = np.clip(x0, lo + inset, hi - inset)
-        if best is not None:
+        if best is not None and not always:
             # an extra start is pursued only if it begins below the best optimum found so
             # far: one replay (remembered for the fit's first step) instead of a fit
             nfev += 1

@@ -87,6 +87,10 @@ class Effect:
     #: model, :func:`diagnosis.fit.screen`) gains; for the effects of a recording's
     #: unused channels, whose number the recording sets
     screen_first: bool = False
+    #: its ``starts`` are also tried in every combination it is fitted in (the others at
+    #: their warm start), whatever cost they begin at: for a cost whose local minimum
+    #: near neutral holds the warm start from the single fits
+    restart_in_sets: bool = False
 
     def param(self, name: str) -> Param:
         """The parameter called ``name``."""

@@ -89,7 +89,7 @@ def _cost(job: Job) -> int:
     """Rough cost of a fit: parameters times starts (the longest go first to the pool)."""
     effects = [REGISTRY.get(i) for i in job[0]]
     k = sum(len(e.params) for e in effects)
-    return k * (1 + (0 if job[1] else sum(len(e.starts) for e in effects)))
+    return k * (1 + sum(len(e.starts) for e in effects if not job[1] or e.restart_in_sets))
 
 
 def _map(prob: Problem, fn: Callable[..., Any], args: list[tuple[Any, ...]], workers: int,
