@@ -1,7 +1,8 @@
 """What a fit replays. A training residual is replayed once per parameter vector (the
 problem remembers it and hands out copies), and an extra start that begins above the best
-optimum found costs one replay, not a fit. The real rig model on a short synthesised
-recording; its replay is only counted."""
+optimum found costs one replay, not a fit; an effect whose starts are tried in every set
+(the extra mass) leaves the local minimum a warm start lies in. The real rig model on
+short synthesised recordings."""
 
 from __future__ import annotations
 
@@ -66,3 +67,29 @@ def test_an_extra_start_above_the_best_optimum_costs_one_replay(
     assert a.values == b.values
     assert n_with == n_without + len(effect.starts)
     assert a.nfev == b.nfev + len(effect.starts)
+
+
+@pytest.mark.slow
+def test_a_set_with_the_extra_mass_is_also_fitted_from_the_mass_s_starts(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """The tuning set's viscous friction +1875 N*s/m and +75 kg: warm-started from the
+    single fits, the pair stops in the local minimum near 27 kg; from the mass's own
+    starts it reaches the truth."""
+    from diagnosis.inputs import with_inputs
+    from hil.rigmodel.evalset import TUNING
+
+    entry = next(e for e in TUNING if e.name.startswith("viscous +1500 and extra mass"))
+    rec = entry.recording(MODEL)
+    prob = fit.make_problem(with_inputs(MODEL, rec), rec)
+    singles = [fit.fit_candidate(prob, (i,)) for i in ("viscous_friction", "extra_mass")]
+    warm = {k: dict(v) for s in singles for k, v in s.values.items()}
+    ids = ("extra_mass", "viscous_friction")
+    pair = fit.fit_candidate(prob, ids, warm=warm)
+    assert pair.values["extra_mass"]["dM"] == pytest.approx(75.0, rel=0.05)
+    assert pair.values["viscous_friction"]["dFv"] == pytest.approx(1875.0, rel=0.05)
+    mass = REGISTRY.get("extra_mass")
+    monkeypatch.setitem(REGISTRY.effects, "extra_mass",
+                        dataclasses.replace(mass, restart_in_sets=False))
+    stuck = fit.fit_candidate(prob, ids, warm=warm)
+    assert stuck.values["extra_mass"]["dM"] < 40.0
+    assert stuck.heldout_rms > 1.3 * pair.heldout_rms
