@@ -27,12 +27,13 @@ Selection rule (named constants below):
    is still found); the ``TOP_BASES`` best kept pairs are extended the same way, up to
    ``max_effects``;
 3. of the kept sets, those within ``TIE_BAND_PCT`` % of the best held-out rms are equally
-   supported; the one with the fewest parameters, then the fewest effects (one effect
-   that explains the data before two that do it with as many parameters), then the
-   lowest ``rank`` sum (textbook terms before refinements), then the lowest BIC (the
-   information criterion separates effects that the held-out part cannot, e.g. two ways
-   to soften the accumulator's gas spring) is reported; the others are listed as
-   alternatives;
+   supported; the one with the fewest parameters, then the lowest ``rank`` sum (textbook
+   terms before refinements), then the lowest BIC (the information criterion separates
+   effects that the held-out part cannot, e.g. two ways to soften the accumulator's gas
+   spring) is reported; the others are listed as alternatives. Fewer effects first
+   (before the rank) would name friction when extending only on the tuning set, but
+   asymmetric friction instead of the published Coulomb friction + force offset on the
+   EMPS recording: the two are equally supported on both, and both are reported;
 4. if no effect pays for itself the answer is "nothing missing".
 """
 
@@ -219,7 +220,7 @@ def select(prob: Problem, *, candidates: Sequence[str] | None = None, max_effect
         return Selection(nominal, tuple(singles), tuple(combos), nominal, screened=screened)
     best = min(kept, key=lambda f: f.heldout_rms)
     band = [f for f in kept if f.heldout_rms <= best.heldout_rms * (1.0 + TIE_BAND_PCT / 100.0)]
-    band.sort(key=lambda f: (f.n_params, len(f.ids), f.rank, f.bic))
+    band.sort(key=lambda f: (f.n_params, f.rank, f.bic))
     return Selection(nominal, tuple(singles), tuple(combos), band[0], tuple(band[1:]),
                      screened)
 
