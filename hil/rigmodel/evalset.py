@@ -19,7 +19,9 @@ step and integrator as the model. The ``acquired`` ones (seeds 251 and up) come 
 truth that is not the model's run (:class:`hil.rigmodel.model.Acquisition`: the plant's
 equations integrated by scipy's Radau at rtol 1e-6 at four times the recording's rate,
 pressure sensors of 1.5 kHz bandwidth, +-50 us sampling jitter, then the sensors' noise
-and quantisation).
+and quantisation); they are diagnosed with the rig file that states their transmitters'
+bandwidth (:meth:`hil.rigmodel.model.Acquisition.rig_file`), as a user's rig file states
+the data sheet's.
 """
 
 from __future__ import annotations
