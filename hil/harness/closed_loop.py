@@ -13,6 +13,7 @@ True
 
 from __future__ import annotations
 
+import gc
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -143,33 +144,40 @@ def run(
     m = plant.step(cmd).copy()
     error = ""
     k = 0
-    for k in range(n):
-        tk = k * dt
-        vr = v_profile(tk)
-        xr = x_profile(tk) if x_profile is not None else math.nan
-        sens, req = sensors_of(m), Request(vr, xr, tk >= reset_at)
-        st, c, stat, ev = ctl.step(st, sens, req)
-        if sink is not None:
-            sink.put(Observation(k, tk, st, sens, req, c, stat, 0, ctl.params))
-        if ev:
-            events.extend(ev)
-        cmd[:_NCMD] = c  # the Command's fields, bools as 0/1
-        fk = f_profile(tk)
-        cmd[L.C_FORCE] = fk
-        try:
-            m = plant.step(cmd)
-        except Exception as exc:  # the plant's integrator failed: keep what ran
-            error = f"{type(exc).__name__}: {exc}"[:400]
-            break
-        v_case[k], f_case[k] = vr, fk
-        ys[k] = plant.y
-        alg[k] = plant.alg
-        meas[k] = m
-        cmds[k] = cmd
-        stats.append(stat)
-    else:
-        k = n
+    # the objects that exist now (modules, the DBC, parameters, the compiled plant: most of
+    # the process) are kept out of the collector's reach while the loop runs, as in the
+    # daemon's loop (eha_ctrl.period_sync): a full collection of them costs tens of ms
+    gc.freeze()
+    try:
+        for k in range(n):
+            tk = k * dt
+            vr = v_profile(tk)
+            xr = x_profile(tk) if x_profile is not None else math.nan
+            sens, req = sensors_of(m), Request(vr, xr, tk >= reset_at)
+            st, c, stat, ev = ctl.step(st, sens, req)
+            if sink is not None:
+                sink.put(Observation(k, tk, st, sens, req, c, stat, 0, ctl.params))
+            if ev:
+                events.extend(ev)
+            cmd[:_NCMD] = c  # the Command's fields, bools as 0/1
+            fk = f_profile(tk)
+            cmd[L.C_FORCE] = fk
+            try:
+                m = plant.step(cmd)
+            except Exception as exc:  # the plant's integrator failed: keep what ran
+                error = f"{type(exc).__name__}: {exc}"[:400]
+                break
+            v_case[k], f_case[k] = vr, fk
+            ys[k] = plant.y
+            alg[k] = plant.alg
+            meas[k] = m
+            cmds[k] = cmd
+            stats.append(stat)
+        else:
+            k = n
+        status = np.array(stats, dtype=float).reshape(len(stats), len(STATUS_NAMES))
+    finally:
+        gc.unfreeze()
     sl = slice(0, k)
-    status = np.array(stats, dtype=float).reshape(len(stats), len(STATUS_NAMES))
     return Result(t[sl], v_case[sl], f_case[sl], ys[sl, L.V].copy(), ys[sl, L.X].copy(),
                   alg[sl], meas[sl], cmds[sl], status, plant.energies(), events, error)
