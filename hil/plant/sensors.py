@@ -16,7 +16,6 @@ import math
 
 import numpy as np
 from numba import njit
-from scipy.signal import cont2discrete
 
 from firmware_model import slots as L
 from hil.plant.devices import HELD0
@@ -46,15 +45,6 @@ from hil.plant.pack import (
 def noise_state(seed: int) -> np.ndarray:
     """The state of the sensors' splitmix64 generator for ``seed`` (one uint64)."""
     return np.array([(seed * 0x9E3779B97F4A7C15 + 1) % 2**64], dtype=np.uint64)
-
-
-def sensor_filter(bandwidth: float, h: float) -> tuple[np.ndarray, np.ndarray]:
-    """The first-order low-pass of ``bandwidth`` [Hz] as a filter on samples every ``h``
-    [s], exact for a signal linear between samples (scipy's first-order hold): the
-    (numerator, denominator) of :func:`scipy.signal.lfilter`."""
-    tau = 1.0 / (2.0 * np.pi * bandwidth)
-    num, den, _ = cont2discrete(([1.0], [tau, 1.0]), h, method="foh")
-    return np.ravel(num), np.asarray(den, dtype=float)
 
 
 @njit(cache=True)

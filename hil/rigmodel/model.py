@@ -43,7 +43,7 @@ from typing import ClassVar
 
 import numpy as np
 from scipy.ndimage import binary_dilation
-from scipy.signal import lfilter, lfiltic
+from scipy.signal import cont2discrete, lfilter, lfiltic
 
 from diagnosis.inputs import EntryPoint, InputSuspect
 from diagnosis.model import Param, check_vector
@@ -54,7 +54,6 @@ from firmware_model import slots as L
 from hil.plant import InitialConditions, Plant
 from hil.plant.params import RigParams, load_rig
 from hil.plant.reference import reference_trace
-from hil.plant.sensors import sensor_filter
 from recordings import Recording
 
 SLOT_KEYS: dict[str, str] = {
@@ -475,6 +474,15 @@ class Acquisition:
 
 
 _PRESSURES = ("p_pist", "p_rod", "p_A", "p_B", "p_acc")
+
+
+def sensor_filter(bandwidth: float, h: float) -> tuple[np.ndarray, np.ndarray]:
+    """The first-order low-pass of ``bandwidth`` [Hz] as a filter on samples every ``h``
+    [s], exact for a signal linear between samples (scipy's first-order hold): the
+    (numerator, denominator) of :func:`scipy.signal.lfilter`."""
+    tau = 1.0 / (2.0 * np.pi * bandwidth)
+    num, den, _ = cont2discrete(([1.0], [tau, 1.0]), h, method="foh")
+    return np.ravel(num), np.asarray(den, dtype=float)
 
 
 def _acquired(truth: RigParams, prof: RigProfile, cmds: np.ndarray, dt: float, seed: int,

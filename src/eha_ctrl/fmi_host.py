@@ -6,10 +6,19 @@ variable names, grouped by type into one FMI call each. An unknown name is an
 :class:`~eha_ctrl.fmi.FmuError` naming the variable and the FMU.
 
 The co-simulation of the controller FMU against the plant FMU in docs/fmu.md uses it.
+
+A pythonfmu FMU runs its slave class in this process's interpreter. Before the first FMU
+call the host loads the native libraries that the project's slaves pull in at run time
+(scipy's BLAS and LAPACK, which numba loads when the plant's compiled code is first
+typed; see :func:`preload`): loaded for the first time from inside the FMU's
+``fmi2Instantiate``/``fmi2ExitInitializationMode``, they left the heap corrupted, and
+about one co-simulation process in ten aborted at exit ("corrupted double-linked list" in
+libgfortran's exit handler); loaded before, none of 100 did.
 """
 
 from __future__ import annotations
 
+import importlib
 import os
 import shutil
 from collections.abc import Iterable, Mapping, Sequence
@@ -21,11 +30,24 @@ from fmpy.fmi2 import FMU2Slave
 
 from eha_ctrl.errors import EhaError
 
-__all__ = ["FmuInstance", "FmuLoadError"]
+__all__ = ["FmuInstance", "FmuLoadError", "preload"]
+
+#: modules with native libraries the project's FMU slaves load at run time (see module doc)
+PRELOAD = ("scipy.linalg",)
 
 
 class FmuLoadError(EhaError, ValueError):
     """An FMU or one of its variables is not what was expected (the variable is named)."""
+
+
+def preload(modules: Sequence[str] = PRELOAD) -> None:
+    """Import ``modules`` in the host, outside any FMU call; one that is not installed is
+    skipped (an FMU that needs it fails on its own, naming it)."""
+    for name in modules:
+        try:
+            importlib.import_module(name)
+        except ImportError:
+            pass
 
 
 class FmuInstance:
@@ -42,6 +64,7 @@ class FmuInstance:
         #: variable name -> (type, value reference, causality)
         self.variables: dict[str, tuple[str, int, str]] = {
             v.name: (v.type, v.valueReference, v.causality) for v in md.modelVariables}
+        preload()
         self._dir = extract(str(self.path))
         self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=self._dir,
                              modelIdentifier=md.coSimulation.modelIdentifier,

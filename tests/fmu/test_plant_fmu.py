@@ -124,3 +124,29 @@ def test_the_commands_refuse_a_bad_parameter_file_writing_nothing(tmp_path: Path
         assert res.returncode == 2, res.stderr
         assert res.stderr.strip().count("\n") == 0 and "unknown key" in res.stderr
     assert not list(tmp_path.glob("*.fmu"))
+
+
+def test_the_host_loads_the_slaves_native_libraries_before_the_first_fmu_call(
+        plant_fmu: Path) -> None:
+    """scipy's BLAS/LAPACK (which numba loads when the plant's compiled code is typed) is
+    in the host before fmi2Instantiate: loaded from inside the FMU's calls it corrupted the
+    heap and aborted about one co-simulation process in ten at exit (eha_ctrl.fmi_host).
+    The plant's own import does not need scipy."""
+    code = ("import sys\n"
+            "import hil.plant, hil.plant_fmu.slave\n"
+            "assert 'scipy.linalg' not in sys.modules, 'the plant imported scipy'\n"
+            "import fmpy.fmi2\n"
+            "from eha_ctrl.fmi_host import FmuInstance\n"
+            "seen = []\n"
+            "real = fmpy.fmi2.FMU2Slave.instantiate\n"
+            "def spy(self, *a, **k):\n"
+            "    seen.append('scipy.linalg' in sys.modules)\n"
+            "    return real(self, *a, **k)\n"
+            "fmpy.fmi2.FMU2Slave.instantiate = spy\n"
+            f"with FmuInstance({str(plant_fmu)!r}, name='plant') as rig:\n"
+            "    rig.step(1e-3)\n"
+            "print(seen)\n")
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=300, cwd=ROOT)
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert res.stdout.strip() == "[True]"

@@ -15,8 +15,8 @@ from eha_ctrl.paramfile import replace
 from hil.plant import Command, InitialConditions, L, Plant
 from hil.plant.params import load_rig
 from hil.plant.scenarios import bench_profile
-from hil.plant.sensors import sensor_filter
 from hil.plant.state import stored_energy
+from hil.rigmodel.model import sensor_filter
 
 RIG = load_rig()
 
