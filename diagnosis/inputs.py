@@ -306,6 +306,16 @@ class WithInputs:
         inner = {k: v for k, v in params.items() if k not in own}
         return self.inner.simulate(inner, self._recording(params, recording))
 
+    def respond(self, params: Mapping[str, float], recording: Recording) -> dict[str, np.ndarray]:
+        """The inner model's predicted responses (its optional ``respond``) on the
+        recording as the input slots of ``params`` correct it; {} if it has none."""
+        respond = getattr(self.inner, "respond", None)
+        if respond is None:
+            return {}
+        own = set(self.input_slots)
+        inner = {k: v for k, v in params.items() if k not in own}
+        return respond(inner, self._recording(params, recording))
+
     def with_params(self, values: Mapping[str, float]) -> WithInputs:
         return WithInputs(self.inner.with_params(values), self.corrections, self.entries)
 

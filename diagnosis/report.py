@@ -22,7 +22,13 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from diagnosis.diagnosis import Diagnosis, Located  # noqa: E402
-from diagnosis.selection import MIN_BIC_DROP, MIN_GAIN_PCT, TIE_BAND_PCT  # noqa: E402
+from diagnosis.selection import (  # noqa: E402
+    MIN_BIC_DROP,
+    MIN_GAIN_PCT,
+    RESPONSE_RATIO,
+    RESPONSE_WINDOW,
+    TIE_BAND_PCT,
+)
 from eha_ctrl.paramfile import write_atomic  # noqa: E402
 from eha_ctrl.provenance import markdown as provenance_markdown  # noqa: E402
 
@@ -70,6 +76,8 @@ def summary(d: Diagnosis) -> dict[str, Any]:
         "nothing_missing": sel.nothing_missing,
         "unexplained": [dict(u) for u in d.unexplained],
         "alternatives": [list(a.ids) for a in sel.alternatives],
+        "responses": [{"ids": list(ids), **{c: float(v) for c, v in r.items()}}
+                      for ids, r in sel.responses.items()],
         "fit": {
             "before": dict(d.before.errors),
             "after": dict(d.after.errors),
@@ -78,7 +86,8 @@ def summary(d: Diagnosis) -> dict[str, Any]:
             "regimes_after": _located(d.after)["regimes"],
         },
         "selection_rule": {"min_heldout_gain_pct": MIN_GAIN_PCT, "min_bic_drop": MIN_BIC_DROP,
-                           "tie_band_pct": TIE_BAND_PCT,
+                           "tie_band_pct": TIE_BAND_PCT, "response_ratio": RESPONSE_RATIO,
+                           "response_window_s": RESPONSE_WINDOW,
                            "holdout_start_s": float(d.recording.t[d.problem.heldout][0])},
         "candidates": cands,
     }
@@ -191,6 +200,12 @@ def markdown(d: Diagnosis, s: dict[str, Any]) -> str:
         if sel.alternatives:
             out += ["", "Equally supported on held-out data (within "
                     f"{TIE_BAND_PCT} %): " + "; ".join("+".join(a.ids) for a in sel.alternatives)]
+        for ids, r in sel.responses.items():
+            if r:
+                out.append(f"* predicted {', '.join(r)} with {'+'.join(ids)}: rms deviation "
+                           + ", ".join(f"{_fmt(v)} {d.recording.units[c]}"
+                                       for c, v in r.items())
+                           + f" (a set above {RESPONSE_RATIO} times the smallest disagrees)")
         out.append("")
     out += ["Candidates (held-out gain over nominal, BIC on training):", "",
             "| effects | k | held-out gain [%] | BIC |", "|---|---|---|---|"]

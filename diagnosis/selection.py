@@ -27,10 +27,17 @@ Selection rule (named constants below):
    is still found); the ``TOP_BASES`` best kept pairs are extended the same way, up to
    ``max_effects``;
 3. of the kept sets, those within ``TIE_BAND_PCT`` % of the best held-out rms are equally
-   supported; the one with the fewest parameters, then the lowest ``rank`` sum (textbook
-   terms before refinements), then the lowest BIC (the information criterion separates
-   effects that the held-out part cannot, e.g. two ways to soften the accumulator's gas
-   spring) is reported; the others are listed as alternatives. Fewer effects first
+   supported; the one with the fewest parameters, then one whose predicted responses
+   agree with the recording (below), then the lowest ``rank`` sum (textbook terms before
+   refinements), then the lowest BIC (the information criterion separates effects that
+   the held-out part cannot, e.g. two ways to soften the accumulator's gas spring) is
+   reported; the others are listed as alternatives. A model may predict channels it does
+   not compare (``respond``: the rig's drive torque); a member of the band whose rms
+   deviation from the recording on such a channel is more than ``RESPONSE_RATIO`` times
+   the band's smallest disagrees with it. That separates sets the compared channels
+   cannot: a motor speed recorded 3 % high and a pump displacement 3 % low give the
+   same flow and the same pressures, but only the displacement changes the torque the
+   pump takes (tuning recording: 0.014 against 0.113 N*m rms). Fewer effects first
    (before the rank) would name friction when extending only on the tuning set, but
    asymmetric friction instead of the published Coulomb friction + force offset on the
    EMPS recording: the two are equally supported on both, and both are reported;
@@ -47,11 +54,13 @@ from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field, replace
 from typing import Any
 
+import numpy as np
 from tqdm import tqdm
 
 from diagnosis.effects import REGISTRY
 from diagnosis.fit import SCREEN_GAIN_PCT, CandidateFit, Problem, fit_candidate, nominal_fit, screen
 from diagnosis.inputs import recorded
+from diagnosis.model import compose
 
 #: held-out gain a set must make over its reference [%]. At 2 % a clean recording from a
 #: truth that is not the model (a finer step, pressure sensors of 1.5 kHz bandwidth,
@@ -62,6 +71,14 @@ MIN_GAIN_PCT = 4.0
 MIN_BIC_DROP = 10.0
 TIE_BAND_PCT = 2.0
 TOP_BASES = 3
+#: a response deviation this many times the band's smallest disagrees (rule 3); the
+#: speed-gain and displacement twins of the tuning set differ by 8 and 12 times, a clean
+#: recording's floor is 0.5 % of the torque's rms
+RESPONSE_RATIO = 1.5
+#: responses are compared as moving averages over this window [s]: where within a few
+#: periods a drive's torque step lands (its current loop, the sample it falls in) is not
+#: what separates the sets, a sustained deviation is
+RESPONSE_WINDOW = 0.01
 
 
 def _gain(new: CandidateFit, ref: CandidateFit) -> float:
@@ -141,6 +158,9 @@ class Selection:
     alternatives: tuple[CandidateFit, ...] = field(default_factory=tuple)
     #: held-out gain [%] of the screening step of every combination considered
     screened: Mapping[tuple[str, ...], float] = field(default_factory=dict)
+    #: of the equally supported sets: each response's rms deviation from the recording
+    #: (:func:`response_rms`; empty without a band or a model that predicts responses)
+    responses: Mapping[tuple[str, ...], Mapping[str, float]] = field(default_factory=dict)
 
     @property
     def nothing_missing(self) -> bool:
@@ -220,9 +240,49 @@ def select(prob: Problem, *, candidates: Sequence[str] | None = None, max_effect
         return Selection(nominal, tuple(singles), tuple(combos), nominal, screened=screened)
     best = min(kept, key=lambda f: f.heldout_rms)
     band = [f for f in kept if f.heldout_rms <= best.heldout_rms * (1.0 + TIE_BAND_PCT / 100.0)]
-    band.sort(key=lambda f: (f.n_params, f.rank, f.bic))
+    responses = {f.ids: response_rms(prob, f.values) for f in band} if len(band) > 1 else {}
+    disagrees = _disagreeing(responses)
+    band.sort(key=lambda f: (f.n_params, f.ids in disagrees, f.rank, f.bic))
     return Selection(nominal, tuple(singles), tuple(combos), band[0], tuple(band[1:]),
-                     screened)
+                     screened, responses)
+
+
+def response_rms(prob: Problem, values: Mapping[str, Mapping[str, float]]
+                 ) -> dict[str, float]:
+    """Rms deviation from the recording of each response the model predicts (its optional
+    ``respond``) with the effects at ``values`` (effect id -> parameter -> value, as a
+    fit's), over the whole recording as a moving average of ``RESPONSE_WINDOW``; {}
+    without one."""
+    respond = getattr(prob.model, "respond", None)
+    if respond is None or prob.free_nominal:
+        return {}
+    vec = prob.with_initial(compose(prob.model, [REGISTRY.get(i) for i in values], values,
+                                    dict(prob.base)))
+    rec = prob.recording
+    n = max(1, int(round(RESPONSE_WINDOW / rec.dt)))
+    out: dict[str, float] = {}
+    for ch, y in respond(vec, rec).items():
+        if ch in rec.channels:
+            d = np.asarray(y) - rec[ch]
+            if not np.isfinite(d).all():
+                out[ch] = np.inf
+                continue
+            d = np.convolve(d, np.full(n, 1.0 / n), mode="valid")
+            out[ch] = float(np.sqrt(np.mean(d * d)))
+    return out
+
+
+def _disagreeing(rms: Mapping[tuple[str, ...], Mapping[str, float]]
+                 ) -> set[tuple[str, ...]]:
+    """The sets whose responses (set -> channel -> :func:`response_rms`) disagree with
+    the recording (rule 3)."""
+    if not rms:
+        return set()
+    out: set[tuple[str, ...]] = set()
+    for ch in set.intersection(*(set(r) for r in rms.values())):
+        floor = min(r[ch] for r in rms.values())
+        out.update(ids for ids, r in rms.items() if r[ch] > RESPONSE_RATIO * floor)
+    return out
 
 
 def _with_gain(f: CandidateFit, nominal: CandidateFit) -> CandidateFit:

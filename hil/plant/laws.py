@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 from numba import njit
 
 
@@ -120,6 +121,19 @@ def friction_force(
     coulomb = 0.5 * (fc_pos + fc_neg) * sg + 0.5 * (fc_pos - fc_neg) * sg * sg
     stribeck = fs * math.exp(-(v / vs) * (v / vs)) * sg
     return coulomb + stribeck + fv * v
+
+
+@njit(cache=True, inline="always")
+def pump_torque(w: float, dp: float, per_rad: float, tc: float, tv: float,
+                tp: float) -> tuple[float, float]:
+    """(torque on the pump shaft [N*m], its friction part) at speed ``w`` [rad/s] and
+    port pressure difference ``dp`` = p_A - p_B [Pa]: the displacement per radian
+    ``per_rad`` [m^3/rad] times dp, plus Coulomb ``tc`` [N*m] (smooth sign, tanh(w/1
+    rad/s)), viscous ``tv`` [N*m*s/rad] and pressure-dependent ``tp`` [N*m/Pa] friction.
+    Written with numpy's functions, it also takes arrays (``pump_torque.py_func``)."""
+    sgw = np.tanh(w / 1.0)
+    t_fric = tc * sgw + tv * w + tp * np.sqrt(dp * dp + 1e8) * sgw
+    return per_rad * dp + t_fric, t_fric
 
 
 @njit(cache=True, inline="always")

@@ -26,6 +26,7 @@ from hil.plant.laws import (
     friction_force,
     motor_loss,
     orifice,
+    pump_torque,
     relief,
     valve_block_flow,
 )
@@ -250,9 +251,7 @@ def _shaft(
     dpp = alg[L.A_P_A] - alg[L.A_P_B]
     w0, w1, dw, tm_in, enabled = ub[U.W0], ub[U.W1], ub[U.DW], ub[U.TM], ub[U.EN] > 0.5
     inertia, lcu, lw, lidle = p[K_J], p[K_LCU], p[K_LW], p[K_LIDLE]
-    sgw = math.tanh(w / 1.0)
-    t_fric = p[K_TC] * sgw + p[K_TV] * w + p[K_TP] * math.sqrt(dpp * dpp + 1e8) * sgw
-    t_pump = p[K_DISP] * dpp + t_fric
+    t_pump, t_fric = pump_torque(w, dpp, p[K_DISP], p[K_TC], p[K_TV], p[K_TP])
     if speed_given:
         w_in = lerp(w0, w1, th)
         dw_dt = (w_in - w) / TAU_REPLAY + dw

@@ -36,10 +36,10 @@ accumulator pressure.
 from __future__ import annotations
 
 import os
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import ClassVar
+from typing import ClassVar, cast
 
 import numpy as np
 from scipy.ndimage import binary_dilation
@@ -51,7 +51,8 @@ from diagnosis.regimes import MotionThresholds, motion_regimes
 from eha_ctrl import paramfile
 from eha_ctrl.errors import ParamError, RecordingError, SimulationError
 from firmware_model import slots as L
-from hil.plant import InitialConditions, Plant
+from hil.plant import InitialConditions, Plant, Trace
+from hil.plant.laws import pump_torque
 from hil.plant.params import RigParams, load_rig
 from hil.plant.reference import reference_trace
 from recordings import Recording
@@ -103,6 +104,7 @@ COMMANDED_INPUTS = {"cmd_speed": "rad/s", "cmd_i_lh_pist": "A", "cmd_i_lh_rod": 
 OUTPUTS = {"p_pist": "Pa", "p_rod": "Pa", "p_A": "Pa", "p_B": "Pa", "p_acc": "Pa", "x": "m"}
 #: channels the replay computes but the fit does not compare: the drive's torque and
 #: DC-link current, its response to the speed it follows against the pump's pressures
+#: (:meth:`RigModel.respond` predicts the torque, for the selection rule)
 RESPONSES = {"torque": "N*m", "i_dc": "A"}
 DRIVES = ("measured", "commanded")
 # the recorded inputs as suspects (diagnosis.inputs): a gain error, an offset (bound in the
@@ -284,6 +286,35 @@ class RigModel:
     def simulate(self, params: Mapping[str, float], recording: Recording) -> dict[str, np.ndarray]:
         """Replay run: predicted outputs (pressures [Pa], position [m], in the commanded
         replay the motor speed [rad/s]), one value per sample."""
+        return self._replay(params, recording)[0]
+
+    def respond(self, params: Mapping[str, float], recording: Recording) -> dict[str, np.ndarray]:
+        """The drive's torque [N*m] the replay predicts, one value per sample (NaN where
+        the replay fails): in the measured replay the torque that the recorded speed
+        implies against the pump's pressures and friction and the shaft's inertia, in the
+        commanded replay the simulated inverter's. Not compared in the fit; the selection
+        consults it between equally supported sets (``diagnosis.selection``)."""
+        rec = recording
+        _, trace, rig = self._replay(params, rec)
+        if trace is None or rig is None:
+            return {"torque": np.full(rec.n, np.nan)}
+        if self.commanded:
+            return {"torque": trace.aux[:, L.T_MOTOR].copy()}
+        w = trace.y[:, L.OMEGA]
+        dp = trace.alg[:, L.A_P_A] - trace.alg[:, L.A_P_B]
+        pu = rig.pump
+        law = cast(Callable[..., tuple[np.ndarray, np.ndarray]], pump_torque.py_func)  # arrays
+        t_pump, _ = law(w, dp, pu.displacement / (2.0 * np.pi), pu.friction_torque,
+                        pu.viscous_torque, pu.pressure_torque)
+        # the speed's change over each period is the torque's work in it: a backward
+        # difference (a central one leads the recorded torque by half a period)
+        dw = np.diff(w, prepend=w[0]) / rec.dt
+        return {"torque": t_pump + rig.inverter.inertia * dw}
+
+    def _replay(self, params: Mapping[str, float], recording: Recording
+                ) -> tuple[dict[str, np.ndarray], Trace | None, RigParams | None]:
+        """(outputs, the plant's trace, the rig replayed) of :meth:`simulate`; a failed
+        replay has NaN outputs and no trace."""
         check_vector(self, params)
         rec = recording
         rec.require({**self.inputs, "x": "m", "p_acc": "Pa"})
@@ -293,7 +324,7 @@ class RigModel:
         try:
             rig = self._rig_with(params)
         except ParamError:
-            return {c: np.full(rec.n, np.nan) for c in outputs}
+            return {c: np.full(rec.n, np.nan) for c in outputs}, None, None
         cmds = np.zeros((rec.n, L.NC))
         if self.commanded:
             delay = rig.lh_valve.dead_time
@@ -324,14 +355,14 @@ class RigModel:
         try:
             trace = plant.run(cmds)
         except SimulationError:
-            return {c: np.full(rec.n, np.nan) for c in outputs}
+            return {c: np.full(rec.n, np.nan) for c in outputs}, None, None
         out = {c: trace.channel(c).copy() for c in outputs}
         x = out["x"]
         if tau > 0.0:
             a = np.exp(-rec.dt / tau)
             x, _ = lfilter([1.0 - a], [1.0, -a], x, zi=[a * x[0]])
         out["x"] = off + (1.0 + gain) * x
-        return out
+        return out, trace, rig
 
     def initial_p_acc(self, rec: Recording) -> float:
         """Accumulator pressure [Pa] at the first sample, estimated over ``init_window``."""
