@@ -240,7 +240,8 @@ def select(prob: Problem, *, candidates: Sequence[str] | None = None, max_effect
         return Selection(nominal, tuple(singles), tuple(combos), nominal, screened=screened)
     best = min(kept, key=lambda f: f.heldout_rms)
     band = [f for f in kept if f.heldout_rms <= best.heldout_rms * (1.0 + TIE_BAND_PCT / 100.0)]
-    responses = {f.ids: response_rms(prob, f.values) for f in band} if len(band) > 1 else {}
+    responses = {f.ids: r for f in (band if len(band) > 1 else ())
+                 if (r := response_rms(prob, f.values))}
     disagrees = _disagreeing(responses)
     band.sort(key=lambda f: (f.n_params, f.ids in disagrees, f.rank, f.bic))
     return Selection(nominal, tuple(singles), tuple(combos), band[0], tuple(band[1:]),
