@@ -301,20 +301,22 @@ class WithInputs:
         units = {c: rec.units[c] if c in rec.channels else self.inner.inputs[c] for c in changed}
         return rec.with_channels(changed, units)
 
-    def simulate(self, params: Mapping[str, float], recording: Recording) -> dict[str, np.ndarray]:
+    def _inner_call(self, params: Mapping[str, float], recording: Recording
+                    ) -> tuple[dict[str, float], Recording]:
+        """(the inner model's own slots of ``params``, the recording as the input slots
+        correct it): the arguments of a call of the inner model."""
         own = set(self.input_slots)
         inner = {k: v for k, v in params.items() if k not in own}
-        return self.inner.simulate(inner, self._recording(params, recording))
+        return inner, self._recording(params, recording)
+
+    def simulate(self, params: Mapping[str, float], recording: Recording) -> dict[str, np.ndarray]:
+        return self.inner.simulate(*self._inner_call(params, recording))
 
     def respond(self, params: Mapping[str, float], recording: Recording) -> dict[str, np.ndarray]:
         """The inner model's predicted responses (its optional ``respond``) on the
         recording as the input slots of ``params`` correct it; {} if it has none."""
         respond = getattr(self.inner, "respond", None)
-        if respond is None:
-            return {}
-        own = set(self.input_slots)
-        inner = {k: v for k, v in params.items() if k not in own}
-        return respond(inner, self._recording(params, recording))
+        return {} if respond is None else respond(*self._inner_call(params, recording))
 
     def with_params(self, values: Mapping[str, float]) -> WithInputs:
         return WithInputs(self.inner.with_params(values), self.corrections, self.entries)

@@ -200,12 +200,10 @@ def markdown(d: Diagnosis, s: dict[str, Any]) -> str:
         if sel.alternatives:
             out += ["", "Equally supported on held-out data (within "
                     f"{TIE_BAND_PCT} %): " + "; ".join("+".join(a.ids) for a in sel.alternatives)]
-        for ids, r in sel.responses.items():
-            if r:
-                out.append(f"* predicted {', '.join(r)} with {'+'.join(ids)}: rms deviation "
-                           + ", ".join(f"{_fmt(v)} {d.recording.units[c]}"
-                                       for c, v in r.items())
-                           + f" (a set above {RESPONSE_RATIO} times the smallest disagrees)")
+        for ids, r in sel.responses.items():  # only sets with a predicted response
+            out.append(f"* predicted {', '.join(r)} with {'+'.join(ids)}: rms deviation "
+                       + ", ".join(f"{_fmt(v)} {d.recording.units[c]}" for c, v in r.items())
+                       + f" (a set above {RESPONSE_RATIO} times the smallest disagrees)")
         out.append("")
     out += ["Candidates (held-out gain over nominal, BIC on training):", "",
             "| effects | k | held-out gain [%] | BIC |", "|---|---|---|---|"]
