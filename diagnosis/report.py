@@ -25,6 +25,7 @@ from diagnosis.diagnosis import Diagnosis, Located  # noqa: E402
 from diagnosis.selection import (  # noqa: E402
     MIN_BIC_DROP,
     MIN_GAIN_PCT,
+    MIN_TRAIN_GAIN_PCT,
     RESPONSE_RATIO,
     RESPONSE_WINDOW,
     TIE_BAND_PCT,
@@ -85,7 +86,8 @@ def summary(d: Diagnosis) -> dict[str, Any]:
             "heldout_after": dict(d.after.heldout_errors),
             "regimes_after": _located(d.after)["regimes"],
         },
-        "selection_rule": {"min_heldout_gain_pct": MIN_GAIN_PCT, "min_bic_drop": MIN_BIC_DROP,
+        "selection_rule": {"min_heldout_gain_pct": MIN_GAIN_PCT,
+                           "min_train_gain_pct": MIN_TRAIN_GAIN_PCT, "min_bic_drop": MIN_BIC_DROP,
                            "tie_band_pct": TIE_BAND_PCT, "response_ratio": RESPONSE_RATIO,
                            "response_window_s": RESPONSE_WINDOW,
                            "holdout_start_s": float(d.recording.t[d.problem.heldout][0])},
@@ -190,7 +192,8 @@ def markdown(d: Diagnosis, s: dict[str, Any]) -> str:
     out += ["## 2-3. What was left out, fitted", ""]
     if sel.nothing_missing:
         out += ["**Nothing missing**: no candidate effect pays for itself on held-out data "
-                f"(gain >= {MIN_GAIN_PCT} % and BIC drop >= {MIN_BIC_DROP}).", ""]
+                f"(gain >= {MIN_GAIN_PCT} %, training gain >= {MIN_TRAIN_GAIN_PCT} % and BIC "
+                f"drop >= {MIN_BIC_DROP}).", ""]
     else:
         for e in d.effects:
             out.append(f"* **{e['id']}** ({e['title']}), held-out gain "

@@ -7,9 +7,10 @@ Selection rule (named constants below):
 
 1. every supported effect is fitted alone (least_squares, bounds, several starts where
    the effect lists them); it *pays for itself* if its held-out rms is at least
-   ``MIN_GAIN_PCT`` % below the nominal model's and its BIC (training part, Gaussian
-   likelihood, ``n ln(RSS/n) + k ln n``) is at least ``MIN_BIC_DROP`` below, and the
-   recording resolves it (a pure delay of at least half a sample: the effect's
+   ``MIN_GAIN_PCT`` % below the nominal model's, its training rms at least
+   ``MIN_TRAIN_GAIN_PCT`` % below, and its BIC (training part, Gaussian likelihood,
+   ``n ln(RSS/n) + k ln n``) at least ``MIN_BIC_DROP`` below, and the recording resolves
+   it (a pure delay of at least half a sample: the effect's
    ``resolution_samples``) and its main parameter is material (at least
    ``diagnosis.fit.MATERIAL_FRACTION`` of its typical magnitude from neutral); the same
    holds for sets below;
@@ -68,6 +69,13 @@ from diagnosis.model import compose
 #: ``hil.rigmodel.evalset.TUNING``); its smallest true single gains 8 %, which at the
 #: evaluation set's 0.8 times the size is about 5 %
 MIN_GAIN_PCT = 4.0
+#: training-rms gain a set must make over its reference [%]. The BIC counts every sample
+#: as independent, but the residuals of a truth that is not the model are correlated over
+#: many samples: on the tuning set an LH_pist current offset beside the true current gain
+#: lowered the training rms by 0.09 %, passed the BIC margin (13.4) and gained 15 %
+#: held-out only by moving the gain, to which the held-out part is far more sensitive
+#: than the training part. The smallest true set's training gain there is 8.7 %
+MIN_TRAIN_GAIN_PCT = 0.5
 MIN_BIC_DROP = 10.0
 TIE_BAND_PCT = 2.0
 TOP_BASES = 3
@@ -85,10 +93,15 @@ def _gain(new: CandidateFit, ref: CandidateFit) -> float:
     return 100.0 * (1.0 - new.heldout_rms / ref.heldout_rms) if ref.heldout_rms > 0 else 0.0
 
 
+def _train_gain(new: CandidateFit, ref: CandidateFit) -> float:
+    return 100.0 * (1.0 - new.train_rms / ref.train_rms) if ref.train_rms > 0 else 0.0
+
+
 def pays(new: CandidateFit, ref: CandidateFit) -> bool:
-    """The held-out and BIC margins of the selection rule, for a set whose parameters the
-    recording resolves (``CandidateFit.resolved``)."""
+    """The held-out, training and BIC margins of the selection rule, for a set whose
+    parameters the recording resolves (``CandidateFit.resolved``)."""
     return (new.resolved and _gain(new, ref) >= MIN_GAIN_PCT
+            and _train_gain(new, ref) >= MIN_TRAIN_GAIN_PCT
             and new.bic <= ref.bic - MIN_BIC_DROP)
 
 
