@@ -62,6 +62,11 @@ GAIN_BOUND = 0.3
 DELAY_BOUND = 0.05
 #: a delay below this many sample periods is not a finding (see Effect.resolution_samples)
 DELAY_RESOLUTION = 0.5
+#: the spacing [s] of the starts of an on/off state's delay: the state reaches a replay as
+#: a step at a whole sample, so its training cost is a staircase in the delay, flat between
+#: samples, where a gradient method does not move; the fit starts from every point of this
+#: grid over the bound (each a replay, pursued only if it begins below the best so far)
+ON_OFF_DELAY_STEP = 1e-3
 KINDS = ("gain", "offset", "delay")
 
 
@@ -168,7 +173,11 @@ def _effect(kind: str, channel: str, unit: str, spec: InputSuspect) -> Effect:
                   1e-3)
         enters = f"{channel}(t) = {channel}_recorded(t - delay)"
         sig = Signature(f"changes of {channel}", f"d{channel}/dt")
-        starts = ({"delay": 0.005}, {"delay": -0.005}, {"delay": 0.02})
+        if spec.gain or spec.offset > 0.0:
+            starts = ({"delay": 0.005}, {"delay": -0.005}, {"delay": 0.02})
+        else:  # an on/off state: the grid of ON_OFF_DELAY_STEP
+            n = int(round(DELAY_BOUND / ON_OFF_DELAY_STEP))
+            starts = tuple({"delay": k * ON_OFF_DELAY_STEP} for k in range(-n + 1, n) if k)
 
     def contribute(v: Mapping[str, float]) -> Mapping[str, float]:
         return {s: v[p.name]}
@@ -193,13 +202,19 @@ def input_effects(model: Model) -> list[Effect]:
 
 def recorded(effect: Effect, rec: Recording, model: Model) -> bool:
     """False for an input effect of ``model`` on a channel ``rec`` does not hold (an
-    optional input): there is nothing to fit."""
+    optional input), or for a delay of a channel that never changes in ``rec``: there is
+    nothing to fit."""
     specs = getattr(model, "input_suspects", {}) or {}
     entries = getattr(model, "entries", {}) or {}
-    return all(s.split(":", 1)[1] in rec.channels for s in effect.slots
-               if s.startswith("input_") and s.split(":", 1)[1] in specs) and all(
-        _entry_channel(s) in rec.channels for s in effect.slots
-        if s.startswith("entry:") and _entry_channel(s) in entries)
+    for s in effect.slots:
+        ch = s.split(":", 1)[1] if s.startswith("input_") else ""
+        if ch in specs:
+            if ch not in rec.channels:
+                return False
+            if s.startswith("input_delay:") and np.ptp(rec[ch]) == 0.0:
+                return False
+    return all(_entry_channel(s) in rec.channels for s in effect.slots
+               if s.startswith("entry:") and _entry_channel(s) in entries)
 
 
 def _entry_channel(s: str) -> str:

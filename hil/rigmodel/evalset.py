@@ -47,6 +47,15 @@ LOAD_SWING = RigProfile(diff_rod=True, speed=450.0, speed_frequency=0.2, force=-
 SWITCHING = RigProfile(valve_period=1.0)
 #: a faster, larger sine: accelerations and flows for the mass, volume and pipe terms
 FAST_SINE = RigProfile(speed=300.0, speed_frequency=0.8)
+#: Diff_rod switching under a pushing force, Diff_pist under a pulling one (each the valve
+#: of the low-pressure side; closed for half of every second while extending): extending
+#: 0-2 s and 4-6 s of a 6 s recording, so that the held-out part switches too
+DIFF_ROD_SWITCHING = RigProfile(speed=450.0, speed_frequency=0.25, force=-6000.0,
+                                force_amplitude=3000.0, x0=0.05, p_acc0=5e5,
+                                diff_switching="rod")
+DIFF_PIST_SWITCHING = RigProfile(speed=450.0, speed_frequency=0.25, force=6000.0,
+                                 force_amplitude=3000.0, x0=0.05, p_acc0=5e5,
+                                 diff_switching="pist")
 KINDS = ("clean", "single", "pair", "outside")
 #: the seeds of an earlier evaluation set whose results chose rules: tuning data now
 SPENT_SEEDS = frozenset(range(101, 143))
@@ -267,6 +276,11 @@ EVALUATION: tuple[Concealed, ...] = (
        profile=SWITCHING, seed=299),
     _a("acquired, accumulator gas volume x0.6", "outside",
        factors={"accumulator.gas_volume": 0.6}, profile=DIFF_ROD, duration=5.0, seed=300),
+    # the Diff valves' recorded states (seeds 401-402: the tuning copies take 301-302)
+    _input("Diff_rod state recorded 10 ms late", "diff_rod", "delay", -0.01,
+           profile=DIFF_ROD_SWITCHING, duration=6.0, seed=401),
+    _input("Diff_pist state recorded 10 ms late", "diff_pist", "delay", -0.01,
+           profile=DIFF_PIST_SWITCHING, duration=6.0, seed=402),
 )
 
 

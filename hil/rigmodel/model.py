@@ -450,7 +450,11 @@ class RigProfile:
     half of every period (the motor then stops), so the valve dynamics show in the
     pressures. With ``diff_rod`` the Diff_rod valve is open throughout: under a pushing
     force the rod side is the low-pressure side, and the differential flow
-    (A_pist - A_ann)*v passes through the accumulator.
+    (A_pist - A_ann)*v passes through the accumulator. With ``diff_switching`` ("rod" or
+    "pist", the valve of the low-pressure side under the profile's force) that Diff valve
+    is open but closed for the second half of every ``diff_period`` while the motor turns
+    forwards (extending: the low-pressure chamber's port then draws its make-up through
+    its check valve; retracting, the valve is the outflow's only way and stays open).
     """
 
     speed: float = 150.0  # speed request amplitude [rad/s]
@@ -460,6 +464,8 @@ class RigProfile:
     force_frequency: float = 0.3  # [Hz]
     valve_period: float = 0.0  # [s], 0 = valves open throughout
     diff_rod: bool = False
+    diff_switching: str = ""  # "", "rod" or "pist"
+    diff_period: float = 1.0  # [s]
     x0: float = 0.1  # initial rod position [m]
     p_acc0: float = 3.0e5  # initial accumulator pressure [Pa abs]
 
@@ -593,6 +599,14 @@ def synthesise_rig(changes: Mapping[str, float], *, duration: float = 4.0, seed:
         cmds[closed, L.C_I_LHP] = 0.0
         cmds[closed, L.C_I_LHR] = 0.0
         cmds[closed, L.C_SPEED] = 0.0
+    if prof.diff_switching:
+        cols = {"rod": L.C_DIFF_ROD, "pist": L.C_DIFF_PIST}
+        if prof.diff_switching not in cols:
+            raise ParamError(f"profile diff_switching: expected one of {sorted(cols)} or '', "
+                             f"but got {prof.diff_switching!r}")
+        closed = ((t % prof.diff_period) >= 0.5 * prof.diff_period) & (
+            cmds[:, L.C_SPEED] > 0.0)
+        cmds[:, cols[prof.diff_switching]] = np.where(closed, 0.0, 1.0)
     cmds[:, L.C_FORCE] = prof.force + prof.force_amplitude * np.sin(
         2 * np.pi * prof.force_frequency * t)
     name = ", ".join(f"{k}={v}" for k, v in changes.items()) or "reference rig"
