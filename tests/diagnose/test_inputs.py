@@ -14,9 +14,10 @@ import pytest
 
 from diagnosis.diagnosis import diagnose
 from diagnosis.effects import REGISTRY
-from diagnosis.inputs import WithInputs, shifted, slot, with_inputs
+from diagnosis.inputs import WithInputs, recorded, shifted, slot, with_inputs
 from diagnosis.model import full_vector
-from hil.rigmodel.model import load_rig_model, synthesise_rig
+from eha_ctrl.errors import ParamError
+from hil.rigmodel.model import RigProfile, load_rig_model, synthesise_rig
 from recordings import Recording
 
 
@@ -88,4 +89,46 @@ def test_a_wrong_recorded_input_is_named_and_measured(case: str) -> None:
     main = REGISTRY.get(eid).main
     assert sel.chosen.values[eid][main] == pytest.approx(truth, rel=0.15)
     assert d.after.errors["p_pist"] < 0.2 * d.before.errors["p_pist"]
+    assert d.unexplained == ()
+
+
+def test_a_delay_of_a_channel_that_never_changes_is_no_candidate() -> None:
+    """A delay of a constant changes nothing: there is nothing to fit (the Diff valves'
+    states of a profile that never switches them)."""
+    rec = synthesise_rig({}, duration=0.3, seed=2)
+    model = with_inputs(load_rig_model(), rec)
+    assert np.ptp(rec["diff_rod"]) == 0.0 and np.ptp(rec["f_lc"]) > 0.0
+    assert not recorded(REGISTRY.get(slot("delay", "diff_rod")), rec, model)
+    assert recorded(REGISTRY.get(slot("delay", "f_lc")), rec, model)
+    switching = rec.with_channels({"diff_rod": (rec.t > 0.1).astype(float)}, {"diff_rod": "-"})
+    assert recorded(REGISTRY.get(slot("delay", "diff_rod")), switching, model)
+
+
+def test_the_profile_switches_a_diff_valve_only_while_extending() -> None:
+    prof = RigProfile(speed=450.0, speed_frequency=0.25, force=-6000.0, x0=0.05,
+                      p_acc0=5e5, diff_switching="rod")
+    rec = synthesise_rig({}, duration=4.0, seed=3, profile=prof)
+    closed = rec["cmd_diff_rod"] < 0.5
+    assert closed.any() and np.all(rec["cmd_speed"][closed] > 0.0)
+    assert np.ptp(rec["diff_rod"]) == 1.0 and np.ptp(rec["diff_pist"]) == 0.0
+    with pytest.raises(ParamError, match="diff_switching"):
+        synthesise_rig({}, duration=0.1, profile=RigProfile(diff_switching="both"))
+
+
+@pytest.mark.slow
+def test_a_diff_valve_state_recorded_late_is_named_and_measured() -> None:
+    """An on/off state reaches the replay as a step at a whole sample: its cost is a
+    staircase in the delay, and the fit starts from a grid over the bound. From the delay
+    starts of an analogue input alone it stalls on a step near 5 ms."""
+    prof = RigProfile(speed=450.0, speed_frequency=0.25, force=-6000.0,
+                      force_amplitude=3000.0, x0=0.05, p_acc0=5e5, diff_switching="rod")
+    rec = synthesise_rig({}, duration=6.0, seed=23, profile=prof)
+    rec = rec.with_channels({"diff_rod": shifted(rec, "diff_rod", 0.0, 0.0, 0.01)},
+                            {"diff_rod": "-"})
+    eid = slot("delay", "diff_rod")
+    assert len(REGISTRY.get(eid).starts) > 50
+    d = diagnose(load_rig_model(), rec, candidates=[eid, "diff_valve_rated_flow", "valve_lag"],
+                 max_effects=1)
+    assert d.selection.chosen.ids == (eid,)
+    assert d.selection.chosen.values[eid]["delay"] == pytest.approx(-0.01, rel=0.15)
     assert d.unexplained == ()
