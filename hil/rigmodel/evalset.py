@@ -3,10 +3,11 @@ threshold of the selection rule was chosen on.
 
 The selection rule's margins were set looking at the test recordings (seeds 3, 4, 11-13,
 21 and the profiles of ``tests/diagnose``) and at :data:`TUNING` (the recordings below on
-seeds 101-200, every effect 25 % larger): that is the *tuning* set. The recordings here
-use other seeds (201 and up), other sizes of every effect and pairs no test has, and the
-diagnosis runs with the whole library (every supported effect, up to pairs): that is the
-*evaluation* set, run by ``bench/diagnose.py`` and reported as measured, never tuned on.
+seeds 101-200 and 301-302, every effect 25 % larger): that is the *tuning* set. The
+recordings here use other seeds (201-300, 401-402), other sizes of every effect and pairs
+no test has, and the diagnosis runs with the whole library (every supported effect, up to
+pairs): that is the *evaluation* set, run by ``bench/diagnose.py`` and reported as
+measured, never tuned on.
 
 The same recordings on seeds 101-142 (:data:`SPENT_SEEDS`) were the evaluation set once;
 their results chose two rules (the resolution floor of a pure delay, the initial
@@ -286,7 +287,7 @@ EVALUATION: tuple[Concealed, ...] = (
 
 #: how much larger every concealed effect is in the tuning set than in the evaluation set
 TUNING_SCALE = 1.25
-#: the tuning set's seeds are the evaluation set's less this (seeds 101-200)
+#: the tuning set's seeds are the evaluation set's less this (seeds 101-200, 301-302)
 TUNING_SEED_SHIFT = 100
 
 
@@ -304,8 +305,8 @@ def _tuning_copy(entry: Concealed) -> Concealed:
 
 
 #: The tuning set of the selection rule: the evaluation set's recordings on other seeds
-#: (101-200, the spent seeds among them) with every effect 25 % larger. Rules and margins
-#: are chosen on these; the evaluation set is only measured.
+#: (101-200 and 301-302, the spent seeds among them) with every effect 25 % larger. Rules
+#: and margins are chosen on these; the evaluation set is only measured.
 TUNING: tuple[Concealed, ...] = tuple(_tuning_copy(e) for e in EVALUATION)
 
 

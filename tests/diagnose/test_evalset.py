@@ -51,14 +51,14 @@ def test_the_tuning_set_is_the_evaluation_set_larger_on_other_seeds() -> None:
 
 
 def test_the_set_holds_every_effect_pairs_clean_and_outside_recordings() -> None:
-    # every effect of the library (with the recorded inputs' gain, offset and delay) once at
-    # least, but the Diff valves' command delays: no profile switches a Diff valve
+    # every effect of the library (with the recorded inputs' gain, offset and delay, the
+    # Diff valves' states included) once at least
     supported = {e.id for e in REGISTRY.for_model(with_inputs(load_rig_model()))}
     found = {k for e in EVALUATION for k in e.expect}
-    assert supported - found == {"input_delay:diff_pist", "input_delay:diff_rod"}
+    assert supported - found == set()
     kinds = [e.kind for e in EVALUATION]
     assert (kinds.count("pair"), kinds.count("clean"), kinds.count("outside")) == (10, 10, 5)
-    assert len(EVALUATION) == 70
+    assert len(EVALUATION) == 72
 
 
 def test_every_kind_is_also_acquired_from_a_truth_that_is_not_the_model() -> None:
